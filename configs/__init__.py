@@ -1,0 +1,1 @@
+"""Experiment configs shipped with vservo; installed as the package ``vservo.configs``."""

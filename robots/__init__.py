@@ -1,0 +1,1 @@
+"""URDF models shipped with vservo; installed as the package ``vservo.robots``."""

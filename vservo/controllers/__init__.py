@@ -1,0 +1,1 @@
+"""Controllers: the kinematic-loop and dynamic-loop plugin interfaces and built-ins."""
