@@ -1,0 +1,249 @@
+"""YAML experiment files → validated objects.
+
+An experiment file has these top-level sections (``configs/paper_3r.yaml`` is the annotated
+reference; every key is listed in the README):
+
+``name``, ``description``, ``robot``, ``nominal_robot`` (optional), ``camera``, ``target``,
+``reference``, ``kinematic_loop``, ``dynamic_loop``, ``simulation``.
+
+Every error is a :class:`ConfigError` whose message names the file, the key path and the valid
+choices, e.g. ``paper.yaml: kinematic_loop.params.K_k: must be positive definite``. YAML is
+loaded with ``yaml.safe_load`` (no object tags); ``package.module:Class`` in a loop's ``type``
+is the only code a config file can name.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from vservo.camera import Camera, SphereTarget, rotation_from_sequence
+from vservo.reference import SumOfSines
+from vservo.robot import Robot
+
+__all__ = [
+    "DEFAULT_CONFIG",
+    "ConfigError",
+    "Section",
+    "load_yaml",
+    "parse_camera",
+    "parse_reference",
+    "parse_robot",
+    "parse_target",
+]
+
+DEFAULT_CONFIG = "paper_3r.yaml"
+
+
+class ConfigError(ValueError):
+    """An experiment file is invalid; the message says where and what is valid."""
+
+
+def load_yaml(path: str | Path | None) -> tuple[dict[str, Any], str]:
+    """Read an experiment file (``None``: the shipped default). Returns (data, label)."""
+    if path is None:
+        entry = resources.files("vservo.configs") / DEFAULT_CONFIG
+        text, label = entry.read_text(), f"<default {DEFAULT_CONFIG}>"
+    else:
+        p = Path(path)
+        if not p.is_file():
+            shipped = sorted(
+                e.name for e in resources.files("vservo.configs").iterdir()
+                if e.name.endswith(".yaml")
+            )
+            candidate = resources.files("vservo.configs") / p.name
+            if p.parent == Path(".") and candidate.is_file():
+                text, label = candidate.read_text(), f"<shipped {p.name}>"
+                return _parse_text(text, label), label
+            raise ConfigError(
+                f"{path}: no such file (shipped configs usable by name: {', '.join(shipped)})"
+            )
+        text, label = p.read_text(), str(p)
+    return _parse_text(text, label), label
+
+
+def _parse_text(text: str, label: str) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{label}: invalid YAML{where}: {problem}") from None
+    if data is None:
+        raise ConfigError(f"{label}: the file is empty")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{label}: the top level must be a mapping of sections")
+    return data
+
+
+@dataclass
+class Section:
+    """A mapping inside a config file, with its key path for error messages."""
+
+    data: dict[str, Any]
+    path: str
+    file: str
+
+    @classmethod
+    def of(cls, parent: Section | None, value: Any, key: str, file: str) -> Section:
+        path = key if parent is None or not parent.path else f"{parent.path}.{key}"
+        if not isinstance(value, dict):
+            raise ConfigError(f"{file}: {path}: expected a mapping, got {type(value).__name__}")
+        return cls(value, path, file)
+
+    def where(self, key: str) -> str:
+        return f"{self.file}: {self.path + '.' if self.path else ''}{key}"
+
+    def error(self, key: str, message: str) -> ConfigError:
+        return ConfigError(f"{self.where(key)}: {message}")
+
+    def check_keys(self, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> None:
+        valid = required + optional
+        for key in self.data:
+            if key not in valid:
+                close = difflib.get_close_matches(str(key), valid, n=1)
+                hint = f" Did you mean {close[0]!r}?" if close else ""
+                raise self.error(str(key), f"unknown key.{hint} Valid keys: {', '.join(valid)}")
+        for key in required:
+            if key not in self.data:
+                raise self.error(key, "missing (required)")
+
+    def section(self, key: str, default: dict | None = None) -> Section:
+        value = self.data.get(key, default)
+        if value is None:
+            raise self.error(key, "missing (required)")
+        return Section.of(self, value, key, self.file)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return self.data.get(key, default)
+
+    def number(self, key: str, default: float | None = None, positive: bool = False) -> float:
+        value = self.data.get(key, default)
+        if value is None:
+            raise self.error(key, "missing (required)")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(key, f"expected a number, got {value!r}")
+        value = float(value)
+        if not np.isfinite(value):
+            raise self.error(key, f"must be finite, got {value}")
+        if positive and value <= 0.0:
+            raise self.error(key, f"must be > 0, got {value}")
+        return value
+
+    def vector(self, key: str, size: int | None = None, default: Any = None) -> np.ndarray:
+        value = self.data.get(key, default)
+        if value is None:
+            raise self.error(key, "missing (required)")
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise self.error(key, f"expected a list of numbers, got {value!r}") from None
+        if arr.ndim != 1 or (size is not None and arr.size != size):
+            want = f"{size} numbers" if size is not None else "a list of numbers"
+            raise self.error(key, f"expected {want}, got {value!r}")
+        if not np.all(np.isfinite(arr)):
+            raise self.error(key, f"must be finite, got {value!r}")
+        return arr
+
+    def choice(self, key: str, choices: tuple[str, ...], default: str | None = None) -> str:
+        value = self.data.get(key, default)
+        if value not in choices:
+            raise self.error(key, f"{value!r} is not one of: {', '.join(choices)}")
+        return value
+
+
+def parse_robot(sec: Section) -> tuple[Robot, np.ndarray, np.ndarray]:
+    """``robot:`` → (Robot, q0, v0)."""
+    sec.check_keys(("source",), ("target_frame", "target_offset", "locked_joints",
+                                 "lock_configuration", "q0", "v0"))
+    robot = load_robot(sec)
+    q0 = sec.vector("q0", robot.n, default=robot.neutral())
+    v0 = sec.vector("v0", robot.n, default=np.zeros(robot.n))
+    return robot, q0, v0
+
+
+def load_robot(sec: Section) -> Robot:
+    """Build a Robot from ``source``, ``target_frame``, ``target_offset``, ``locked_joints``."""
+    source = sec.get("source")
+    if not isinstance(source, str):
+        raise sec.error("source", f"expected a robot name or URDF path, got {source!r}")
+    if source.endswith(".urdf") and not Path(source).is_absolute():
+        source = str((Path(sec.file).parent / source)) if Path(sec.file).is_file() else source
+    locked = sec.get("locked_joints", []) or []
+    if not isinstance(locked, list) or not all(isinstance(j, str) for j in locked):
+        raise sec.error("locked_joints", f"expected a list of joint names, got {locked!r}")
+    lock_cfg = sec.get("lock_configuration", {}) or {}
+    if not isinstance(lock_cfg, dict):
+        raise sec.error("lock_configuration", "expected a mapping joint name -> position")
+    frame = sec.get("target_frame")
+    if frame is not None and not isinstance(frame, str):
+        raise sec.error("target_frame", f"expected a frame name, got {frame!r}")
+    offset = sec.vector("target_offset", 3, default=np.zeros(3))
+    try:
+        return Robot.load(source, frame, offset, locked, lock_cfg)
+    except ValueError as exc:
+        raise ConfigError(f"{sec.file}: {sec.path}: {exc}") from None
+
+
+def parse_camera(sec: Section) -> Camera:
+    """``camera:`` → Camera. ``rotation`` is a 3×3 matrix or ``[[axis, degrees], ...]``."""
+    sec.check_keys(("focal", "position", "rotation"), ("principal_point", "image_bounds"))
+    focal = sec.vector("focal", 2)
+    principal = sec.vector("principal_point", 2, default=[0.0, 0.0])
+    position = sec.vector("position", 3)
+    rot = sec.get("rotation")
+    try:
+        if isinstance(rot, list) and rot and all(
+            isinstance(r, list) and len(r) == 2 and isinstance(r[0], str) for r in rot
+        ):
+            R = rotation_from_sequence([(str(a), float(d)) for a, d in rot], degrees=True)
+        else:
+            R = np.asarray(rot, dtype=float)
+            if R.shape != (3, 3):
+                raise ValueError(f"expected a 3x3 matrix or [[axis, degrees], ...], got {rot!r}")
+    except (TypeError, ValueError) as exc:
+        raise sec.error("rotation", str(exc)) from None
+    bounds = sec.get("image_bounds")
+    try:
+        return Camera(focal, principal, R, position,
+                      None if bounds is None else np.asarray(bounds, float))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{sec.file}: {sec.path}: {exc}") from None
+
+
+def parse_target(sec: Section) -> SphereTarget:
+    """``target:`` → SphereTarget (exactly one of ``beta`` or ``radius`` [m])."""
+    sec.check_keys((), ("beta", "radius"))
+    if ("beta" in sec.data) == ("radius" in sec.data):
+        raise ConfigError(f"{sec.file}: {sec.path}: give exactly one of beta or radius")
+    if "beta" in sec.data:
+        return SphereTarget(beta=sec.number("beta", positive=True))
+    return SphereTarget(radius=sec.number("radius", positive=True))
+
+
+def parse_reference(sec: Section) -> SumOfSines:
+    """``reference:`` → SumOfSines (``offset`` and a list of ``terms``)."""
+    sec.check_keys(("offset",), ("type", "terms"))
+    sec.choice("type", ("sum_of_sines",), default="sum_of_sines")
+    offset = sec.vector("offset", 3)
+    terms = sec.get("terms", []) or []
+    if not isinstance(terms, list):
+        raise sec.error("terms", "expected a list of {amplitude, omega, phase}")
+    rows = {"amplitude": [], "omega": [], "phase": []}
+    for i, term in enumerate(terms):
+        tsec = Section.of(sec, term, f"terms[{i}]", sec.file)
+        tsec.check_keys(("amplitude", "omega"), ("phase",))
+        rows["amplitude"].append(tsec.vector("amplitude", 3))
+        rows["omega"].append(tsec.vector("omega", 3))
+        rows["phase"].append(tsec.vector("phase", 3, default=np.zeros(3)))
+    try:
+        return SumOfSines(offset, *(np.reshape(rows[k], (-1, 3)) for k in rows))
+    except ValueError as exc:
+        raise ConfigError(f"{sec.file}: {sec.path}: {exc}") from None

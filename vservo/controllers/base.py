@@ -1,0 +1,267 @@
+"""The controller plugin API: kinematic-loop and dynamic-loop interfaces.
+
+The cascade (paper Section 3) splits visual servoing into two loops:
+
+* a **kinematic loop** maps image features to a joint-velocity reference ``u`` (rad/s) and
+  its rate ``u̇`` (rad/s²): ``ṗ_v = J*(θ, p_v)(u + σ)`` with ``σ = θ̇ − u`` the dynamic loop's
+  tracking error (eq. 26);
+* a **dynamic loop** maps ``(θ, θ̇, u, u̇)`` to joint torques ``τ`` (N·m) so that ``σ → 0``
+  (eq. 19-22 with ``θ̇_r = u``, ``θ̈_r = u̇``).
+
+Every controller **declares** its continuous state as named :class:`StateBlock` s with initial
+values, and **computes** ``(command, state derivative, diagnostics)`` as a pure function of
+``(t, x, inputs)``, where ``x`` is its own slice of the flat state the runner owns. No hidden
+mutable state: an ODE solver evaluates trial points, rejects steps and interpolates, so
+``compute`` must give the same outputs for the same arguments, always.
+
+Lifecycle (scikit-learn / ros2_control style): ``__init__`` only stores parameters (so
+:meth:`Controller.get_params` / :meth:`Controller.set_params` / :meth:`Controller.clone` work);
+:meth:`Controller.configure` validates them against the robot it will drive and sets derived
+attributes (trailing underscore) once, before any run.
+"""
+
+from __future__ import annotations
+
+import inspect
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+
+from vservo.robot import Robot
+
+__all__ = [
+    "Controller",
+    "ControllerContext",
+    "DynamicController",
+    "DynamicInput",
+    "KinematicController",
+    "KinematicInput",
+    "ParameterError",
+    "SingularJacobianError",
+    "StateBlock",
+    "StopSimulation",
+    "VelocityReference",
+]
+
+
+class ParameterError(ValueError):
+    """A controller parameter is invalid.
+
+    ``param`` names it and ``loop`` (set by the runner) says which loop it belongs to, so
+    config errors can point at ``kinematic_loop.params.<param>``.
+    """
+
+    def __init__(self, param: str, message: str, loop: str = "") -> None:
+        super().__init__(f"{param}: {message}")
+        self.param = param
+        self.detail = message
+        self.loop = loop
+
+
+class StopSimulation(Exception):  # noqa: N818 - a control-flow signal, not an error
+    """Raised inside a right-hand side to end a run cleanly; ``reason`` is reported."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+class SingularJacobianError(StopSimulation):
+    """The estimated feature Jacobian Ĵ* lost rank: the kinematic control law is undefined."""
+
+
+@dataclass(frozen=True)
+class StateBlock:
+    """A named block of a controller's continuous state.
+
+    Attributes
+    ----------
+    name : str
+        Unique across the cascade (it names the recorded signal, e.g. ``"a_perp"``).
+    initial : np.ndarray
+        Initial value, 1-D.
+    """
+
+    name: str
+    initial: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "initial", np.atleast_1d(np.asarray(self.initial, float)))
+        if self.initial.ndim != 1:
+            raise ValueError(f"state block {self.name!r}: initial value must be 1-D")
+
+    @property
+    def size(self) -> int:
+        return self.initial.size
+
+
+@dataclass(frozen=True)
+class ControllerContext:
+    """What a controller may know when it is configured.
+
+    Attributes
+    ----------
+    robot : Robot
+        The **nominal** robot model (what the controller believes), never the plant.
+    initial_features : (3,) np.ndarray, optional
+        The measured features ``[x_c, y_c, a_c]`` at t = 0 (e.g. to start an observer there).
+    """
+
+    robot: Robot
+    initial_features: np.ndarray | None = None
+
+    @property
+    def n(self) -> int:
+        return self.robot.n
+
+
+class KinematicInput(NamedTuple):
+    """Inputs of a kinematic loop at time ``t``.
+
+    ``p_xy`` [px] and ``a`` [px] are the measured centroid and area, ``a_dot`` [px/s] the
+    measured area rate (Remark 4); ``p_d``, ``p_d_dot``, ``p_d_ddot`` the reference features
+    and their first two derivatives; ``q`` [rad] and ``v`` [rad/s] the measured joints.
+    No image velocity ``ṗ_xy`` is ever given.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    p_xy: np.ndarray
+    a: float
+    a_dot: float
+    p_d: np.ndarray
+    p_d_dot: np.ndarray
+    p_d_ddot: np.ndarray
+
+
+class VelocityReference(NamedTuple):
+    """Kinematic-loop command: joint-velocity reference ``u`` [rad/s] and its rate [rad/s²]."""
+
+    u: np.ndarray
+    u_dot: np.ndarray
+
+
+class DynamicInput(NamedTuple):
+    """Inputs of a dynamic loop: measured joints and the kinematic loop's reference."""
+
+    q: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    u_dot: np.ndarray
+
+
+class Controller(ABC):
+    """Common base of both loops: parameters, configuration and state declaration."""
+
+    loop: ClassVar[str] = ""
+    """``"kinematic"`` or ``"dynamic"``."""
+
+    # ----------------------------------------------------------- parameters
+    @classmethod
+    def param_names(cls) -> list[str]:
+        """Constructor parameter names (the keys accepted under ``params:`` in YAML)."""
+        sig = inspect.signature(cls.__init__)
+        return [
+            name
+            for name, p in sig.parameters.items()
+            if name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        ]
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor parameters as stored (``__init__`` stores each one unchanged)."""
+        return {name: getattr(self, name) for name in self.param_names()}
+
+    def set_params(self, **params: Any) -> Controller:
+        """Set constructor parameters; call :meth:`configure` again before the next run."""
+        valid = self.param_names()
+        for name, value in params.items():
+            if name not in valid:
+                raise ParameterError(name, f"unknown parameter; valid: {', '.join(valid)}")
+            setattr(self, name, value)
+        return self
+
+    def clone(self) -> Controller:
+        """A new, unconfigured controller with the same parameters."""
+        return type(self)(**self.get_params())
+
+    # ----------------------------------------------------------- lifecycle
+    @abstractmethod
+    def configure(self, ctx: ControllerContext) -> None:
+        """Validate parameters against ``ctx.robot`` and set derived attributes.
+
+        Raise :class:`ParameterError` naming the parameter on invalid input.
+        """
+
+    @abstractmethod
+    def state_blocks(self) -> list[StateBlock]:
+        """The continuous state, in the order of the flat vector ``x`` given to ``compute``."""
+
+    def true_state(self, plant: Robot, camera: Any, beta: float) -> dict[str, np.ndarray]:
+        """True values of state blocks that estimate physical parameters, for reporting.
+
+        Called by the runner after configuration to record what the estimates should
+        converge to; never used by the control law. Default: nothing to report.
+        """
+        return {}
+
+    def state_size(self) -> int:
+        return sum(block.size for block in self.state_blocks())
+
+    def initial_state(self) -> np.ndarray:
+        blocks = self.state_blocks()
+        return np.concatenate([b.initial for b in blocks]) if blocks else np.zeros(0)
+
+    def __repr__(self) -> str:
+        params = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({params})"
+
+
+class KinematicController(Controller):
+    """Kinematic loop: features and joints → joint-velocity reference ``(u, u̇)``.
+
+    Subclasses implement :meth:`compute`. ``u̇`` must be computed without image velocity:
+    from the controller's own state rates, the measured ``θ̇`` and ``ȧ_c`` and the reference
+    derivatives (closed form, or a directional difference along those known rates).
+    """
+
+    loop = "kinematic"
+
+    @abstractmethod
+    def compute(
+        self, t: float, x: np.ndarray, inp: KinematicInput
+    ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
+        """Evaluate the loop.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : np.ndarray
+            This controller's state (blocks concatenated as declared). Do not modify.
+        inp : KinematicInput
+            Measurements and reference.
+
+        Returns
+        -------
+        command : VelocityReference
+            ``u`` and ``u̇``, each (n,).
+        x_dot : np.ndarray
+            State derivative, same shape as ``x``.
+        diagnostics : dict
+            Named signals worth recording (arrays or floats); recorded at output times.
+        """
+
+
+class DynamicController(Controller):
+    """Dynamic loop: ``(θ, θ̇, u, u̇)`` → joint torques ``τ`` [N·m]."""
+
+    loop = "dynamic"
+
+    @abstractmethod
+    def compute(
+        self, t: float, x: np.ndarray, inp: DynamicInput
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+        """Evaluate the loop: returns ``(tau (n,), x_dot, diagnostics)``; see
+        :meth:`KinematicController.compute` for the conventions."""

@@ -1,0 +1,83 @@
+"""Slotine-Li adaptive dynamic loop (paper eq. 19-22 with the cascade choice 27).
+
+With the cascade reference ``θ̇_r = u`` and ``θ̈_r = u̇`` (eq. 27 with 20; θ_d and λ_d
+cancel out of the closed loop, math.md §4):
+
+    σ = θ̇ − u
+    τ = Y_d(θ, θ̇, u, u̇) â_d − K_D σ                                                (21)
+    â̇_d = −Γ_d Y_dᵀ σ                                                              (22)
+
+where ``Y_d(θ, θ̇, v_r, a_r) a_d = M(θ) a_r + C(θ, θ̇) v_r + g(θ)`` with the Christoffel C
+(:mod:`vservo.dynamic_regressors`). The closed loop
+``M σ̇ + (C + K_D) σ = Y_d ã_d`` is output strictly passive from ``ω₂`` to σ with storage
+``V_d = ½(σᵀMσ + ã_dᵀΓ_d⁻¹ã_d)``: ``V̇_d = −σᵀK_Dσ`` (Theorem 2), using ``Ṁ − 2C`` skew.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vservo.controllers.base import (
+    ControllerContext,
+    DynamicController,
+    DynamicInput,
+    ParameterError,
+    StateBlock,
+)
+from vservo.controllers.gains import as_spd_matrix, as_vector
+from vservo.dynamic_regressors import DynamicRegressor, make_dynamic_regressor
+
+__all__ = ["SlotineLiAdaptive"]
+
+
+class SlotineLiAdaptive(DynamicController):
+    """Slotine-Li adaptive torque control in cascade with a kinematic loop.
+
+    Parameters
+    ----------
+    a_d0 : array_like
+        Initial dynamic parameter estimate ``â_d(0)`` (length of the regressor's parameters).
+    regressor : str or dict
+        ``"full"`` (10 standard inertial parameters per body), ``"base"`` (base parameters,
+        QR-reduced) or ``"paper_3r"`` (the paper's 6), or ``{type: ..., <options>}``.
+    K_D : gain (n×n)
+        Damping on σ [N·m·s/rad].
+    gamma_d : gain (d×d)
+        Adaptation gain Γ_d.
+    """
+
+    def __init__(self, a_d0, regressor: str | dict = "base", K_D=2.0, gamma_d=1.0) -> None:
+        self.a_d0 = a_d0
+        self.regressor = regressor
+        self.K_D = K_D
+        self.gamma_d = gamma_d
+
+    def configure(self, ctx: ControllerContext) -> None:
+        if isinstance(self.regressor, DynamicRegressor):
+            self.regressor_ = self.regressor
+        else:
+            try:
+                self.regressor_ = make_dynamic_regressor(self.regressor, ctx.robot)
+            except ValueError as exc:
+                raise ParameterError("regressor", str(exc)) from exc
+        d = self.regressor_.n_params
+        self.a_d0_ = as_vector(self.a_d0, d, "a_d0")
+        self.K_D_ = as_spd_matrix(self.K_D, ctx.n, "K_D")
+        self.gamma_d_ = as_spd_matrix(self.gamma_d, d, "gamma_d")
+
+    def state_blocks(self) -> list[StateBlock]:
+        return [StateBlock("a_d", self.a_d0_)]
+
+    def true_state(self, plant, camera, beta) -> dict[str, np.ndarray]:
+        return {"a_d": self.regressor_.true_parameters(plant)}
+
+    def compute(
+        self, t: float, x: np.ndarray, inp: DynamicInput
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+        sigma = inp.v - inp.u
+        Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
+        tau = Y @ x - self.K_D_ @ sigma
+        a_d_dot = -(self.gamma_d_ @ (sigma @ Y))
+        return tau, a_d_dot, {"sigma": sigma}

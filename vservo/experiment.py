@@ -1,0 +1,163 @@
+"""An experiment: everything a run needs, built and validated from a YAML file or dict.
+
+>>> from vservo import load_experiment
+>>> exp = load_experiment()            # the shipped paper scenario
+>>> result = exp.run()                 # doctest: +SKIP
+>>> result.summary["rms_exy_window"]   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vservo.camera import Camera, SphereTarget
+from vservo.config import (
+    ConfigError,
+    Section,
+    load_robot,
+    load_yaml,
+    parse_camera,
+    parse_reference,
+    parse_robot,
+    parse_target,
+)
+from vservo.controllers.base import Controller, ParameterError
+from vservo.integrators import Integrator, make_integrator
+from vservo.metrics import DEFAULT_WINDOW
+from vservo.reference import SumOfSines
+from vservo.registry import RegistryError, make_controller
+from vservo.results import Result
+from vservo.robot import Robot
+from vservo.runner import CascadeRunner
+
+__all__ = ["Experiment", "experiment_from_dict", "load_experiment"]
+
+TOP_KEYS = ("robot", "camera", "target", "reference", "kinematic_loop", "dynamic_loop")
+OPTIONAL_TOP = ("name", "description", "nominal_robot", "simulation")
+INTEGRATORS = ("rk4", "adaptive")
+
+
+@dataclass
+class Experiment:
+    """A validated experiment: plant, nominal model, camera, reference, loops, solver."""
+
+    name: str
+    description: str
+    plant: Robot
+    nominal: Robot
+    camera: Camera
+    target: SphereTarget
+    reference: SumOfSines
+    kinematic: Controller
+    dynamic: Controller
+    q0: np.ndarray
+    v0: np.ndarray
+    duration: float
+    integrator: Integrator
+    record_dt: float
+    window: float
+    config: dict[str, Any]
+    source: str
+
+    def runner(self) -> CascadeRunner:
+        """A runner with freshly cloned (unconfigured) controllers."""
+        return CascadeRunner(
+            self.plant, self.camera, self.target, self.reference,
+            self.kinematic.clone(), self.dynamic.clone(), self.q0, self.v0, self.nominal,
+        )
+
+    def run(self, progress: Callable[[float, float], None] | None = None) -> Result:
+        """Run the experiment; the result's summary records the name and the config."""
+        result = self.runner().run(
+            self.duration, self.integrator, self.record_dt, progress, self.window
+        )
+        result.summary.update(name=self.name, config_source=self.source, config=self.config)
+        return result
+
+
+def _controller(top: Section, key: str, loop: str) -> tuple[Controller, Section]:
+    sec = top.section(key)
+    sec.check_keys(("type",), ("params",))
+    name = sec.get("type")
+    if not isinstance(name, str):
+        raise sec.error("type", f"expected a controller name, got {name!r}")
+    params = sec.get("params", {}) or {}
+    if not isinstance(params, dict):
+        raise sec.error("params", "expected a mapping of parameter names to values")
+    try:
+        return make_controller(loop, name, params), sec
+    except ParameterError as exc:
+        raise ConfigError(f"{sec.where('params.' + exc.param)}: {exc.detail}") from None
+    except RegistryError as exc:
+        raise sec.error("type", str(exc)) from None
+
+
+def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
+    sec = top.section("simulation", default={})
+    sec.check_keys((), ("duration", "integrator", "dt", "method", "rtol", "atol",
+                        "record_dt", "metrics_window"))
+    duration = sec.number("duration", default=30.0, positive=True)
+    kind = sec.choice("integrator", INTEGRATORS, default="rk4")
+    if kind == "rk4":
+        for key in ("method", "rtol", "atol"):
+            if key in sec.data:
+                raise sec.error(key, "only used with integrator: adaptive")
+        integrator = make_integrator("rk4", dt=sec.number("dt", default=1e-3, positive=True))
+    else:
+        if "dt" in sec.data:
+            raise sec.error("dt", "only used with integrator: rk4 (adaptive chooses its steps)")
+        integrator = make_integrator(
+            "adaptive",
+            method=sec.choice("method", ("dopri5", "bs23"), default="dopri5"),
+            rtol=sec.number("rtol", default=1e-6, positive=True),
+            atol=sec.number("atol", default=1e-8, positive=True),
+        )
+    record_dt = sec.number("record_dt", default=0.01, positive=True)
+    window = sec.number("metrics_window", default=DEFAULT_WINDOW, positive=True)
+    return duration, integrator, record_dt, window
+
+
+def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experiment:
+    """Validate a config mapping and build the experiment (see :mod:`vservo.config`)."""
+    top = Section(data, "", source)
+    top.check_keys(TOP_KEYS, OPTIONAL_TOP)
+    plant, q0, v0 = parse_robot(top.section("robot"))
+    if "nominal_robot" in data:
+        nsec = top.section("nominal_robot")
+        nsec.check_keys(("source",), ("target_frame", "target_offset", "locked_joints",
+                                      "lock_configuration"))
+        nominal = load_robot(nsec)
+    else:
+        nominal = plant
+    camera = parse_camera(top.section("camera"))
+    target = parse_target(top.section("target"))
+    reference = parse_reference(top.section("reference"))
+    kinematic, ksec = _controller(top, "kinematic_loop", "kinematic")
+    dynamic, dsec = _controller(top, "dynamic_loop", "dynamic")
+    duration, integrator, record_dt, window = _simulation(top)
+    name = data.get("name") or Path(source).stem.strip("<>")
+    exp = Experiment(
+        name=str(name), description=str(data.get("description", "")), plant=plant,
+        nominal=nominal, camera=camera, target=target, reference=reference,
+        kinematic=kinematic, dynamic=dynamic, q0=q0, v0=v0, duration=duration,
+        integrator=integrator, record_dt=record_dt, window=window, config=data, source=source,
+    )
+    try:  # configure once now, so parameter errors surface before any run
+        exp.runner()
+    except ParameterError as exc:
+        loop_sec = ksec if exc.loop == "kinematic" else dsec
+        raise ConfigError(f"{loop_sec.where('params.' + exc.param)}: {exc.detail}") from None
+    except ValueError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    return exp
+
+
+def load_experiment(path: str | Path | None = None) -> Experiment:
+    """Load and validate an experiment file; ``None`` loads the shipped paper scenario."""
+    data, label = load_yaml(path)
+    return experiment_from_dict(data, label)

@@ -1,0 +1,68 @@
+"""Reference feature trajectories ``p_d(t) = [x_d, y_d, a_d]`` with two derivatives."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["ReferenceError", "SumOfSines"]
+
+
+class ReferenceError(ValueError):
+    """A reference trajectory specification is invalid."""
+
+
+@dataclass(frozen=True)
+class SumOfSines:
+    """``p_d(t) = offset + Σ_k A_k ∘ sin(ω_k t + φ_k)``, element-wise per feature.
+
+    The paper's reference (Section 4) is two terms for the centroid and one for the area.
+    A reference with no terms is a constant set-point.
+
+    Parameters
+    ----------
+    offset : (3,) [px, px, px]
+    amplitude, omega, phase : (m, 3)
+        Per term and feature: amplitude [px], angular frequency [rad/s], phase [rad].
+    """
+
+    offset: np.ndarray
+    amplitude: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    omega: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    phase: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+    def __post_init__(self) -> None:
+        offset = np.asarray(self.offset, float)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise ReferenceError(f"offset must be 3 finite numbers, got {self.offset!r}")
+        if offset[2] <= 0.0:
+            raise ReferenceError(f"reference area offset must be > 0 px, got {offset[2]}")
+        arrays = []
+        for name in ("amplitude", "omega", "phase"):
+            arr = np.asarray(getattr(self, name), float).reshape(-1, 3)
+            if not np.all(np.isfinite(arr)):
+                raise ReferenceError(f"{name} must be finite")
+            arrays.append(arr)
+        if len({a.shape for a in arrays}) != 1:
+            raise ReferenceError("amplitude, omega and phase need one row of 3 per term")
+        amp, omega, phase = arrays
+        if offset[2] - np.abs(amp[:, 2]).sum() <= 0.0:
+            raise ReferenceError("the reference area must stay positive: offset > Σ|amplitude|")
+        object.__setattr__(self, "offset", offset)
+        object.__setattr__(self, "amplitude", amp)
+        object.__setattr__(self, "omega", omega)
+        object.__setattr__(self, "phase", phase)
+        object.__setattr__(self, "_a_w", amp * omega)
+        object.__setattr__(self, "_a_w2", amp * omega * omega)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(p_d, ṗ_d, p̈_d)`` at time ``t`` [s]."""
+        arg = self.omega * t + self.phase
+        s = np.sin(arg)
+        c = np.cos(arg)
+        return (
+            self.offset + (self.amplitude * s).sum(axis=0),
+            (self._a_w * c).sum(axis=0),
+            -(self._a_w2 * s).sum(axis=0),
+        )

@@ -1,0 +1,282 @@
+"""The cascade runner: camera → kinematic loop → dynamic loop → plant, integrated in time.
+
+The runner owns the flat state
+
+    x = [q (n), v (n), kinematic-loop blocks..., dynamic-loop blocks...]
+
+and its derivative (Drake-style: controllers declare state, the simulator owns it)
+
+    ẋ = [v,  ABA_plant(q, v, τ),  ẋ_kinematic,  ẋ_dynamic]
+
+where at each evaluation the **plant** robot gives the true target position and velocity,
+the camera turns them into measured features ``[x_c, y_c, a_c]`` and ``ȧ_c``, the reference
+gives ``p_d, ṗ_d, p̈_d``, the kinematic loop returns ``(u, u̇)``, the dynamic loop ``τ``.
+Controllers are configured against the **nominal** robot (what they believe), never the plant.
+
+Signals are recorded at output times only (after the integrator accepted a step), and the
+run stops early, keeping everything recorded, when the state is non-finite, the target is
+behind the camera or outside the image, or a controller raises
+:class:`~vservo.controllers.base.StopSimulation` (e.g. a singular Ĵ*).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from vservo.camera import Camera, SphereTarget
+from vservo.controllers.base import (
+    ControllerContext,
+    DynamicController,
+    DynamicInput,
+    KinematicController,
+    KinematicInput,
+    ParameterError,
+    StopSimulation,
+)
+from vservo.integrators import IntegrationStats, Integrator
+from vservo.metrics import DEFAULT_WINDOW, summarize
+from vservo.reference import SumOfSines
+from vservo.results import Result
+from vservo.robot import Robot
+
+__all__ = ["CascadeRunner"]
+
+Progress = Callable[[float, float], None]
+RESERVED = ("t", "q", "v", "p", "p_v", "p_d", "e_xy", "e_a", "u", "u_dot", "tau")
+
+
+class CascadeRunner:
+    """Wire and integrate a kinematic loop and a dynamic loop around a plant.
+
+    Parameters
+    ----------
+    plant : Robot
+        The true robot (its ABA integrates the motion, its FK places the target).
+    camera : Camera
+        The true camera.
+    target : SphereTarget
+        The true sphere (gives β).
+    reference : callable
+        ``t ↦ (p_d, ṗ_d, p̈_d)``, e.g. :class:`~vservo.reference.SumOfSines`.
+    kinematic, dynamic : KinematicController, DynamicController
+        Unconfigured controllers; the runner configures them against ``nominal``.
+    q0, v0 : array_like
+        Initial joint positions [rad] and velocities [rad/s] (default zero).
+    nominal : Robot, optional
+        The model the controllers believe; default the plant (kinematics known).
+    """
+
+    def __init__(
+        self,
+        plant: Robot,
+        camera: Camera,
+        target: SphereTarget,
+        reference: SumOfSines,
+        kinematic: KinematicController,
+        dynamic: DynamicController,
+        q0,
+        v0=None,
+        nominal: Robot | None = None,
+    ) -> None:
+        self.plant = plant
+        self.nominal = nominal or plant
+        if self.nominal.n != plant.n:
+            raise ValueError(
+                f"nominal robot has {self.nominal.n} joints, the plant {plant.n}: they must match"
+            )
+        self.camera = camera
+        self.beta = target.beta_for(camera)
+        self.reference = reference
+        self.kinematic = kinematic
+        self.dynamic = dynamic
+        n = plant.n
+        self.q0 = np.asarray(q0, float).reshape(-1)
+        self.v0 = np.zeros(n) if v0 is None else np.asarray(v0, float).reshape(-1)
+        if self.q0.shape != (n,) or self.v0.shape != (n,):
+            raise ValueError(
+                f"initial q and v need {n} entries each, got {self.q0.size} and {self.v0.size}"
+            )
+        self._data = plant.new_data()
+        kin0 = plant.target_kinematics(self.q0, self.v0, self._data)
+        reason = camera.visibility(kin0.p)
+        if reason is not None:
+            raise ValueError(f"initial configuration: {reason}")
+        p_v0, _ = camera.measure(kin0.p, kin0.p_dot, self.beta)
+        ctx = ControllerContext(self.nominal, initial_features=p_v0)
+        for ctrl in (kinematic, dynamic):
+            try:
+                ctrl.configure(ctx)
+            except ParameterError as exc:
+                exc.loop = ctrl.loop
+                raise
+        self._layout(n)
+
+    def _layout(self, n: int) -> None:
+        names = list(RESERVED)
+        slices: dict[str, slice] = {}
+        offset = 2 * n
+        for ctrl in (self.kinematic, self.dynamic):
+            start = offset
+            for block in ctrl.state_blocks():
+                if block.name in names:
+                    raise ValueError(
+                        f"{type(ctrl).__name__}: state block name {block.name!r} is already "
+                        f"used; reserved/used names: {', '.join(names)}"
+                    )
+                names.append(block.name)
+                slices[block.name] = slice(offset, offset + block.size)
+                offset += block.size
+            if ctrl is self.kinematic:
+                self._sk = slice(start, offset)
+            else:
+                self._sd = slice(start, offset)
+        self._sq, self._sv = slice(0, n), slice(n, 2 * n)
+        self.state_slices = slices
+        self.state_size = offset
+
+    def initial_state(self) -> np.ndarray:
+        """The flat initial state ``[q0, v0, controller blocks...]``."""
+        return np.concatenate(
+            [self.q0, self.v0, self.kinematic.initial_state(), self.dynamic.initial_state()]
+        )
+
+    # ------------------------------------------------------------------ evaluation
+    def _evaluate(self, t: float, x: np.ndarray):
+        q, v = x[self._sq], x[self._sv]
+        kin = self.plant.target_kinematics(q, v, self._data)
+        p_v, a_dot = self.camera.measure(kin.p, kin.p_dot, self.beta)
+        p_d, p_d_dot, p_d_ddot = self.reference(t)
+        kin_in = KinematicInput(q, v, p_v[:2], p_v[2], a_dot, p_d, p_d_dot, p_d_ddot)
+        ref, xk_dot, kdiag = self.kinematic.compute(t, x[self._sk], kin_in)
+        tau, xd_dot, ddiag = self.dynamic.compute(
+            t, x[self._sd], DynamicInput(q, v, ref.u, ref.u_dot)
+        )
+        x_dot = np.empty(self.state_size)
+        x_dot[self._sq] = v
+        x_dot[self._sv] = self.plant.forward_dynamics(q, v, tau, self._data)
+        x_dot[self._sk] = xk_dot
+        x_dot[self._sd] = xd_dot
+        return x_dot, (kin, p_v, p_d, ref, tau, kdiag, ddiag)
+
+    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Closed-loop derivative ``ẋ = f(t, x)`` (the integrators' hot path)."""
+        return self._evaluate(t, x)[0]
+
+    def signals(self, t: float, x: np.ndarray) -> dict[str, Any]:
+        """All named signals at ``(t, x)``: what the runner records."""
+        _, (kin, p_v, p_d, ref, tau, kdiag, ddiag) = self._evaluate(t, x)
+        out: dict[str, Any] = {
+            "t": t,
+            "q": x[self._sq],
+            "v": x[self._sv],
+            "p": kin.p,
+            "p_v": p_v,
+            "p_d": p_d,
+            "e_xy": p_v[:2] - p_d[:2],
+            "e_a": p_v[2] - p_d[2],
+            "u": ref.u,
+            "u_dot": ref.u_dot,
+            "tau": tau,
+        }
+        for name, sl in self.state_slices.items():
+            out[name] = x[sl]
+        for diag in (kdiag, ddiag):
+            for name, value in diag.items():
+                if name in out:
+                    raise ValueError(f"diagnostic {name!r} clashes with a recorded signal")
+                out[name] = value
+        return out
+
+    def _check(self, t: float, x: np.ndarray) -> None:
+        if not np.all(np.isfinite(x)):
+            raise StopSimulation(f"non-finite state at t = {t:.4f} s")
+        p = self.plant.target_kinematics(x[self._sq], x[self._sv], self._data).p
+        reason = self.camera.visibility(p)
+        if reason is not None:
+            raise StopSimulation(f"{reason} at t = {t:.4f} s")
+
+    def true_parameters(self) -> dict[str, list[float]]:
+        """True values of the controllers' estimated state blocks (for reporting only)."""
+        out = {}
+        for ctrl in (self.kinematic, self.dynamic):
+            for name, value in ctrl.true_state(self.plant, self.camera, self.beta).items():
+                out[name] = np.asarray(value, float).tolist()
+        return out
+
+    # ------------------------------------------------------------------ run
+    def run(
+        self,
+        duration: float,
+        integrator: Integrator,
+        record_dt: float = 0.01,
+        progress: Progress | None = None,
+        window: float = DEFAULT_WINDOW,
+    ) -> Result:
+        """Integrate from t = 0 to ``duration`` [s] and record every ``record_dt`` [s].
+
+        Returns a :class:`~vservo.results.Result` also when the run stops early (its
+        ``stop_reason`` says why) or is interrupted with Ctrl-C (``"interrupted"``).
+        """
+        if not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be > 0 s, got {duration}")
+        if not (np.isfinite(record_dt) and record_dt > 0):
+            raise ValueError(f"record_dt must be > 0 s, got {record_dt}")
+        n_samples = int(np.floor(duration / record_dt + 1e-9)) + 1
+        sample_times = np.arange(n_samples) * record_dt
+        buffers: dict[str, np.ndarray] = {}
+        count = 0
+
+        def on_sample(t: float, x: np.ndarray) -> None:
+            nonlocal count
+            sig = self.signals(t, x)
+            if not buffers:
+                for name, value in sig.items():
+                    arr = np.asarray(value, float)
+                    buffers[name] = np.full((n_samples, *arr.shape), np.nan)
+            for name, value in sig.items():
+                buffers[name][count] = value
+            count += 1
+            if progress is not None:
+                progress(t, duration)
+
+        stats = IntegrationStats()
+        stop_reason = None
+        start = time.perf_counter()
+        try:
+            integrator.integrate(
+                self.rhs,
+                0.0,
+                self.initial_state(),
+                duration,
+                sample_times,
+                on_sample,
+                self._check,
+                stats,
+            )
+        except StopSimulation as stop:
+            stop_reason = stop.reason
+        except KeyboardInterrupt:
+            stop_reason = "interrupted"
+        except (ArithmeticError, np.linalg.LinAlgError) as exc:
+            stop_reason = f"numerical failure: {type(exc).__name__}: {exc}"
+        wall = time.perf_counter() - start
+        signals = {name: buf[:count] for name, buf in buffers.items()}
+        if not signals:
+            signals = {"t": np.zeros(0)}
+        summary = summarize(signals, stop_reason, window)
+        summary.update(
+            stop_reason=stop_reason,
+            wall_time=wall,
+            integrator=integrator.describe(),
+            steps=stats.steps,
+            rejected_steps=stats.rejected,
+            rhs_evaluations=stats.evaluations,
+            duration=duration,
+            record_dt=record_dt,
+            true_parameters=self.true_parameters(),
+        )
+        return Result(signals, summary)
