@@ -93,7 +93,8 @@ class Robot:
     ----------
     model : pin.Model
         Fixed-base model with ``nq == nv``. It is copied; the copy gets one extra frame,
-        ``"vservo_target"``, at the sphere centre.
+        ``"vservo_target"``, at the sphere centre (replacing the one of a model taken from
+        another Robot, e.g. to build a nominal robot from a plant).
     target_frame : str
         Name of the frame the sphere is attached to.
     target_offset : (3,) array_like, optional
@@ -144,13 +145,20 @@ class Robot:
         if offset.shape != (3,) or not np.all(np.isfinite(offset)):
             raise RobotError(f"target_offset must be 3 finite numbers [m], got {target_offset!r}")
         self.model = model.copy()
-        parent = self.model.frames[self.model.getFrameId(target_frame)]
+        parent_id = self.model.getFrameId(target_frame)
+        parent = self.model.frames[parent_id]
         placement = parent.placement * pin.SE3(np.eye(3), offset)
         self.target_frame = target_frame
         self.target_offset = offset
-        self.target_frame_id = self.model.addFrame(
-            pin.Frame(TARGET_FRAME, parent.parentJoint, placement, pin.FrameType.OP_FRAME)
+        parent_frame = parent.parentFrame if target_frame == TARGET_FRAME else parent_id
+        target = pin.Frame(
+            TARGET_FRAME, parent.parentJoint, parent_frame, placement, pin.FrameType.OP_FRAME
         )
+        if self.model.existFrame(TARGET_FRAME):  # a model taken from another Robot
+            self.target_frame_id = self.model.getFrameId(TARGET_FRAME)
+            self.model.frames[self.target_frame_id] = target
+        else:
+            self.target_frame_id = self.model.addFrame(target)
         self.visual_model = visual_model
         self.collision_model = collision_model
         self.n = self.model.nv
@@ -202,7 +210,7 @@ class Robot:
     @staticmethod
     def _load_model(source: str):
         path = Path(source).expanduser()
-        if path.suffix.lower() == ".urdf" or path.exists():
+        if path.suffix.lower() == ".urdf" or path.is_file():
             if not path.is_file():
                 raise RobotError(f"URDF file {str(path)!r} does not exist")
             return Robot._parse_urdf(path, [str(path.parent)])

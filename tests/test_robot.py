@@ -1,0 +1,259 @@
+"""Tests of vservo.robot: target kinematics by finite differences, dynamics identities, errors."""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from vservo.robot import Robot, RobotError, available_robots
+
+PANDA_FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
+OFFSET = np.array([0.01, -0.02, 0.05])
+
+
+@pytest.fixture(scope="module")
+def robots() -> dict[str, Robot]:
+    return {
+        "ur5": Robot.load("ur5", target_offset=OFFSET),
+        "panda": Robot.load("panda", target_frame="panda_hand", locked_joints=PANDA_FINGERS),
+        "paper_3r": Robot.load("paper_3r"),
+    }
+
+
+NAMES = ["ur5", "panda", "paper_3r"]
+
+
+def random_state(robot: Robot, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-np.pi, np.pi, robot.n), rng.standard_normal(robot.n)
+
+
+# ---------------------------------------------------------------- kinematics
+@pytest.mark.parametrize("name", NAMES)
+def test_jacobian_matches_central_differences(robots, name):
+    robot = robots[name]
+    h = 1e-6
+    for seed in range(3):
+        q, _ = random_state(robot, seed)
+        fd = np.column_stack(
+            [
+                (robot.target_position(q + h * e) - robot.target_position(q - h * e)) / (2 * h)
+                for e in np.eye(robot.n)
+            ]
+        )
+        np.testing.assert_allclose(robot.target_jacobian(q), fd, rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_jacobian_dot_matches_central_differences_along_v(robots, name):
+    robot = robots[name]
+    h = 1e-6
+    for seed in range(3):
+        q, v = random_state(robot, seed)
+        fd = (robot.target_jacobian(q + h * v) - robot.target_jacobian(q - h * v)) / (2 * h)
+        np.testing.assert_allclose(robot.target_jacobian_dot(q, v), fd, rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_target_kinematics_modes_agree(robots, name):
+    robot = robots[name]
+    q, v = random_state(robot, 4)
+    data = robot.new_data()
+    plain = robot.target_kinematics(q, v, data)
+    assert plain.J is None and plain.J_dot is None
+    with_J = robot.target_kinematics(q, v, robot.new_data(), jacobian=True)
+    full = robot.target_kinematics(q, v, robot.new_data(), jacobian_dot=True)
+    for kin in (with_J, full):
+        np.testing.assert_allclose(kin.p, plain.p, atol=1e-15)
+        np.testing.assert_allclose(kin.p_dot, plain.p_dot, atol=1e-14)
+    np.testing.assert_allclose(plain.p_dot, with_J.J @ v, atol=1e-14)
+    np.testing.assert_allclose(full.J, with_J.J, atol=1e-15)
+    assert with_J.J_dot is None and full.J_dot.shape == (3, robot.n)
+
+
+def test_target_offset_is_expressed_in_the_target_frame(robots):
+    robot = robots["ur5"]
+    assert robot.target_frame == "tool0"
+    plain = Robot(robot.model, "tool0")
+    fid = robot.model.getFrameId("tool0")
+    data = robot.new_data()
+    for seed in range(3):
+        q, _ = random_state(robot, seed)
+        pin.framesForwardKinematics(robot.model, data, q)
+        np.testing.assert_allclose(robot.target_position(q), data.oMf[fid] * OFFSET, atol=1e-15)
+        np.testing.assert_allclose(plain.target_position(q), data.oMf[fid].translation, atol=1e-15)
+    assert np.linalg.norm(robot.target_position(q) - plain.target_position(q)) == pytest.approx(
+        np.linalg.norm(OFFSET)
+    )
+
+
+def test_robot_built_from_another_robots_model_takes_its_own_target(robots):
+    shifted = Robot(robots["ur5"].model, "tool0", [0.0, 0.0, 0.1])
+    twice = Robot(shifted.model, "vservo_target", [0.0, 0.0, 0.1])
+    q = np.zeros(6)
+    fid = shifted.model.getFrameId("tool0")
+    data = shifted.new_data()
+    pin.framesForwardKinematics(shifted.model, data, q)
+    np.testing.assert_allclose(
+        shifted.target_position(q), data.oMf[fid] * np.array([0, 0, 0.1]), atol=1e-15
+    )
+    np.testing.assert_allclose(
+        twice.target_position(q), data.oMf[fid] * np.array([0, 0, 0.2]), atol=1e-15
+    )
+    assert len(twice.model.frames) == len(shifted.model.frames) == len(robots["ur5"].model.frames)
+
+
+def test_paper_3r_initial_target_position(robots):
+    robot = robots["paper_3r"]
+    assert robot.target_frame == "target"  # the default: the model's last frame
+    p = robot.target_position(np.array([0.0, -np.pi / 4, np.pi / 2]))
+    np.testing.assert_allclose(p, [0.3677, 0.0, 0.0], atol=5e-5)
+    np.testing.assert_allclose(p, [0.52 * np.sqrt(0.5), 0.0, 0.0], atol=1e-15)
+
+
+def test_paper_3r_joint_signs(robots):
+    """θ1 > 0 turns the arm toward +y; θ2 > 0 and θ3 > 0 raise the links."""
+    robot = robots["paper_3r"]
+    J = robot.target_jacobian(np.zeros(3))
+    np.testing.assert_allclose(J, [[0, 0, 0], [0.52, 0, 0], [0, 0.52, 0.26]], atol=1e-15)
+
+
+# ---------------------------------------------------------------- dynamics
+@pytest.mark.parametrize("name", NAMES)
+def test_mass_matrix_symmetric_positive_definite(robots, name):
+    robot = robots[name]
+    for seed in range(3):
+        M = robot.mass_matrix(random_state(robot, seed)[0])
+        np.testing.assert_array_equal(M, M.T)
+        assert np.linalg.eigvalsh(M).min() > 0
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_mdot_minus_2c_is_skew_symmetric(robots, name):
+    robot = robots[name]
+    h = 1e-6
+    for seed in range(3):
+        q, v = random_state(robot, seed)
+        M_dot = (robot.mass_matrix(q + h * v) - robot.mass_matrix(q - h * v)) / (2 * h)
+        N = M_dot - 2 * robot.coriolis_matrix(q, v)
+        assert np.abs(N).max() > 1e-3  # not trivially zero
+        np.testing.assert_allclose(N + N.T, 0, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_forward_dynamics_consistent_with_m_c_g(robots, name):
+    robot = robots[name]
+    rng = np.random.default_rng(2)
+    for seed in range(3):
+        q, v = random_state(robot, seed)
+        tau = rng.standard_normal(robot.n)
+        qdd = robot.forward_dynamics(q, v, tau)
+        lhs = robot.mass_matrix(q) @ qdd + robot.coriolis_matrix(q, v) @ v + robot.gravity(q)
+        np.testing.assert_allclose(lhs, tau, rtol=0, atol=1e-10)
+        data = robot.new_data()
+        np.testing.assert_allclose(
+            robot.gravity(q, data), pin.rnea(robot.model, data, q, 0 * v, 0 * v), atol=1e-12
+        )
+
+
+def test_results_do_not_alias_the_scratch_workspace(robots):
+    robot = robots["ur5"]
+    (q1, v1), (q2, v2) = random_state(robot, 1), random_state(robot, 2)
+    results = [
+        robot.target_jacobian(q1),
+        robot.target_jacobian_dot(q1, v1),
+        robot.mass_matrix(q1),
+        robot.gravity(q1),
+        robot.coriolis_matrix(q1, v1),
+        robot.forward_dynamics(q1, v1, np.ones(6)),
+    ]
+    kept = [r.copy() for r in results]
+    robot.target_jacobian_dot(q2, v2)
+    robot.mass_matrix(q2)
+    robot.coriolis_matrix(q2, v2)
+    robot.forward_dynamics(q2, v2, np.zeros(6))
+    for r, k in zip(results, kept, strict=True):
+        np.testing.assert_array_equal(r, k)
+
+
+# ---------------------------------------------------------------- loading and errors
+def test_locked_joints_reduce_the_model(robots):
+    full = Robot.load("panda", target_frame="panda_hand")
+    assert full.n == 9
+    assert robots["panda"].n == 7
+    assert robots["panda"].joint_names == [f"panda_joint{i}" for i in range(1, 8)]
+
+
+def test_lock_configuration_sets_the_locked_joints():
+    closed = Robot.load("paper_3r", locked_joints=["joint3"])
+    bent = Robot.load("paper_3r", locked_joints=["joint3"], lock_configuration={"joint3": 0.5})
+    q = np.zeros(2)
+    np.testing.assert_allclose(closed.target_position(q), [0.52, 0, 0], atol=1e-15)
+    expected = [0.26 + 0.26 * np.cos(0.5), 0, 0.26 * np.sin(0.5)]
+    np.testing.assert_allclose(bent.target_position(q), expected, atol=1e-15)
+    with pytest.raises(RobotError, match="not locked: joint2"):
+        Robot.load("paper_3r", locked_joints=["joint3"], lock_configuration={"joint2": 0.1})
+
+
+def test_unknown_robot_suggests_names():
+    with pytest.raises(RobotError, match=r"unknown robot 'ur55'\. Did you mean 'ur5'"):
+        Robot.load("ur55")
+    assert issubclass(RobotError, ValueError)
+
+
+def test_unknown_frame_lists_frames():
+    with pytest.raises(RobotError, match=r"no frame 'tool1'\. Did you mean 'tool0'.*shoulder_link"):
+        Robot.load("ur5", target_frame="tool1")
+
+
+def test_unknown_locked_joint_lists_joints():
+    with pytest.raises(RobotError, match=r"unknown joint 'joint4'.*Joints: joint1, joint2, joint3"):
+        Robot.load("paper_3r", locked_joints=["joint4"])
+
+
+def test_missing_urdf(tmp_path):
+    with pytest.raises(RobotError, match="does not exist"):
+        Robot.load(str(tmp_path / "missing.urdf"))
+
+
+def test_urdf_that_does_not_parse(tmp_path):
+    bad = tmp_path / "bad.urdf"
+    bad.write_text('<robot name="bad"><link name="a"/><joint name="j" type="revolute">')
+    with pytest.raises(RobotError, match="does not parse"):
+        Robot.load(str(bad))
+
+
+def test_continuous_joint_is_refused_by_name(tmp_path):
+    with pytest.raises(RobotError, match=r"joint 'joint1'.*nq=2 != nv=1"):
+        Robot.load("double_pendulum_continuous")
+    urdf = tmp_path / "wheel.urdf"
+    urdf.write_text(
+        '<robot name="wheel"><link name="base"/><link name="wheel_link"><inertial>'
+        '<mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/>'
+        '</inertial></link><joint name="spin" type="continuous"><parent link="base"/>'
+        '<child link="wheel_link"/><axis xyz="0 0 1"/></joint></robot>'
+    )
+    with pytest.raises(RobotError, match=r"joint 'spin'.*continuous"):
+        Robot.load(str(urdf))
+
+
+def test_bad_target_offset():
+    with pytest.raises(RobotError, match="target_offset must be 3 finite numbers"):
+        Robot.load("paper_3r", target_offset=[0.0, 0.1])
+    with pytest.raises(RobotError, match="target_offset must be 3 finite numbers"):
+        Robot.load("paper_3r", target_offset=[0.0, np.nan, 0.0])
+
+
+def test_urdf_path_and_shipped_name_load_the_same_robot(tmp_path, monkeypatch):
+    path = str(resources.files("vservo.robots") / "paper_3r.urdf")
+    by_path, by_name = Robot.load(path), Robot.load("paper_3r")
+    q = np.array([0.3, -0.2, 0.7])
+    np.testing.assert_array_equal(by_path.target_position(q), by_name.target_position(q))
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "paper_3r").mkdir()  # a folder named like a robot must not shadow it
+    assert Robot.load("paper_3r").n == 3
+    assert "paper_3r" in available_robots()["shipped"]
+    assert "ur5" in available_robots()["example-robot-data"]
