@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-import numpy as np
 
 from vservo.config import ConfigError
 from vservo.experiment import load_experiment
@@ -166,7 +165,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``vservo`` console script."""
     args = build_parser().parse_args(argv)
-    np.seterr(all="ignore")  # non-finite values are detected and reported by the runner
     try:
         return args.func(args)
     except (ConfigError, FileNotFoundError) as exc:

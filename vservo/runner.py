@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from vservo.camera import Camera, SphereTarget
+from vservo.camera import Camera, CameraError, SphereTarget
 from vservo.controllers.base import (
     ControllerContext,
     DynamicController,
@@ -148,7 +148,12 @@ class CascadeRunner:
     def _evaluate(self, t: float, x: np.ndarray):
         q, v = x[self._sq], x[self._sv]
         kin = self.plant.target_kinematics(q, v, self._data)
-        p_v, a_dot = self.camera.measure(kin.p, kin.p_dot, self.beta)
+        try:
+            p_v, a_dot = self.camera.measure(kin.p, kin.p_dot, self.beta)
+        except CameraError as exc:
+            if not np.all(np.isfinite(x)):
+                raise StopSimulation(f"non-finite state at t = {t:.4f} s") from None
+            raise StopSimulation(f"{exc} at t = {t:.4f} s") from None
         p_d, p_d_dot, p_d_ddot = self.reference(t)
         kin_in = KinematicInput(q, v, p_v[:2], p_v[2], a_dot, p_d, p_d_dot, p_d_ddot)
         ref, xk_dot, kdiag = self.kinematic.compute(t, x[self._sk], kin_in)

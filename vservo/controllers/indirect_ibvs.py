@@ -164,8 +164,11 @@ class IndirectAdaptiveIBVS(KinematicController):
         weighted = self.projection == "gamma"
         self.proj_gamma_perp_ = self.gamma_perp_ if weighted else None
         self.proj_gamma_z_ = self.gamma_z_ if weighted else None
-        self.slices_ = (slice(0, 2), slice(2, 2 + p), slice(2 + p, 2 + p + q))
         self.printed_ = self.az_law == "printed"
+        self.gamma_ = np.zeros((p + q, p + q))
+        self.gamma_[:p, :p] = self.gamma_perp_
+        self.gamma_[p:, p:] = self.gamma_z_
+        self.stacked_shape_ = (3, p + q, self.n_)
 
     def state_blocks(self) -> list[StateBlock]:
         return [
@@ -179,102 +182,101 @@ class IndirectAdaptiveIBVS(KinematicController):
         return {"a_perp": a_perp, "a_z": a_z}
 
     # ----------------------------------------------------------------- compute
-    def estimated_jacobian(self, q: np.ndarray, x: np.ndarray, a: float) -> np.ndarray:
-        """Ĵ*(θ, p_o) of eq. (31) (3×n) for state ``x`` and measured area ``a``."""
-        s_o, s_p, s_z = self.slices_
-        B_perp, B_z, _, _ = self.regressor_.tensors(q, np.zeros_like(q))
-        J_perp = x[s_p] @ B_perp
-        j_z = x[s_z] @ B_z
-        sa = a**0.5
-        top = sa * (J_perp - np.outer(x[s_o] - self.O_, j_z))
-        return np.vstack([top, -2.0 * a * sa * j_z])
-
     def compute(
         self, t: float, x: np.ndarray, inp: KinematicInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
-        s_o, s_p, s_z = self.slices_
-        p_xyo, a_perp, a_z = x[s_o], x[s_p], x[s_z]
+        # Implementation note (speed): the two estimate blocks are handled as one stacked
+        # vector â = [â⊥; â_z] against a stacked regressor tensor B (3, p+q, n) whose rows are
+        # [B⊥ | 0] and [0 | B_z], so that G = â B = [Ĵ⊥; ĵ_z] and Y(θ, u) = B u each take one
+        # numpy call; 2-vectors are handled as Python floats.
+        p, n = self.regressor_.n_perp, self.n_
+        a_hat = x[2:]
+        xo, yo = x[:2].tolist()
+        px, py = inp.p_xy.tolist()
+        pdx, pdy, pda = inp.p_d.tolist()
         a, a_dot = inp.a, inp.a_dot
-        p_d, p_d_dot = inp.p_d, inp.p_d_dot
+        Ox, Oy = self.O_.tolist()
         B_perp, B_z, B_perp_dot, B_z_dot = self.regressor_.tensors(inp.q, inp.v)
+        B = np.zeros(self.stacked_shape_)
+        B[:2, :p] = B_perp
+        B[2, p:] = B_z
+        B_dot = np.zeros(self.stacked_shape_)
+        B_dot[:2, :p] = B_perp_dot
+        B_dot[2, p:] = B_z_dot
 
-        # Estimated feature Jacobian (31) and control (30).
-        J_perp = a_perp @ B_perp  # (2, n)
-        j_z = a_z @ B_z  # (n,)
+        # Estimated feature Jacobian (31): Ĵ* = S G, and control (30).
+        G = a_hat @ B
         sa = a**0.5
         a32 = a * sa
-        r_o = p_xyo - self.O_
-        A = np.empty((3, self.n_))
-        A[:2] = sa * (J_perp - np.outer(r_o, j_z))
-        A[2] = -2.0 * a32 * j_z
-        e_xy = inp.p_xy - p_d[:2]
-        e_a = a - p_d[2]
-        e_o = p_xyo - inp.p_xy
-        e_po = np.array([p_xyo[0] - p_d[0], p_xyo[1] - p_d[1], e_a])
-        nu = p_d_dot - self.K_k_ @ e_po
-        if self.n_ == 3:
+        rox, roy = xo - Ox, yo - Oy
+        S = np.array([[sa, 0.0, -sa * rox], [0.0, sa, -sa * roy], [0.0, 0.0, -2.0 * a32]])
+        A = S @ G
+        ex, ey = px - pdx, py - pdy
+        e_a = a - pda
+        eox, eoy = xo - px, yo - py
+        nu = inp.p_d_dot - self.K_k_ @ np.array([xo - pdx, yo - pdy, e_a])
+        if n == 3:
             ratio = hadamard_ratio3(A)
-            if not ratio >= self.singular_tol_:
-                raise SingularJacobianError(
-                    f"estimated feature Jacobian singular at t = {t:.4f} s "
-                    f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
-                )
-            u = solve3(A, nu)
         else:
             AAt = A @ A.T
             ratio = hadamard_ratio3(AAt)
-            if not ratio >= self.singular_tol_:
-                raise SingularJacobianError(
-                    f"estimated feature Jacobian lost rank at t = {t:.4f} s "
-                    f"(Hadamard ratio of ĴĴᵀ {ratio:.2e} < {self.singular_tol_:.0e})"
-                )
+        if not ratio >= self.singular_tol_:
+            raise SingularJacobianError(
+                f"estimated feature Jacobian singular at t = {t:.4f} s "
+                f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
+            )
+        if n == 3:
+            u = solve3(A, nu)
+        else:
             w = solve3(AAt, nu)
             u = A.T @ w
 
-        # Observer (29) and adaptation (32-33) along Y(θ, u).
-        Y_perp_u = B_perp @ u  # (2, p)
-        Y_z_u = B_z @ u  # (q,)
-        jz_u = float(a_z @ Y_z_u)
-        r_xy = inp.p_xy - self.O_
-        p_xyo_dot = (
-            sa * (Y_perp_u @ a_perp - (r_xy + e_xy) * jz_u) - self.K_o_ @ e_o + self.K_kxy_ @ e_xy
-        )
-        d = e_xy - e_o
-        g_perp = self.gamma_perp_ @ (sa * (d @ Y_perp_u))
-        scal = sa * float(r_xy @ d) + 2.0 * a32 * e_a
+        # Observer (29) and adaptation (32-33) along Y(θ, u) = B u.
+        Yu = B @ u  # (3, p+q): rows [Y⊥(θ,u) | 0] and [0 | Y_z(θ,u)]
+        gu_x, gu_y, gu_z = (G @ u).tolist()  # Ĵ⊥ u and ĵ_z u
+        rx, ry = px - Ox, py - Oy
+        (ko00, ko01), (ko10, ko11) = self.K_o_.tolist()
+        (kk00, kk01), (kk10, kk11) = self.K_kxy_.tolist()
+        xo_dot = (sa * (gu_x - (rx + ex) * gu_z) - (ko00 * eox + ko01 * eoy)
+                  + (kk00 * ex + kk01 * ey))
+        yo_dot = (sa * (gu_y - (ry + ey) * gu_z) - (ko10 * eox + ko11 * eoy)
+                  + (kk10 * ex + kk11 * ey))
+        dx, dy = ex - eox, ey - eoy
+        scal = sa * (rx * dx + ry * dy) + 2.0 * a32 * e_a
         if self.printed_:
-            scal -= sa * float(e_o @ e_xy)
-        g_z = self.gamma_z_ @ (-scal * Y_z_u)
+            scal -= sa * (eox * ex + eoy * ey)
+        x_dot = np.empty(x.size)
+        x_dot[0] = xo_dot
+        x_dot[1] = yo_dot
+        x_dot[2:] = self.gamma_ @ (np.array([sa * dx, sa * dy, -scal]) @ Yu)
+        g = x_dot[2:]
         proj_perp = proj_z = 0
         if self.bounds_perp_ is not None:
-            g_perp, proj_perp = project_update(
-                a_perp, g_perp, *self.bounds_perp_, self.proj_gamma_perp_
+            g[:p], proj_perp = project_update(
+                a_hat[:p], g[:p], *self.bounds_perp_, self.proj_gamma_perp_
             )
         if self.bounds_z_ is not None:
-            g_z, proj_z = project_update(a_z, g_z, *self.bounds_z_, self.proj_gamma_z_)
+            g[p:], proj_z = project_update(a_hat[p:], g[p:], *self.bounds_z_, self.proj_gamma_z_)
 
-        # u̇ in closed form: d/dt Ĵ* from known rates only.
-        J_perp_dot = a_perp @ B_perp_dot + g_perp @ B_perp
-        j_z_dot = a_z @ B_z_dot + g_z @ B_z
+        # u̇ in closed form: d/dt Ĵ* = Ṡ G + S Ġ from known rates only.
+        G_dot = a_hat @ B_dot + g @ B
         sa_dot = 0.5 * a_dot / sa
-        a32_dot = 1.5 * sa * a_dot
-        A_dot = np.empty((3, self.n_))
-        A_dot[:2] = sa_dot * (J_perp - np.outer(r_o, j_z)) + sa * (
-            J_perp_dot - np.outer(p_xyo_dot, j_z) - np.outer(r_o, j_z_dot)
+        S_dot = np.array(
+            [
+                [sa_dot, 0.0, -(sa_dot * rox + sa * xo_dot)],
+                [0.0, sa_dot, -(sa_dot * roy + sa * yo_dot)],
+                [0.0, 0.0, -3.0 * sa * a_dot],
+            ]
         )
-        A_dot[2] = -2.0 * (a32_dot * j_z + a32 * j_z_dot)
-        e_po_dot = np.array(
-            [p_xyo_dot[0] - p_d_dot[0], p_xyo_dot[1] - p_d_dot[1], a_dot - p_d_dot[2]]
-        )
-        nu_dot = inp.p_d_ddot - self.K_k_ @ e_po_dot
-        if self.n_ == 3:
+        A_dot = S_dot @ G + S @ G_dot
+        nu_dot = inp.p_d_ddot - self.K_k_ @ (np.array([xo_dot, yo_dot, a_dot]) - inp.p_d_dot)
+        if n == 3:
             u_dot = solve3(A, nu_dot - A_dot @ u)
         else:
             u_dot = A_dot.T @ w + A.T @ solve3(AAt, nu_dot - A_dot @ u - A @ (A_dot.T @ w))
 
-        x_dot = np.concatenate((p_xyo_dot, g_perp, g_z))
         diagnostics = {
-            "e_o": e_o,
+            "e_o": np.array([eox, eoy]),
             "jacobian_ratio": ratio,
             "projection_perp": proj_perp,
             "projection_z": proj_z,
