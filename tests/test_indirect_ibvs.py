@@ -101,8 +101,10 @@ def test_u_dot_closed_form_matches_directional_difference(case, paper_robot, ur5
         robot = ur5
         q = np.array([0.3, -1.2, 1.6, -1.9, -1.5, 0.2])
         camera = Camera(
-            np.array([600.0, 590.0]), np.array([5.0, -3.0]),
-            rotation_from_sequence([("x", 170.0), ("z", 20.0)]), np.array([0.4, 0.1, 1.5]),
+            np.array([600.0, 590.0]),
+            np.array([5.0, -3.0]),
+            rotation_from_sequence([("x", 170.0), ("z", 20.0)]),
+            np.array([0.4, 0.1, 1.5]),
         )
         tp, tz = CameraOnly(robot).true_parameters(camera, BETA)
         a_perp = tp + 3.0 * rng.standard_normal(6)
@@ -111,8 +113,8 @@ def test_u_dot_closed_form_matches_directional_difference(case, paper_robot, ur5
             a_perp, a_z, "camera_only", p_xyo0=[0.0, 0.0], gamma_perp=0.3, gamma_z=1e-4
         )
         ctrl.configure(ControllerContext(robot))
-        kin, p_v, _ = measure(robot, camera, q, np.zeros(6))
-        x = np.concatenate([p_v[:2] + [3.0, -2.0], a_perp, a_z])
+        _kin, p_v, _ = measure(robot, camera, q, np.zeros(6))
+        x = np.concatenate([[*p_v[:2], 3.0, -2.0], a_perp, a_z])
     else:
         robot, camera = paper_robot, paper_camera()
         q = PAPER_Q0 + np.array([0.1, 0.05, -0.1])
@@ -123,7 +125,7 @@ def test_u_dot_closed_form_matches_directional_difference(case, paper_robot, ur5
         x = np.concatenate([[205.0, 3.0], a_perp, [0.027, 0.021]])
     v = 0.4 * rng.standard_normal(robot.n)
     t = 0.37
-    ref, x_dot, diag = ctrl.compute(t, x, inputs(robot, camera, reference, t, q, v))
+    ref, _x_dot, diag = ctrl.compute(t, x, inputs(robot, camera, reference, t, q, v))
     if case == "paper_on_bound":
         assert diag["projection_perp"] != 0
     fd = u_dot_by_directional_difference(ctrl, robot, camera, reference, t, x, q, v)
@@ -171,11 +173,16 @@ def test_lyapunov_identity_holds_for_corrected_law(paper_robot, placement):
     rng = np.random.default_rng(11)
     R_seq = [("x", 180.0), ("z", 25.0)] if placement == "above" else [("z", 25.0)]
     position = [0.0, 0.0, 1.0] if placement == "above" else [0.0, 0.0, -1.0]
-    camera = Camera(np.array([581.816] * 2), np.zeros(2), rotation_from_sequence(R_seq),
-                    np.array(position))
+    camera = Camera(
+        np.array([581.816] * 2), np.zeros(2), rotation_from_sequence(R_seq), np.array(position)
+    )
     ctrl = make_paper_controller(
-        paper_robot, parameterization={"type": "paper_3r", "placement": placement},
-        bounds_perp=None, bounds_z=None, gamma_perp=[0.5, 0.7, 0.2, 0.3], gamma_z=[3e-3, 6e-3],
+        paper_robot,
+        parameterization={"type": "paper_3r", "placement": placement},
+        bounds_perp=None,
+        bounds_z=None,
+        gamma_perp=[0.5, 0.7, 0.2, 0.3],
+        gamma_z=[3e-3, 6e-3],
     )
     truth = ctrl.regressor_.true_parameters(camera, BETA, paper_robot)
     for _ in range(20):
@@ -185,11 +192,22 @@ def test_lyapunov_identity_holds_for_corrected_law(paper_robot, placement):
 
 def test_lyapunov_identity_holds_on_ur5_with_pseudo_inverse(ur5):
     rng = np.random.default_rng(5)
-    camera = Camera(np.array([600.0, 590.0]), np.array([5.0, -3.0]),
-                    rotation_from_sequence([("x", 170.0), ("z", 20.0)]), np.array([0.4, 0.1, 1.5]))
+    camera = Camera(
+        np.array([600.0, 590.0]),
+        np.array([5.0, -3.0]),
+        rotation_from_sequence([("x", 170.0), ("z", 20.0)]),
+        np.array([0.4, 0.1, 1.5]),
+    )
     truth = CameraOnly(ur5).true_parameters(camera, BETA)
-    ctrl = IndirectAdaptiveIBVS(truth[0], truth[1], "camera_only", p_xyo0=[0, 0],
-                                gamma_perp=0.3, gamma_z=1e-3, principal_point=[5.0, -3.0])
+    ctrl = IndirectAdaptiveIBVS(
+        truth[0],
+        truth[1],
+        "camera_only",
+        p_xyo0=[0, 0],
+        gamma_perp=0.3,
+        gamma_z=1e-3,
+        principal_point=[5.0, -3.0],
+    )
     ctrl.configure(ControllerContext(ur5))
     for _ in range(10):
         V_dot, rhs = lyapunov_check(ur5, camera, ctrl, truth, rng)
@@ -200,8 +218,12 @@ def test_printed_az_law_leaves_a_residual(paper_robot):
     rng = np.random.default_rng(11)
     camera = paper_camera(25.0)
     ctrl = make_paper_controller(
-        paper_robot, az_law="printed", bounds_perp=None, bounds_z=None,
-        gamma_perp=[0.5, 0.7, 0.2, 0.3], gamma_z=[3e-3, 6e-3],
+        paper_robot,
+        az_law="printed",
+        bounds_perp=None,
+        bounds_z=None,
+        gamma_perp=[0.5, 0.7, 0.2, 0.3],
+        gamma_z=[3e-3, 6e-3],
     )
     truth = ctrl.regressor_.true_parameters(camera, BETA, paper_robot)
     residuals = []
@@ -216,7 +238,7 @@ def test_singular_estimate_stops_with_reason(paper_robot):
     reference = paper_reference()
     x = np.concatenate([[210.0, 0.0], np.zeros(4), [0.027, 0.021]])  # â⊥ = 0: Ĵ* rank 1
     inp = inputs(paper_robot, paper_camera(), reference, 0.1, PAPER_Q0, np.zeros(3))
-    with pytest.raises(SingularJacobianError, match="singular at t = 0.1000"):
+    with pytest.raises(SingularJacobianError, match=r"singular at t = 0\.1000"):
         ctrl.compute(0.1, x, inp)
 
 

@@ -44,6 +44,6 @@ def test_gamma_weighted_projection_keeps_lyapunov_decrease():
         a_true = rng.standard_normal(3)
         a_true *= rng.uniform(0.0, 4.0) / np.linalg.norm(a_true)
         phi = rng.standard_normal(3)
-        out, active = project_update(a, gamma @ phi, 0.5, 4.0, gamma)
+        out, _active = project_update(a, gamma @ phi, 0.5, 4.0, gamma)
         a_tilde = a - a_true
         assert a_tilde @ np.linalg.solve(gamma, out) <= a_tilde @ phi + 1e-12

@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-
 from vservo.config import ConfigError
 from vservo.experiment import load_experiment
 from vservo.integrators import make_integrator
@@ -75,15 +74,16 @@ def summary_rows(result: Result) -> list[tuple[str, str]]:
         rows.append((f"RMS |e_o|  over last {w:g} s", f"{s['rms_eo_window']:.3f} px"))
     rows += [("peak |e_xy|", f"{s['peak_exy']:.2f} px"), ("peak |e_a|", f"{s['peak_ea']:.2f} px")]
     if "peak_tau" in s:
-        rows.append(("peak |tau| per joint", ", ".join(f"{v:.2f}" for v in s["peak_tau"])
-                     + " N m"))
+        rows.append(("peak |tau| per joint", ", ".join(f"{v:.2f}" for v in s["peak_tau"]) + " N m"))
     if "min_jacobian_ratio" in s:
         rows.append(("min Hadamard ratio of J*_hat", f"{s['min_jacobian_ratio']:.3g}"))
     rows += [
         ("converged", "yes" if s["converged"] else "no"),
         ("stopped early", s["stop_reason"] or "no"),
-        ("integrator", f"{s['integrator']}: {s['steps']} steps, "
-                       f"{s['rhs_evaluations']} rhs evaluations"),
+        (
+            "integrator",
+            f"{s['integrator']}: {s['steps']} steps, {s['rhs_evaluations']} rhs evaluations",
+        ),
         ("wall time", f"{s['wall_time']:.2f} s"),
     ]
     return rows
@@ -144,7 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser(
-        "run", help="run an experiment (default: the paper scenario)",
+        "run",
+        help="run an experiment (default: the paper scenario)",
         description="Run an experiment file. With no CONFIG, the shipped paper scenario.",
     )
     run.add_argument("config", nargs="?", help="experiment YAML (default: paper_3r)")
@@ -152,8 +153,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true", help="write into a non-empty --out")
     run.add_argument("--plot", action="store_true", help="write the paper's Figs. 1-4 as PNG")
     run.add_argument("--quiet", action="store_true", help="no progress and no summary")
-    run.add_argument("--integrator", choices=("rk4", "adaptive"),
-                     help="override simulation.integrator (with its defaults)")
+    run.add_argument(
+        "--integrator",
+        choices=("rk4", "adaptive"),
+        help="override simulation.integrator (with its defaults)",
+    )
     run.add_argument("--dt", type=float, help="RK4 step [s] with --integrator rk4")
     run.set_defaults(func=_cmd_run)
     bench = sub.add_parser("bench", help="print the performance figures (performance.md 1-2)")

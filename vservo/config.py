@@ -54,7 +54,8 @@ def load_yaml(path: str | Path | None) -> tuple[dict[str, Any], str]:
         p = Path(path)
         if not p.is_file():
             shipped = sorted(
-                e.name for e in resources.files("vservo.configs").iterdir()
+                e.name
+                for e in resources.files("vservo.configs").iterdir()
                 if e.name.endswith(".yaml")
             )
             candidate = resources.files("vservo.configs") / p.name
@@ -161,8 +162,10 @@ class Section:
 
 def parse_robot(sec: Section) -> tuple[Robot, np.ndarray, np.ndarray]:
     """``robot:`` → (Robot, q0, v0)."""
-    sec.check_keys(("source",), ("target_frame", "target_offset", "locked_joints",
-                                 "lock_configuration", "q0", "v0"))
+    sec.check_keys(
+        ("source",),
+        ("target_frame", "target_offset", "locked_joints", "lock_configuration", "q0", "v0"),
+    )
     robot = load_robot(sec)
     q0 = sec.vector("q0", robot.n, default=robot.neutral())
     v0 = sec.vector("v0", robot.n, default=np.zeros(robot.n))
@@ -175,7 +178,7 @@ def load_robot(sec: Section) -> Robot:
     if not isinstance(source, str):
         raise sec.error("source", f"expected a robot name or URDF path, got {source!r}")
     if source.endswith(".urdf") and not Path(source).is_absolute():
-        source = str((Path(sec.file).parent / source)) if Path(sec.file).is_file() else source
+        source = str(Path(sec.file).parent / source) if Path(sec.file).is_file() else source
     locked = sec.get("locked_joints", []) or []
     if not isinstance(locked, list) or not all(isinstance(j, str) for j in locked):
         raise sec.error("locked_joints", f"expected a list of joint names, got {locked!r}")
@@ -200,8 +203,10 @@ def parse_camera(sec: Section) -> Camera:
     position = sec.vector("position", 3)
     rot = sec.get("rotation")
     try:
-        if isinstance(rot, list) and rot and all(
-            isinstance(r, list) and len(r) == 2 and isinstance(r[0], str) for r in rot
+        if (
+            isinstance(rot, list)
+            and rot
+            and all(isinstance(r, list) and len(r) == 2 and isinstance(r[0], str) for r in rot)
         ):
             R = rotation_from_sequence([(str(a), float(d)) for a, d in rot], degrees=True)
         else:
@@ -212,8 +217,9 @@ def parse_camera(sec: Section) -> Camera:
         raise sec.error("rotation", str(exc)) from None
     bounds = sec.get("image_bounds")
     try:
-        return Camera(focal, principal, R, position,
-                      None if bounds is None else np.asarray(bounds, float))
+        return Camera(
+            focal, principal, R, position, None if bounds is None else np.asarray(bounds, float)
+        )
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{sec.file}: {sec.path}: {exc}") from None
 

@@ -67,8 +67,15 @@ class Experiment:
     def runner(self) -> CascadeRunner:
         """A runner with freshly cloned (unconfigured) controllers."""
         return CascadeRunner(
-            self.plant, self.camera, self.target, self.reference,
-            self.kinematic.clone(), self.dynamic.clone(), self.q0, self.v0, self.nominal,
+            self.plant,
+            self.camera,
+            self.target,
+            self.reference,
+            self.kinematic.clone(),
+            self.dynamic.clone(),
+            self.q0,
+            self.v0,
+            self.nominal,
         )
 
     def run(self, progress: Callable[[float, float], None] | None = None) -> Result:
@@ -99,8 +106,10 @@ def _controller(top: Section, key: str, loop: str) -> tuple[Controller, Section]
 
 def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
     sec = top.section("simulation", default={})
-    sec.check_keys((), ("duration", "integrator", "dt", "method", "rtol", "atol",
-                        "record_dt", "metrics_window"))
+    sec.check_keys(
+        (),
+        ("duration", "integrator", "dt", "method", "rtol", "atol", "record_dt", "metrics_window"),
+    )
     duration = sec.number("duration", default=30.0, positive=True)
     kind = sec.choice("integrator", INTEGRATORS, default="rk4")
     if kind == "rk4":
@@ -129,8 +138,9 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     plant, q0, v0 = parse_robot(top.section("robot"))
     if "nominal_robot" in data:
         nsec = top.section("nominal_robot")
-        nsec.check_keys(("source",), ("target_frame", "target_offset", "locked_joints",
-                                      "lock_configuration"))
+        nsec.check_keys(
+            ("source",), ("target_frame", "target_offset", "locked_joints", "lock_configuration")
+        )
         nominal = load_robot(nsec)
     else:
         nominal = plant
@@ -142,10 +152,23 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     duration, integrator, record_dt, window = _simulation(top)
     name = data.get("name") or Path(source).stem.strip("<>")
     exp = Experiment(
-        name=str(name), description=str(data.get("description", "")), plant=plant,
-        nominal=nominal, camera=camera, target=target, reference=reference,
-        kinematic=kinematic, dynamic=dynamic, q0=q0, v0=v0, duration=duration,
-        integrator=integrator, record_dt=record_dt, window=window, config=data, source=source,
+        name=str(name),
+        description=str(data.get("description", "")),
+        plant=plant,
+        nominal=nominal,
+        camera=camera,
+        target=target,
+        reference=reference,
+        kinematic=kinematic,
+        dynamic=dynamic,
+        q0=q0,
+        v0=v0,
+        duration=duration,
+        integrator=integrator,
+        record_dt=record_dt,
+        window=window,
+        config=data,
+        source=source,
     )
     try:  # configure once now, so parameter errors surface before any run
         exp.runner()

@@ -16,9 +16,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from vservo.results import Result  # noqa: E402
+from vservo.results import Result
 
 __all__ = ["plot_paper_figures"]
 

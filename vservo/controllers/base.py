@@ -60,7 +60,7 @@ class ParameterError(ValueError):
         self.loop = loop
 
 
-class StopSimulation(Exception):  # noqa: N818 - a control-flow signal, not an error
+class StopSimulation(Exception):
     """Raised inside a right-hand side to end a run cleanly; ``reason`` is reported."""
 
     def __init__(self, reason: str) -> None:

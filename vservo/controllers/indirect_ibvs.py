@@ -237,10 +237,12 @@ class IndirectAdaptiveIBVS(KinematicController):
         rx, ry = px - Ox, py - Oy
         (ko00, ko01), (ko10, ko11) = self.K_o_.tolist()
         (kk00, kk01), (kk10, kk11) = self.K_kxy_.tolist()
-        xo_dot = (sa * (gu_x - (rx + ex) * gu_z) - (ko00 * eox + ko01 * eoy)
-                  + (kk00 * ex + kk01 * ey))
-        yo_dot = (sa * (gu_y - (ry + ey) * gu_z) - (ko10 * eox + ko11 * eoy)
-                  + (kk10 * ex + kk11 * ey))
+        xo_dot = (
+            sa * (gu_x - (rx + ex) * gu_z) - (ko00 * eox + ko01 * eoy) + (kk00 * ex + kk01 * ey)
+        )
+        yo_dot = (
+            sa * (gu_y - (ry + ey) * gu_z) - (ko10 * eox + ko11 * eoy) + (kk10 * ex + kk11 * ey)
+        )
         dx, dy = ex - eox, ey - eoy
         scal = sa * (rx * dx + ry * dy) + 2.0 * a32 * e_a
         if self.printed_:
