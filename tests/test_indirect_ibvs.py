@@ -114,7 +114,7 @@ def test_u_dot_closed_form_matches_directional_difference(case, paper_robot, ur5
         )
         ctrl.configure(ControllerContext(robot))
         _kin, p_v, _ = measure(robot, camera, q, np.zeros(6))
-        x = np.concatenate([[*p_v[:2], 3.0, -2.0], a_perp, a_z])
+        x = np.concatenate([p_v[:2] + np.array([3.0, -2.0]), a_perp, a_z])
     else:
         robot, camera = paper_robot, paper_camera()
         q = PAPER_Q0 + np.array([0.1, 0.05, -0.1])
