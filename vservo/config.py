@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from vservo.camera import Camera, SphereTarget, rotation_from_sequence
+from vservo.camera import Camera, SphereTarget, look_at_rotation, rotation_from_sequence
 from vservo.reference import SumOfSines
 from vservo.robot import Robot
 
@@ -196,14 +196,23 @@ def load_robot(sec: Section) -> Robot:
 
 
 def parse_camera(sec: Section) -> Camera:
-    """``camera:`` → Camera. ``rotation`` is a 3×3 matrix or ``[[axis, degrees], ...]``."""
+    """``camera:`` → Camera.
+
+    ``rotation`` is ``[[axis, degrees], ...]`` (composed left to right), a 3×3 matrix, or
+    ``{look_at: [x, y, z], up: [0, 0, 1]}`` (optical axis toward a point of the base frame).
+    """
     sec.check_keys(("focal", "position", "rotation"), ("principal_point", "image_bounds"))
     focal = sec.vector("focal", 2)
     principal = sec.vector("principal_point", 2, default=[0.0, 0.0])
     position = sec.vector("position", 3)
     rot = sec.get("rotation")
     try:
-        if (
+        if isinstance(rot, dict):
+            rsec = Section.of(sec, rot, "rotation", sec.file)
+            rsec.check_keys(("look_at",), ("up",))
+            up = rsec.vector("up", 3, [0.0, 0.0, 1.0])
+            R = look_at_rotation(position, rsec.vector("look_at", 3), up)
+        elif (
             isinstance(rot, list)
             and rot
             and all(isinstance(r, list) and len(r) == 2 and isinstance(r[0], str) for r in rot)
@@ -212,7 +221,10 @@ def parse_camera(sec: Section) -> Camera:
         else:
             R = np.asarray(rot, dtype=float)
             if R.shape != (3, 3):
-                raise ValueError(f"expected a 3x3 matrix or [[axis, degrees], ...], got {rot!r}")
+                raise ValueError(
+                    "expected [[axis, degrees], ...], a 3x3 matrix or {look_at: [x, y, z]}, "
+                    f"got {rot!r}"
+                )
     except (TypeError, ValueError) as exc:
         raise sec.error("rotation", str(exc)) from None
     bounds = sec.get("image_bounds")
