@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,7 +41,11 @@ class SumOfSines:
             raise ReferenceError(f"reference area offset must be > 0 px, got {offset[2]}")
         arrays = []
         for name in ("amplitude", "omega", "phase"):
-            arr = np.asarray(getattr(self, name), float).reshape(-1, 3)
+            arr = np.asarray(getattr(self, name), float)
+            if arr.ndim == 1 and arr.size == 3:
+                arr = arr[None, :]
+            if arr.ndim != 2 or arr.shape[1] != 3:
+                raise ReferenceError(f"{name} needs one row of 3 numbers per term, got {arr.shape}")
             if not np.all(np.isfinite(arr)):
                 raise ReferenceError(f"{name} must be finite")
             arrays.append(arr)
@@ -53,16 +58,26 @@ class SumOfSines:
         object.__setattr__(self, "amplitude", amp)
         object.__setattr__(self, "omega", omega)
         object.__setattr__(self, "phase", phase)
-        object.__setattr__(self, "_a_w", amp * omega)
-        object.__setattr__(self, "_a_w2", amp * omega * omega)
+        # The hot path loops over the non-zero (feature, A, ω, φ) terms in Python floats:
+        # cheaper than numpy for the few terms a reference has.
+        terms = tuple(
+            (j, float(amp[k, j]), float(omega[k, j]), float(phase[k, j]))
+            for k in range(amp.shape[0])
+            for j in range(3)
+            if amp[k, j] != 0.0
+        )
+        object.__setattr__(self, "_terms", terms)
+        object.__setattr__(self, "_offset", tuple(offset.tolist()))
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(p_d, ṗ_d, p̈_d)`` at time ``t`` [s]."""
-        arg = self.omega * t + self.phase
-        s = np.sin(arg)
-        c = np.cos(arg)
-        return (
-            self.offset + (self.amplitude * s).sum(axis=0),
-            (self._a_w * c).sum(axis=0),
-            -(self._a_w2 * s).sum(axis=0),
-        )
+        p = list(self._offset)
+        dp = [0.0, 0.0, 0.0]
+        ddp = [0.0, 0.0, 0.0]
+        for j, amp, omega, phase in self._terms:
+            arg = omega * t + phase
+            s = amp * math.sin(arg)
+            p[j] += s
+            dp[j] += amp * omega * math.cos(arg)
+            ddp[j] -= omega * omega * s
+        return np.array(p), np.array(dp), np.array(ddp)

@@ -155,7 +155,7 @@ class CascadeRunner:
                 raise StopSimulation(f"non-finite state at t = {t:.4f} s") from None
             raise StopSimulation(f"{exc} at t = {t:.4f} s") from None
         p_d, p_d_dot, p_d_ddot = self.reference(t)
-        kin_in = KinematicInput(q, v, p_v[:2], p_v[2], a_dot, p_d, p_d_dot, p_d_ddot)
+        kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), a_dot, p_d, p_d_dot, p_d_ddot)
         ref, xk_dot, kdiag = self.kinematic.compute(t, x[self._sk], kin_in)
         tau, xd_dot, ddiag = self.dynamic.compute(
             t, x[self._sd], DynamicInput(q, v, ref.u, ref.u_dot)

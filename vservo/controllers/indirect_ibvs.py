@@ -45,7 +45,7 @@ from vservo.controllers.base import (
     VelocityReference,
 )
 from vservo.controllers.gains import as_bounds, as_spd_matrix, as_vector
-from vservo.controllers.linalg import hadamard_ratio3, solve3
+from vservo.controllers.linalg import inverse3, matvec3
 from vservo.controllers.projection import PROJECTION_KINDS, project_update
 from vservo.kinematic_regressors import KinematicRegressor, make_kinematic_regressor
 
@@ -156,7 +156,7 @@ class IndirectAdaptiveIBVS(KinematicController):
             )
         if self.az_law not in AZ_LAWS:
             raise ParameterError("az_law", f"unknown {self.az_law!r}; valid: {', '.join(AZ_LAWS)}")
-        self.O_ = as_vector(self.principal_point, 2, "principal_point")
+        self.O_ = tuple(as_vector(self.principal_point, 2, "principal_point").tolist())
         tol = float(self.singular_tol)
         if not 0.0 <= tol < 1.0:
             raise ParameterError("singular_tol", f"must be in [0, 1), got {tol}")
@@ -169,6 +169,10 @@ class IndirectAdaptiveIBVS(KinematicController):
         self.gamma_[:p, :p] = self.gamma_perp_
         self.gamma_[p:, p:] = self.gamma_z_
         self.stacked_shape_ = (3, p + q, self.n_)
+        (k00, k01), (k10, k11) = K_k[:2, :2].tolist()
+        self.K_k_floats_ = ((k00, k01), (k10, k11), float(K_k[2, 2]))
+        (o00, o01), (o10, o11) = self.K_o_.tolist()
+        self.K_o_floats_ = ((o00, o01), (o10, o11))
 
     def state_blocks(self) -> list[StateBlock]:
         return [
@@ -185,17 +189,20 @@ class IndirectAdaptiveIBVS(KinematicController):
     def compute(
         self, t: float, x: np.ndarray, inp: KinematicInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
-        # Implementation note (speed): the two estimate blocks are handled as one stacked
-        # vector â = [â⊥; â_z] against a stacked regressor tensor B (3, p+q, n) whose rows are
-        # [B⊥ | 0] and [0 | B_z], so that G = â B = [Ĵ⊥; ĵ_z] and Y(θ, u) = B u each take one
-        # numpy call; 2-vectors are handled as Python floats.
+        # Implementation note (speed, ≈ 1 µs per numpy call dominates): the two estimate
+        # blocks are one stacked vector â = [â⊥; â_z] against a stacked regressor tensor
+        # B (3, p+q, n) with rows [B⊥ | 0] and [0 | B_z], so that G = â B = [Ĵ⊥; ĵ_z] and
+        # Y(θ, u) = B u each take one numpy call; 2- and 3-vectors are Python floats.
         p, n = self.regressor_.n_perp, self.n_
         a_hat = x[2:]
         xo, yo = x[:2].tolist()
         px, py = inp.p_xy.tolist()
         pdx, pdy, pda = inp.p_d.tolist()
+        vdx, vdy, vda = inp.p_d_dot.tolist()
         a, a_dot = inp.a, inp.a_dot
-        Ox, Oy = self.O_.tolist()
+        Ox, Oy = self.O_
+        (kk00, kk01), (kk10, kk11), k_a = self.K_k_floats_
+        (ko00, ko01), (ko10, ko11) = self.K_o_floats_
         B_perp, B_z, B_perp_dot, B_z_dot = self.regressor_.tensors(inp.q, inp.v)
         B = np.zeros(self.stacked_shape_)
         B[:2, :p] = B_perp
@@ -214,29 +221,25 @@ class IndirectAdaptiveIBVS(KinematicController):
         ex, ey = px - pdx, py - pdy
         e_a = a - pda
         eox, eoy = xo - px, yo - py
-        nu = inp.p_d_dot - self.K_k_ @ np.array([xo - pdx, yo - pdy, e_a])
-        if n == 3:
-            ratio = hadamard_ratio3(A)
-        else:
-            AAt = A @ A.T
-            ratio = hadamard_ratio3(AAt)
+        exo, eyo = xo - pdx, yo - pdy  # p_o − p_d (observer centroid)
+        nu = (vdx - (kk00 * exo + kk01 * eyo), vdy - (kk10 * exo + kk11 * eyo), vda - k_a * e_a)
+        AAt = A if n == 3 else A @ A.T
+        inv, ratio = inverse3(AAt)
         if not ratio >= self.singular_tol_:
             raise SingularJacobianError(
                 f"estimated feature Jacobian singular at t = {t:.4f} s "
                 f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
             )
         if n == 3:
-            u = solve3(A, nu)
+            u = matvec3(inv, *nu)
         else:
-            w = solve3(AAt, nu)
+            w = matvec3(inv, *nu)
             u = A.T @ w
 
         # Observer (29) and adaptation (32-33) along Y(θ, u) = B u.
         Yu = B @ u  # (3, p+q): rows [Y⊥(θ,u) | 0] and [0 | Y_z(θ,u)]
         gu_x, gu_y, gu_z = (G @ u).tolist()  # Ĵ⊥ u and ĵ_z u
         rx, ry = px - Ox, py - Oy
-        (ko00, ko01), (ko10, ko11) = self.K_o_.tolist()
-        (kk00, kk01), (kk10, kk11) = self.K_kxy_.tolist()
         xo_dot = (
             sa * (gu_x - (rx + ex) * gu_z) - (ko00 * eox + ko01 * eoy) + (kk00 * ex + kk01 * ey)
         )
@@ -271,11 +274,20 @@ class IndirectAdaptiveIBVS(KinematicController):
             ]
         )
         A_dot = S_dot @ G + S @ G_dot
-        nu_dot = inp.p_d_ddot - self.K_k_ @ (np.array([xo_dot, yo_dot, a_dot]) - inp.p_d_dot)
+        exo_dot, eyo_dot = xo_dot - vdx, yo_dot - vdy
+        adx, ady, ada = inp.p_d_ddot.tolist()
+        nu_dot = (
+            adx - (kk00 * exo_dot + kk01 * eyo_dot),
+            ady - (kk10 * exo_dot + kk11 * eyo_dot),
+            ada - k_a * (a_dot - vda),
+        )
         if n == 3:
-            u_dot = solve3(A, nu_dot - A_dot @ u)
+            r0, r1, r2 = (A_dot @ u).tolist()
+            u_dot = matvec3(inv, nu_dot[0] - r0, nu_dot[1] - r1, nu_dot[2] - r2)
         else:
-            u_dot = A_dot.T @ w + A.T @ solve3(AAt, nu_dot - A_dot @ u - A @ (A_dot.T @ w))
+            Adt_w = A_dot.T @ w
+            r0, r1, r2 = (A_dot @ u + A @ Adt_w).tolist()
+            u_dot = Adt_w + A.T @ matvec3(inv, nu_dot[0] - r0, nu_dot[1] - r1, nu_dot[2] - r2)
 
         diagnostics = {
             "e_o": np.array([eox, eoy]),
