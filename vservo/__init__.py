@@ -1,6 +1,108 @@
-"""vservo: adaptive visual servoing of robot arms on Pinocchio."""
+"""vservo: adaptive visual servoing of robot arms on Pinocchio.
 
+The public API, one concept per module:
+
+* :class:`Robot` (:mod:`vservo.robot`) — Pinocchio model + target point.
+* :class:`Camera`, :class:`SphereTarget` (:mod:`vservo.camera`) — features, J*, visibility.
+* Kinematic parameterizations (:mod:`vservo.kinematic_regressors`) and dynamic regressors
+  (:mod:`vservo.dynamic_regressors`).
+* The controller plugin API and built-ins (:mod:`vservo.controllers`), resolved by name
+  (:mod:`vservo.registry`).
+* :class:`CascadeRunner` (:mod:`vservo.runner`), integrators (:mod:`vservo.integrators`),
+  :class:`Result` (:mod:`vservo.results`).
+* YAML experiments (:mod:`vservo.config`, :mod:`vservo.experiment`).
+"""
+
+from vservo.camera import (
+    Camera,
+    CameraError,
+    SphereTarget,
+    look_at_rotation,
+    rotation_from_sequence,
+)
+from vservo.config import ConfigError
+from vservo.controllers import (
+    Controller,
+    ControllerContext,
+    DynamicController,
+    DynamicInput,
+    IndirectAdaptiveIBVS,
+    KinematicController,
+    KinematicInput,
+    ParameterError,
+    SingularJacobianError,
+    SlotineLiAdaptive,
+    StateBlock,
+    StopSimulation,
+    VelocityReference,
+)
+from vservo.dynamic_regressors import (
+    BaseParameters,
+    DynamicRegressor,
+    FullInertial,
+    Paper3RDynamics,
+    make_dynamic_regressor,
+)
+from vservo.experiment import Experiment, experiment_from_dict, load_experiment
+from vservo.integrators import RK4, EmbeddedRK, Integrator, make_integrator
+from vservo.kinematic_regressors import (
+    CameraGeometry,
+    CameraOnly,
+    KinematicRegressor,
+    Paper3R,
+    make_kinematic_regressor,
+)
+from vservo.reference import SumOfSines
+from vservo.registry import make_controller, register
+from vservo.results import Result
 from vservo.robot import Robot, RobotError, TargetKinematics, available_robots
+from vservo.runner import CascadeRunner
 
-__all__ = ["Robot", "RobotError", "TargetKinematics", "available_robots"]
+__all__ = [
+    "RK4",
+    "BaseParameters",
+    "Camera",
+    "CameraError",
+    "CameraGeometry",
+    "CameraOnly",
+    "CascadeRunner",
+    "ConfigError",
+    "Controller",
+    "ControllerContext",
+    "DynamicController",
+    "DynamicInput",
+    "DynamicRegressor",
+    "EmbeddedRK",
+    "Experiment",
+    "FullInertial",
+    "IndirectAdaptiveIBVS",
+    "Integrator",
+    "KinematicController",
+    "KinematicInput",
+    "KinematicRegressor",
+    "Paper3R",
+    "Paper3RDynamics",
+    "ParameterError",
+    "Result",
+    "Robot",
+    "RobotError",
+    "SingularJacobianError",
+    "SlotineLiAdaptive",
+    "SphereTarget",
+    "StateBlock",
+    "StopSimulation",
+    "SumOfSines",
+    "TargetKinematics",
+    "VelocityReference",
+    "available_robots",
+    "experiment_from_dict",
+    "load_experiment",
+    "look_at_rotation",
+    "make_controller",
+    "make_dynamic_regressor",
+    "make_integrator",
+    "make_kinematic_regressor",
+    "register",
+    "rotation_from_sequence",
+]
 __version__ = "0.1.0"

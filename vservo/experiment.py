@@ -123,7 +123,7 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
         integrator = make_integrator(
             "adaptive",
             method=sec.choice("method", ("dopri5", "bs23"), default="dopri5"),
-            rtol=sec.number("rtol", default=1e-6, positive=True),
+            rtol=sec.number("rtol", default=1e-5, positive=True),
             atol=sec.number("atol", default=1e-8, positive=True),
         )
     record_dt = sec.number("record_dt", default=0.01, positive=True)

@@ -164,7 +164,10 @@ class EmbeddedRK(Integrator):
     ----------
     method : {"dopri5", "bs23"}
     rtol, atol : float
-        Relative and absolute tolerances of the error norm (module docstring).
+        Relative and absolute tolerances of the error norm (module docstring). The defaults
+        (1e-5, 1e-8) track the paper scenario within 1e-4 px of RK4 at 0.25 ms after the
+        first second; its step count is then bounded by stability (the σ dynamics of the
+        light outer link have a time constant of a few ms), not by accuracy.
     h0 : float, optional
         First step [s]; default chosen from the derivative (Hairer's starting-step rule).
     h_max : float, optional
@@ -178,7 +181,7 @@ class EmbeddedRK(Integrator):
     def __init__(
         self,
         method: str = "dopri5",
-        rtol: float = 1e-6,
+        rtol: float = 1e-5,
         atol: float = 1e-8,
         h0: float | None = None,
         h_max: float | None = None,
