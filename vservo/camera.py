@@ -42,7 +42,15 @@ _AXES = ("x", "y", "z")
 
 
 class CameraError(ValueError):
-    """A camera or target is invalid, or a point cannot be imaged; the message says why."""
+    """A camera or target is invalid, or a point cannot be imaged; the message says why.
+
+    ``key`` names the offending field (``"focal"``, ``"rotation"``, ``"image_bounds"``...)
+    when there is one, so that config errors can point at it.
+    """
+
+    def __init__(self, message: str, key: str | None = None) -> None:
+        super().__init__(message)
+        self.key = key
 
 
 def _cos_sin(angle: float, degrees: bool) -> tuple[float, float]:
@@ -141,12 +149,14 @@ def _float_array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> np.ndar
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise CameraError(
-            f"camera {name} must be numeric with shape {shape}, got {value!r}"
+            f"camera {name} must be numeric with shape {shape}, got {value!r}", key=name
         ) from None
     if array.shape != shape:
-        raise CameraError(f"camera {name} must have shape {shape}, got shape {array.shape}")
+        raise CameraError(
+            f"camera {name} must have shape {shape}, got shape {array.shape}", key=name
+        )
     if not np.all(np.isfinite(array)):
-        raise CameraError(f"camera {name} must be finite, got {array.tolist()}")
+        raise CameraError(f"camera {name} must be finite, got {array.tolist()}", key=name)
     array.setflags(write=False)
     return array
 
@@ -191,7 +201,9 @@ class Camera:
     def __post_init__(self) -> None:
         focal = _float_array("focal", self.focal, (2,))
         if np.any(focal <= 0.0):
-            raise CameraError(f"camera focal (fα_x, fα_y) must be > 0 px, got {focal.tolist()}")
+            raise CameraError(
+                f"camera focal (fα_x, fα_y) must be > 0 px, got {focal.tolist()}", key="focal"
+            )
         rotation = _float_array("rotation", self.rotation, (3, 3))
         orthonormality = np.max(np.abs(rotation.T @ rotation - np.eye(3)))
         det = np.linalg.det(rotation)
@@ -199,7 +211,8 @@ class Camera:
             raise CameraError(
                 f"camera rotation is not a rotation matrix (max |RᵀR − I| = {orthonormality:.2e}, "
                 f"det R = {det:.12g}; tolerance {_ROTATION_TOL:g}); build it with "
-                "rotation_from_sequence, e.g. [('x', 180), ('z', 0)]"
+                "rotation_from_sequence, e.g. [('x', 180), ('z', 0)]",
+                key="rotation",
             )
         bounds = self.image_bounds
         if bounds is not None:
@@ -208,7 +221,8 @@ class Camera:
                 if not low < high:
                     raise CameraError(
                         f"camera image_bounds: {axis}_min = {low:g} px must be < "
-                        f"{axis}_max = {high:g} px"
+                        f"{axis}_max = {high:g} px",
+                        key="image_bounds",
                     )
         principal_point = _float_array("principal_point", self.principal_point, (2,))
         position = _float_array("position", self.position, (3,))

@@ -11,6 +11,7 @@ its final time, 1 when it stopped early (the partial result is saved), 2 for bad
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -54,7 +55,7 @@ class Progress:
                 f"{self.label}: t = {t:.2f}/{t_end:g} s ({100 * frac:3.0f} %), "
                 f"{now - self.start:.1f} s wall\n"
             )
-            self.next_mark += 0.1
+            self.next_mark = math.floor(frac * 10 + 1e-9) / 10 + 0.1
         self.stream.flush()
 
     def close(self) -> None:

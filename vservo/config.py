@@ -23,9 +23,15 @@ from typing import Any
 import numpy as np
 import yaml
 
-from vservo.camera import Camera, SphereTarget, look_at_rotation, rotation_from_sequence
+from vservo.camera import (
+    Camera,
+    CameraError,
+    SphereTarget,
+    look_at_rotation,
+    rotation_from_sequence,
+)
 from vservo.reference import SumOfSines
-from vservo.robot import Robot
+from vservo.robot import Robot, RobotError
 
 __all__ = [
     "DEFAULT_CONFIG",
@@ -191,8 +197,8 @@ def load_robot(sec: Section) -> Robot:
     offset = sec.vector("target_offset", 3, default=np.zeros(3))
     try:
         return Robot.load(source, frame, offset, locked, lock_cfg)
-    except ValueError as exc:
-        raise ConfigError(f"{sec.file}: {sec.path}: {exc}") from None
+    except RobotError as exc:
+        raise sec.error(exc.key, str(exc)) from None
 
 
 def parse_camera(sec: Section) -> Camera:
@@ -227,13 +233,10 @@ def parse_camera(sec: Section) -> Camera:
                 )
     except (TypeError, ValueError) as exc:
         raise sec.error("rotation", str(exc)) from None
-    bounds = sec.get("image_bounds")
     try:
-        return Camera(
-            focal, principal, R, position, None if bounds is None else np.asarray(bounds, float)
-        )
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{sec.file}: {sec.path}: {exc}") from None
+        return Camera(focal, principal, R, position, sec.get("image_bounds"))
+    except CameraError as exc:
+        raise sec.error(exc.key or "rotation", str(exc)) from None
 
 
 def parse_target(sec: Section) -> SphereTarget:

@@ -31,10 +31,8 @@ def _jsonable(value: Any) -> Any:
         return {str(k): _jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
+    if isinstance(value, np.ndarray | np.generic):
+        return _jsonable(value.tolist())
     if isinstance(value, float) and not np.isfinite(value):
         return None
     return value
@@ -86,7 +84,7 @@ class Result:
             np.savez(fh, **self.signals)
         os.replace(tmp, folder / RESULT_FILE)
         tmp = folder / (SUMMARY_FILE + ".tmp")
-        tmp.write_text(json.dumps(_jsonable(self.summary), indent=2) + "\n")
+        tmp.write_text(json.dumps(_jsonable(self.summary), indent=2, allow_nan=False) + "\n")
         os.replace(tmp, folder / SUMMARY_FILE)
         return folder
 

@@ -35,7 +35,16 @@ TARGET_FRAME = "vservo_target"
 
 
 class RobotError(ValueError):
-    """A robot cannot be loaded or used as asked; the message says why and what is valid."""
+    """A robot cannot be loaded or used as asked; the message says why and what is valid.
+
+    ``key`` names the offending :meth:`Robot.load` argument (``"source"``,
+    ``"target_frame"``, ``"target_offset"``, ``"locked_joints"``, ``"lock_configuration"``)
+    so that config errors can point at it.
+    """
+
+    def __init__(self, message: str, key: str = "source") -> None:
+        super().__init__(message)
+        self.key = key
 
 
 @dataclass(slots=True)
@@ -139,11 +148,15 @@ class Robot:
             frames = [f.name for f in model.frames if f.name != "universe"]
             raise RobotError(
                 f"robot {self.source!r} has no frame {target_frame!r}."
-                f"{_did_you_mean(target_frame, frames)} Available frames: {', '.join(frames)}"
+                f"{_did_you_mean(target_frame, frames)} Available frames: {', '.join(frames)}",
+                key="target_frame",
             )
         offset = np.zeros(3) if target_offset is None else np.asarray(target_offset, float)
         if offset.shape != (3,) or not np.all(np.isfinite(offset)):
-            raise RobotError(f"target_offset must be 3 finite numbers [m], got {target_offset!r}")
+            raise RobotError(
+                f"target_offset must be 3 finite numbers [m], got {target_offset!r}",
+                key="target_offset",
+            )
         self.model = model.copy()
         parent_id = self.model.getFrameId(target_frame)
         parent = self.model.frames[parent_id]
@@ -256,7 +269,8 @@ class Robot:
                 joints = list(model.names)[1:]
                 raise RobotError(
                     f"robot {source!r}: cannot lock unknown joint {name!r}."
-                    f"{_did_you_mean(name, joints)} Joints: {', '.join(joints)}"
+                    f"{_did_you_mean(name, joints)} Joints: {', '.join(joints)}",
+                    key="locked_joints",
                 )
             jid = model.getJointId(name)
             ids.append(jid)
@@ -266,7 +280,8 @@ class Robot:
         if unknown:
             raise RobotError(
                 f"robot {source!r}: lock_configuration names joints that are not locked: "
-                f"{', '.join(sorted(unknown))}"
+                f"{', '.join(sorted(unknown))}",
+                key="lock_configuration",
             )
         if visual is not None and collision is not None:
             model, (visual, collision) = pin.buildReducedModel(

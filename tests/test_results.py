@@ -1,0 +1,204 @@
+"""Tests of vservo.results.Result: save/load round trip, JSON summary, errors, atomic files."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vservo.results import RESULT_FILE, SUMMARY_FILE, Result
+
+
+def make_result(n: int = 25) -> Result:
+    rng = np.random.default_rng(3)
+    t = np.arange(n) * 0.01
+    signals = {
+        "t": t,
+        "q": rng.normal(size=(n, 3)),
+        "e_a": rng.normal(size=n),
+        "e_xy": rng.normal(size=(n, 2)),
+        "tensor": rng.normal(size=(n, 2, 3)),
+        "count": np.arange(n, dtype=np.int64),
+    }
+    summary = {
+        "name": "demo",
+        "stop_reason": None,
+        "rms_exy_window": 0.25,
+        "peak_tau": [1.0, 2.5, -3.0],
+        "steps": 300,
+        "converged": True,
+        "nested": {"a": {"b": [1, 2, 3]}, "label": "x"},
+    }
+    return Result(signals, summary)
+
+
+def strict_json(text: str):
+    """Parse JSON rejecting the non-standard NaN / Infinity literals."""
+
+    def reject(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    return json.loads(text, parse_constant=reject)
+
+
+def test_round_trip_arrays_and_summary(tmp_path: Path) -> None:
+    result = make_result()
+    folder = result.save(tmp_path / "run")
+    assert folder == tmp_path / "run"
+    loaded = Result.load(folder)
+    assert set(loaded.signals) == set(result.signals)
+    for name, arr in result.signals.items():
+        np.testing.assert_array_equal(loaded[name], arr)
+        assert loaded[name].shape == arr.shape
+        assert loaded[name].dtype == arr.dtype
+    assert loaded.summary == result.summary
+    assert loaded.stop_reason is None
+    np.testing.assert_array_equal(loaded.t, result.t)
+
+
+def test_round_trip_converts_numpy_and_tuples_to_json(tmp_path: Path) -> None:
+    summary = {
+        "np_float": np.float64(1.5),
+        "np_int": np.int64(7),
+        "np_bool": np.bool_(True),
+        "array": np.array([[1.0, 2.0], [3.0, 4.0]]),
+        "tuple": (1, "two", 3.0),
+        "int_keys": {1: "one"},
+    }
+    Result({"t": np.zeros(1)}, summary).save(tmp_path)
+    loaded = Result.load(tmp_path).summary
+    assert loaded == {
+        "np_float": 1.5,
+        "np_int": 7,
+        "np_bool": True,
+        "array": [[1.0, 2.0], [3.0, 4.0]],
+        "tuple": [1, "two", 3.0],
+        "int_keys": {"1": "one"},
+    }
+    assert isinstance(loaded["np_int"], int)
+
+
+def test_non_finite_python_floats_become_null(tmp_path: Path) -> None:
+    summary = {
+        "rms_exy_window": float("nan"),
+        "peak": float("inf"),
+        "low": -math.inf,
+        "nested": {"values": [1.0, float("nan"), 3.0]},
+        "ok": 2.0,
+    }
+    Result({"t": np.zeros(2)}, summary).save(tmp_path)
+    text = (tmp_path / SUMMARY_FILE).read_text()
+    data = strict_json(text)  # standard JSON: no NaN / Infinity literals
+    assert data == {
+        "rms_exy_window": None,
+        "peak": None,
+        "low": None,
+        "nested": {"values": [1.0, None, 3.0]},
+        "ok": 2.0,
+    }
+    assert Result.load(tmp_path).summary == data
+
+
+def test_non_finite_numpy_values_become_null(tmp_path: Path) -> None:
+    # Summaries hold numpy scalars and arrays too (e.g. metrics computed with numpy):
+    # their NaN / inf must also be written as null, giving standard JSON.
+    summary = {
+        "np_nan": np.float64("nan"),
+        "np_inf": np.float32("inf"),
+        "array": np.array([1.0, np.nan, np.inf]),
+    }
+    Result({"t": np.zeros(1)}, summary).save(tmp_path)
+    data = strict_json((tmp_path / SUMMARY_FILE).read_text())
+    assert data == {"np_nan": None, "np_inf": None, "array": [1.0, None, None]}
+
+
+def test_nan_signals_round_trip(tmp_path: Path) -> None:
+    signals = {"t": np.arange(3.0), "x": np.array([1.0, np.nan, np.inf])}
+    Result(signals, {}).save(tmp_path)
+    loaded = Result.load(tmp_path)
+    np.testing.assert_array_equal(loaded["x"], signals["x"])  # NaN == NaN for this helper
+
+
+def test_stop_reason_round_trip(tmp_path: Path) -> None:
+    result = make_result()
+    result.summary["stop_reason"] = "target outside the image at t = 0.1000 s"
+    result.save(tmp_path)
+    loaded = Result.load(tmp_path)
+    assert loaded.stop_reason == "target outside the image at t = 0.1000 s"
+    assert "stop_reason = 'target outside the image" in repr(loaded)
+
+
+def test_no_tmp_files_left(tmp_path: Path) -> None:
+    make_result().save(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([RESULT_FILE, SUMMARY_FILE])
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_save_overwrites_an_existing_result(tmp_path: Path) -> None:
+    make_result(25).save(tmp_path)
+    second = make_result(7)
+    second.summary["name"] = "second"
+    second.save(tmp_path)
+    loaded = Result.load(tmp_path)
+    assert len(loaded.t) == 7
+    assert loaded.summary["name"] == "second"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([RESULT_FILE, SUMMARY_FILE])
+
+
+def test_save_creates_nested_folders(tmp_path: Path) -> None:
+    folder = tmp_path / "a" / "b" / "c"
+    make_result().save(str(folder))  # str accepted too
+    assert (folder / RESULT_FILE).is_file()
+    assert (folder / SUMMARY_FILE).is_file()
+
+
+def test_load_folder_without_result_npz(tmp_path: Path) -> None:
+    (tmp_path / SUMMARY_FILE).write_text("{}\n")
+    with pytest.raises(FileNotFoundError) as info:
+        Result.load(tmp_path)
+    message = str(info.value)
+    assert str(tmp_path) in message
+    assert RESULT_FILE in message
+    assert "not a vservo result folder" in message
+
+
+def test_load_nonexistent_folder(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match=r"no result\.npz"):
+        Result.load(tmp_path / "missing")
+
+
+def test_load_without_summary_gives_empty_summary(tmp_path: Path) -> None:
+    make_result().save(tmp_path)
+    (tmp_path / SUMMARY_FILE).unlink()
+    loaded = Result.load(tmp_path)
+    assert loaded.summary == {}
+    assert loaded.stop_reason is None
+    assert "q" in loaded
+
+
+def test_getitem_missing_signal_lists_available() -> None:
+    result = make_result()
+    with pytest.raises(KeyError) as info:
+        result["tau"]
+    message = info.value.args[0]
+    assert "no signal 'tau'" in message
+    assert "available: count, e_a, e_xy, q, t, tensor" in message
+
+
+def test_contains_and_getitem() -> None:
+    result = make_result()
+    assert "q" in result
+    assert "tau" not in result
+    assert result["q"] is result.signals["q"]
+
+
+def test_result_needs_time_signal() -> None:
+    with pytest.raises(ValueError, match="time signal 't'"):
+        Result({"q": np.zeros((2, 3))}, {})
+
+
+def test_repr_of_empty_result() -> None:
+    assert "0 samples to t = 0 s" in repr(Result({"t": np.zeros(0)}, {}))
