@@ -252,16 +252,17 @@ class CascadeRunner:
         stop_reason = None
         start = time.perf_counter()
         try:
-            integrator.integrate(
-                self.rhs,
-                0.0,
-                self.initial_state(),
-                duration,
-                sample_times,
-                on_sample,
-                self._check,
-                stats,
-            )
+            with np.errstate(all="ignore"):  # non-finite values are detected and reported
+                integrator.integrate(
+                    self.rhs,
+                    0.0,
+                    self.initial_state(),
+                    duration,
+                    sample_times,
+                    on_sample,
+                    self._check,
+                    stats,
+                )
         except StopSimulation as stop:
             stop_reason = stop.reason
         except KeyboardInterrupt:
