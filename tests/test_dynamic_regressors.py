@@ -297,7 +297,7 @@ def test_make_dynamic_regressor_errors(robots):
         make_dynamic_regressor({"n_samples": 30}, ur5)
     with pytest.raises(ValueError, match="3R structure"):
         make_dynamic_regressor("paper_3r", ur5)
-    with pytest.raises(ValueError, match="str or a dict"):
+    with pytest.raises(ValueError, match="a type name or a dict"):
         make_dynamic_regressor(["base"], ur5)
     with pytest.raises(ValueError, match="tol must be a positive number"):
         make_dynamic_regressor({"type": "base", "tol": "small"}, ur5)

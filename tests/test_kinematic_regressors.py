@@ -294,13 +294,14 @@ def test_make_kinematic_regressor(robots):
     assert make_kinematic_regressor("paper_3r", arm).placement == "above"
     reg = make_kinematic_regressor({"type": "camera_geometry", "seed": 3, "tol": 1e-9}, arm)
     assert type(reg) is CameraGeometry and reg.n_z == 14
-    valid = "valid types: camera_only, camera_geometry, paper_3r"
-    with pytest.raises(ValueError, match=f"unknown kinematic regressor type 'paper3r'; {valid}"):
+    valid = "alid types: camera_only, camera_geometry, paper_3r"
+    with pytest.raises(ValueError, match=rf"type 'paper3r'\. Did you mean 'paper_3r'\? V{valid}"):
         make_kinematic_regressor("paper3r", arm)
-    with pytest.raises(ValueError, match=f"has no 'type'; {valid}"):
+    with pytest.raises(ValueError, match=f"has no 'type'; v{valid}"):
         make_kinematic_regressor({"placement": "above"}, arm)
     with pytest.raises(
-        ValueError, match="'paper_3r': unknown option\\(s\\) 'phi'; valid options: placement"
+        ValueError,
+        match=r"unknown option 'phi' for kinematic regressor 'paper_3r'\. Valid options: placement",
     ):
         make_kinematic_regressor({"type": "paper_3r", "phi": 0.0}, arm)
     with pytest.raises(ValueError, match="valid options: n_samples, seed, tol"):

@@ -23,7 +23,6 @@ must have the same kinematics.
 
 from __future__ import annotations
 
-import inspect
 import math
 import numbers
 from abc import ABC, abstractmethod
@@ -32,7 +31,8 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg
 
-from vservo.robot import Robot, _did_you_mean
+from vservo.robot import Robot
+from vservo.specs import build_from_spec
 
 __all__ = [
     "BaseParameters",
@@ -485,28 +485,4 @@ def make_dynamic_regressor(spec: str | dict, robot: Robot) -> DynamicRegressor:
         unknown option (named, with the valid options), an invalid option value, or a robot
         the parameterization does not apply to.
     """
-    if isinstance(spec, str):
-        kind, options = spec, {}
-    elif isinstance(spec, dict):
-        if "type" not in spec:
-            raise ValueError(
-                f"dynamic regressor spec {spec!r} has no 'type'; valid: {', '.join(_REGRESSORS)}"
-            )
-        options = dict(spec)
-        kind = options.pop("type")
-    else:
-        raise ValueError(f"dynamic regressor spec must be a str or a dict, got {spec!r}")
-    if not isinstance(kind, str) or kind not in _REGRESSORS:
-        raise ValueError(
-            f"unknown dynamic regressor type {kind!r}.{_did_you_mean(str(kind), list(_REGRESSORS))}"
-            f" Valid types: {', '.join(_REGRESSORS)}"
-        )
-    cls = _REGRESSORS[kind]
-    valid = [name for name in inspect.signature(cls).parameters if name != "robot"]
-    for name in options:
-        if name not in valid:
-            raise ValueError(
-                f"unknown option {name!r} for dynamic regressor {kind!r}."
-                f"{_did_you_mean(str(name), valid)} Valid options: {', '.join(valid) or 'none'}"
-            )
-    return cls(robot, **options)
+    return build_from_spec(spec, _REGRESSORS, "dynamic regressor", ValueError, robot)

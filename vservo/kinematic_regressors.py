@@ -24,7 +24,6 @@ Use :func:`make_kinematic_regressor` to build one from a configuration entry.
 
 from __future__ import annotations
 
-import inspect
 import math
 from abc import ABC, abstractmethod
 
@@ -33,6 +32,7 @@ import scipy.linalg
 
 from vservo.camera import Camera
 from vservo.robot import Robot
+from vservo.specs import build_from_spec
 
 __all__ = [
     "CameraGeometry",
@@ -593,33 +593,4 @@ def make_kinematic_regressor(spec: str | dict, robot: Robot) -> KinematicRegress
     ValueError (RegressorError)
         Unknown type or option; the message lists the valid ones.
     """
-    if isinstance(spec, str):
-        kind, options = spec, {}
-    elif isinstance(spec, dict):
-        if "type" not in spec:
-            raise RegressorError(
-                f"kinematic regressor {spec!r} has no 'type'; valid types: {', '.join(_FAMILIES)}"
-            )
-        options = dict(spec)
-        kind = options.pop("type")
-    else:
-        raise RegressorError(
-            f"kinematic regressor must be a type name or a dict with 'type', got {spec!r}"
-        )
-    if kind not in _FAMILIES:
-        raise RegressorError(
-            f"unknown kinematic regressor type {kind!r}; valid types: {', '.join(_FAMILIES)}"
-        )
-    cls = _FAMILIES[kind]
-    valid = [
-        name
-        for name, parameter in inspect.signature(cls.__init__).parameters.items()
-        if parameter.kind is inspect.Parameter.KEYWORD_ONLY
-    ]
-    unknown = sorted(set(options) - set(valid))
-    if unknown:
-        raise RegressorError(
-            f"kinematic regressor {kind!r}: unknown option(s) {', '.join(map(repr, unknown))}; "
-            f"valid options: {', '.join(valid) or 'none'}"
-        )
-    return cls(robot, **options)
+    return build_from_spec(spec, _FAMILIES, "kinematic regressor", RegressorError, robot)
