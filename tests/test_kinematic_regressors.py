@@ -304,7 +304,7 @@ def test_make_kinematic_regressor(robots):
         match=r"unknown option 'phi' for kinematic regressor 'paper_3r'\. Valid options: placement",
     ):
         make_kinematic_regressor({"type": "paper_3r", "phi": 0.0}, arm)
-    with pytest.raises(ValueError, match="valid options: n_samples, seed, tol"):
+    with pytest.raises(ValueError, match="Valid options: n_samples, seed, tol"):
         make_kinematic_regressor({"type": "camera_geometry", "samples": 5}, arm)
     with pytest.raises(ValueError, match="valid options: none"):
         make_kinematic_regressor({"type": "camera_only", "seed": 1}, arm)
