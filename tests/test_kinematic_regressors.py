@@ -306,7 +306,7 @@ def test_make_kinematic_regressor(robots):
         make_kinematic_regressor({"type": "paper_3r", "phi": 0.0}, arm)
     with pytest.raises(ValueError, match="Valid options: n_samples, seed, tol"):
         make_kinematic_regressor({"type": "camera_geometry", "samples": 5}, arm)
-    with pytest.raises(ValueError, match="valid options: none"):
+    with pytest.raises(ValueError, match="Valid options: none"):
         make_kinematic_regressor({"type": "camera_only", "seed": 1}, arm)
     with pytest.raises(ValueError, match="unknown placement"):
         make_kinematic_regressor({"type": "paper_3r", "placement": "left"}, arm)
