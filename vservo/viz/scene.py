@@ -1,0 +1,488 @@
+"""The replay scene: what a saved :class:`~vservo.results.Result` looks like in Meshcat.
+
+A :class:`Scene` is built from a result (its ``config`` rebuilds robot, camera and target, or
+they are given) and writes into any meshcat ``Visualizer``-like node: a live server
+(:mod:`vservo.viz.live`), an offline recorder (:mod:`vservo.viz.html`) or one frame of a
+``meshcat.animation.Animation``. It never touches the simulation loop.
+
+Contents (Meshcat paths under ``/meshcat``):
+
+* ``robot/visuals/*`` — the robot: its own meshes (example-robot-data), sent as Pinocchio's
+  mesh copy (``meshPath`` cleared: complete UR5 visuals, 3× smaller files), or, for a robot
+  without visuals (the paper 3R), cylinders between joint origins, joint spheres and a post;
+* ``vservo/target`` — the sphere at its true radius (``SphereTarget.radius_for(camera)``);
+* ``vservo/camera/*`` — the camera frustum (edges to the image border at a display depth),
+  its optical axis and the image plane with the image border;
+* ``vservo/image/{centroid,reference,estimate}`` — the measured centroid ``p_v[:2]``, the
+  reference ``p_d[:2]`` and the observer estimate ``p_xyo`` drawn on that image plane;
+* ``vservo/paths/{travelled,desired}`` — the target's path and the desired path: ``p_d``
+  back-projected through the camera at the target's current depth ``z_c``, with a marker
+  ``vservo/desired`` at the current desired point;
+* the view camera (``/Cameras/default``) framing robot, paths and camera.
+
+Colours: centroid / travelled path red, reference / desired path green, estimate blue.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from vservo.camera import Camera, SphereTarget
+from vservo.results import Result
+from vservo.robot import Robot
+
+__all__ = [
+    "DEFAULT_FPS",
+    "Frames",
+    "Scene",
+    "VizError",
+    "back_project",
+    "image_border",
+    "import_meshcat",
+    "link_geometry",
+    "sample_frames",
+]
+
+DEFAULT_FPS = 30.0
+
+RED, GREEN, BLUE = 0xD62728, 0x2CA02C, 0x1F77B4
+CAMERA_COLOR, AXIS_COLOR = 0x333333, 0xFF7F0E
+LINK_RGBA = (0.93, 0.55, 0.18, 1.0)
+JOINT_RGBA = (0.25, 0.25, 0.28, 1.0)
+POST_RGBA = (0.6, 0.6, 0.62, 1.0)
+ROBOT_ROOT = "robot"
+IMAGE_MARKERS = {"centroid": RED, "reference": GREEN, "estimate": BLUE}
+DEFAULT_IMAGE = (640.0, 480.0)  # image size [px] when the camera has no image_bounds
+
+
+class VizError(ValueError):
+    """A result cannot be visualized as asked; the message says why."""
+
+
+def import_meshcat():
+    """``import meshcat`` without its zmq DeprecationWarning (pitfall 9); ImportError if absent."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"meshcat\..*")
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"zmq\..*")
+        import meshcat
+    return meshcat
+
+
+# ---------------------------------------------------------------------------- geometry
+def back_project(camera: Camera, xy: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """Base-frame points imaged at pixels ``xy`` (..., 2) at depths ``depth`` (...) [m].
+
+    Inverse of the pinhole projection: ``p_cam = [(x − O_x) z / fα_x, (y − O_y) z / fα_y, z]``
+    and ``p_b = Rᵀ p_cam + p_bc``.
+    """
+    xy = np.asarray(xy, float)
+    z = np.asarray(depth, float)
+    fx, fy = camera.focal
+    ox, oy = camera.principal_point
+    p_cam = np.stack([(xy[..., 0] - ox) * z / fx, (xy[..., 1] - oy) * z / fy, z], axis=-1)
+    return p_cam @ camera.rotation + camera.position
+
+
+def depth_of(camera: Camera, p_b: np.ndarray) -> np.ndarray:
+    """Depth ``z_c = K_z (p_b − p_bc)`` of base-frame points (..., 3) [m]."""
+    return (np.asarray(p_b, float) - camera.position) @ camera.K_z
+
+
+def image_border(camera: Camera, *pixel_sets: np.ndarray) -> np.ndarray:
+    """``[[x_min, x_max], [y_min, y_max]]`` [px] to draw as the image border.
+
+    The camera's ``image_bounds`` when set, else a 640×480 image centred on the principal
+    point, grown (symmetrically) to contain every finite pixel of ``pixel_sets``.
+    """
+    if camera.image_bounds is not None:
+        return np.array(camera.image_bounds, float)
+    ox, oy = camera.principal_point
+    half = np.array(DEFAULT_IMAGE) / 2.0
+    for pts in pixel_sets:
+        pts = np.asarray(pts, float).reshape(-1, 2)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if len(pts):
+            reach = np.max(np.abs(pts - (ox, oy)), axis=0) * 1.1
+            half = np.maximum(half, reach)
+    return np.array([[ox - half[0], ox + half[0]], [oy - half[1], oy + half[1]]])
+
+
+def _segment_placement(start: np.ndarray, end: np.ndarray) -> tuple[pin.SE3, float]:
+    d = end - start
+    length = float(np.linalg.norm(d))
+    rot = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), d / length).matrix()
+    return pin.SE3(rot, (start + end) / 2.0), length
+
+
+def link_geometry(model: pin.Model) -> pin.GeometryModel:
+    """Simple visuals for a model without meshes: cylinders between joint origins.
+
+    Each joint gets a sphere at its origin (``joint_<joint name>``), each parent→child joint
+    offset a cylinder carried by the parent joint (``link_<parent joint name>``; the last joint
+    of a chain gets one to its farthest frame, e.g. the target), and the first joint a vertical
+    post below it. Sizes scale with the arm's reach.
+    """
+    import coal
+
+    segments: list[tuple[int, np.ndarray]] = []  # (parent joint, end point in its frame)
+    has_child = set()
+    for j in range(2, model.njoints):
+        parent = model.parents[j]
+        has_child.add(parent)
+        segments.append((parent, model.jointPlacements[j].translation.copy()))
+    for j in range(1, model.njoints):
+        if j in has_child:
+            continue
+        tips = [f.placement.translation for f in model.frames if f.parentJoint == j]
+        if tips:
+            far = max(tips, key=lambda v: float(np.linalg.norm(v)))
+            segments.append((j, np.array(far)))
+    lengths = [float(np.linalg.norm(end)) for _, end in segments]
+    reach = max(sum(lengths), 0.1)
+    radius = min(max(0.03 * reach, 0.005), 0.04)
+    geom = pin.GeometryModel()
+
+    def add(name: str, joint: int, placement: pin.SE3, shape, rgba) -> None:
+        obj = pin.GeometryObject(name, joint, placement, shape)
+        obj.meshColor = np.array(rgba, float)
+        geom.addGeometryObject(obj)
+
+    names: set[str] = set()
+    for joint, end in segments:
+        if np.linalg.norm(end) < 1e-6:
+            continue
+        placement, length = _segment_placement(np.zeros(3), end)
+        name = f"link_{model.names[joint]}"
+        while name in names:
+            name += "_"
+        names.add(name)
+        add(name, joint, placement, coal.Cylinder(radius, length), LINK_RGBA)
+    for j in range(1, model.njoints):
+        add(f"joint_{model.names[j]}", j, pin.SE3.Identity(), coal.Sphere(1.6 * radius), JOINT_RGBA)
+    if model.njoints > 1:
+        top = model.jointPlacements[1].translation.copy()
+        height = 0.45 * reach
+        placement, length = _segment_placement(top - np.array([0.0, 0.0, height]), top)
+        add("post", 0, placement, coal.Cylinder(1.4 * radius, length), POST_RGBA)
+    return geom
+
+
+def _visuals(robot: Robot, meshes: str) -> pin.GeometryModel:
+    visual = robot.visual_model
+    if visual is None or visual.ngeoms == 0:
+        return link_geometry(robot.model)
+    visual = visual.copy()
+    if meshes == "compact":  # pitfall 5: Pinocchio's own mesh copy, complete and smaller
+        for obj in visual.geometryObjects:
+            if obj.meshPath and hasattr(obj.geometry, "num_vertices"):
+                obj.meshPath = ""
+    elif meshes != "file":
+        raise VizError(f"meshes must be 'compact' or 'file', got {meshes!r}")
+    return visual
+
+
+# ---------------------------------------------------------------------------- frames
+@dataclass
+class Frames:
+    """A result resampled at a display rate; every array has the frame axis first.
+
+    Attributes
+    ----------
+    t : (F,) times [s].
+    q : (F, n) joint positions [rad].
+    p : (F, 3) target (sphere centre) position, base frame [m].
+    p_desired : (F, 3) desired target point: ``p_d`` back-projected at the current depth [m].
+    image : dict name → (F, 2) pixels: ``centroid`` (p_v), ``reference`` (p_d) and, when
+        recorded, ``estimate`` (p_xyo) [px].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    p: np.ndarray
+    p_desired: np.ndarray
+    image: dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def _interp(t_new: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    values = np.asarray(values, float)
+    flat = values.reshape(len(t), -1)
+    out = np.column_stack([np.interp(t_new, t, flat[:, k]) for k in range(flat.shape[1])])
+    return out.reshape((len(t_new), *values.shape[1:]))
+
+
+def sample_frames(result: Result, camera: Camera, fps: float = DEFAULT_FPS) -> Frames:
+    """Resample a result at ``fps`` frames per second (linear interpolation between samples).
+
+    Frame k is at ``t = k / fps``; frames that coincide with recorded samples carry them
+    exactly.
+    """
+    if not (math.isfinite(fps) and fps > 0):
+        raise VizError(f"fps must be > 0, got {fps!r}")
+    for name in ("q", "p", "p_v", "p_d"):
+        if name not in result:
+            raise VizError(f"the result has no signal {name!r}; it cannot be replayed")
+    t = np.asarray(result.t, float)
+    if len(t) == 0:
+        raise VizError("the result is empty (no recorded sample)")
+    n_frames = math.floor((t[-1] - t[0]) * fps + 1e-9) + 1
+    times = t[0] + np.arange(n_frames) / fps
+    q = _interp(times, t, result["q"])
+    p = _interp(times, t, result["p"])
+    p_v = _interp(times, t, result["p_v"])
+    p_d = _interp(times, t, result["p_d"])
+    image = {"centroid": p_v[:, :2], "reference": p_d[:, :2]}
+    if "p_xyo" in result:
+        image["estimate"] = _interp(times, t, result["p_xyo"])
+    p_desired = back_project(camera, p_d[:, :2], depth_of(camera, p))
+    return Frames(times, q, p, p_desired, image)
+
+
+# ---------------------------------------------------------------------------- scene
+def _translation(xyz) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return T
+
+
+def _set_position(node, xyz) -> None:
+    """Move a node: a position track inside an animation frame, else a transform."""
+    import_meshcat()
+    from meshcat.animation import AnimationFrameVisualizer
+
+    if isinstance(node, AnimationFrameVisualizer):
+        node.set_property("position", "vector3", [float(v) for v in xyz])
+    else:
+        node.set_transform(_translation(xyz))
+
+
+def _line(points: np.ndarray, color: int, segments: bool = False):
+    import_meshcat()
+    import meshcat.geometry as mg
+
+    pts = np.asarray(points, np.float32)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    geometry = mg.PointsGeometry(pts.T)
+    material = mg.LineBasicMaterial(color=color)
+    return mg.LineSegments(geometry, material) if segments else mg.Line(geometry, material)
+
+
+class Scene:
+    """Robot, target, camera, paths and image plane of one result.
+
+    Parameters
+    ----------
+    result : Result
+        What to show; ``q``, ``p``, ``p_v``, ``p_d`` (and ``p_xyo`` if recorded) are used.
+    robot, camera, target : optional
+        Default: rebuilt from ``result.summary["config"]`` (the experiment config saved with
+        the run) via :func:`vservo.experiment.experiment_from_dict`.
+    fps : float
+        Display frame rate [1/s]; frames are ``result`` resampled at ``k / fps``.
+    meshes : "compact" or "file"
+        ``compact`` (default) sends Pinocchio's mesh copy (``meshPath`` cleared); ``file``
+        sends the original mesh files (UR5's DAE files then render with parts missing).
+    """
+
+    def __init__(
+        self,
+        result: Result,
+        robot: Robot | None = None,
+        camera: Camera | None = None,
+        target: SphereTarget | None = None,
+        *,
+        fps: float = DEFAULT_FPS,
+        meshes: str = "compact",
+    ) -> None:
+        if robot is None or camera is None or target is None:
+            config = result.summary.get("config")
+            if not isinstance(config, dict):
+                raise VizError(
+                    "the result has no experiment config (summary['config']): pass robot, "
+                    "camera and target explicitly"
+                )
+            from vservo.experiment import experiment_from_dict
+
+            exp = experiment_from_dict(config, str(result.summary.get("config_source", "<result>")))
+            robot = robot or exp.plant
+            camera = camera or exp.camera
+            target = target or exp.target
+        self.result = result
+        self.robot = robot
+        self.camera = camera
+        self.target = target
+        self.fps = float(fps)
+        self.frames = sample_frames(result, camera, fps)
+        self.visual_model = _visuals(robot, meshes)
+        self.radius = target.radius_for(camera)
+        depths = depth_of(camera, self.frames.p)
+        self.image_depth = 0.35 * float(np.nanmedian(depths)) if np.any(depths > 0) else 0.3
+        self.border = image_border(camera, *self.frames.image.values())
+        self._pin = None
+
+    # ------------------------------------------------------------------ geometry helpers
+    def image_point(self, xy: np.ndarray) -> np.ndarray:
+        """Where pixel(s) ``xy`` lie on the displayed image plane, base frame [m]."""
+        xy = np.asarray(xy, float)
+        return back_project(self.camera, xy, np.full(xy.shape[:-1], self.image_depth))
+
+    def _image_corners(self) -> np.ndarray:
+        (x0, x1), (y0, y1) = self.border
+        return self.image_point(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]))
+
+    def joint_origins(self) -> np.ndarray:
+        """(F·n, 3) joint origins over all frames (for framing the view)."""
+        model = self.robot.model
+        data = model.createData()
+        pts = []
+        for q in self.frames.q[:: max(1, len(self.frames) // 50)]:
+            pin.forwardKinematics(model, data, q)
+            pts.extend(data.oMi[j].translation.copy() for j in range(1, model.njoints))
+        return np.array(pts)
+
+    def view_pose(self, about_origin: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(look-at point, eye) of a view camera that frames robot, paths and camera.
+
+        Seen from 30° elevation, 55° in azimuth off the camera's back (−60° for a camera
+        looking straight down), far enough for the workspace box (or, with
+        ``about_origin``, the ball around the base-frame origin holding it) to fill the
+        75° field of view of meshcat's camera.
+        """
+        pts = np.vstack(
+            [
+                self.joint_origins(),
+                self.frames.p,
+                self.frames.p_desired,
+                self.camera.position[None],
+                self._image_corners(),
+            ]
+        )
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if about_origin:
+            centre = np.zeros(3)
+            radius = float(np.max(np.linalg.norm(pts, axis=1)))
+        else:
+            low, high = pts.min(axis=0), pts.max(axis=0)
+            centre = (low + high) / 2.0
+            radius = float(np.max(np.linalg.norm(pts - centre, axis=1)))
+        radius = max(radius, 0.1)
+        # azimuth: 55° off the camera's back (so the image plane is seen from its front side,
+        # obliquely), or −60° for a camera looking straight down; elevation 30°
+        back = -self.camera.K_z
+        if math.hypot(back[0], back[1]) > 0.2:
+            az = math.atan2(back[1], back[0]) + math.radians(55.0)
+        else:
+            az = math.radians(-60.0)
+        el = math.radians(30.0)
+        direction = np.array(
+            [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)]
+        )
+        distance = 1.0 * radius / math.sin(math.radians(75.0) / 2.0)
+        return centre, centre + distance * direction
+
+    # ------------------------------------------------------------------ writing
+    def load(self, vis, about_origin: bool = True) -> None:
+        """Send the static scene (objects, paths, view camera) and the first frame.
+
+        ``about_origin``: the view camera looks at the base origin (what meshcat's orbit
+        controls expect); ``False`` looks at the workspace centre, for a page that then sets
+        ``viewer.controls.target`` to :attr:`orbit_target` (the HTML replay does).
+        """
+        import_meshcat()
+        import meshcat.geometry as mg
+        from pinocchio.visualize import MeshcatVisualizer
+
+        viz = MeshcatVisualizer(
+            self.robot.model, pin.GeometryModel(), self.visual_model, copy_models=False
+        )
+        viz.initViewer(viewer=vis)
+        viz.loadViewerModel(rootNodeName=ROBOT_ROOT)
+        self._pin = viz
+        root = vis["vservo"]
+        root["target"].set_object(
+            mg.Sphere(self.radius), mg.MeshLambertMaterial(color=RED, reflectivity=0.3)
+        )
+        # camera: frustum to the image border at the display depth, optical axis, image plane
+        c = self.camera.position
+        corners = self._image_corners()
+        edges = []
+        for k in range(4):
+            edges += [c, corners[k], corners[k], corners[(k + 1) % 4]]
+        cam = root["camera"]
+        cam["frustum"].set_object(_line(np.array(edges), CAMERA_COLOR, segments=True))
+        depth = float(np.nanmax(depth_of(self.camera, self.frames.p)))
+        axis_end = c + self.camera.K_z * depth
+        cam["axis"].set_object(_line(np.array([c, axis_end]), AXIS_COLOR))
+        (x0, x1), (y0, y1) = self.border
+        centre = self.image_point(np.array([(x0 + x1) / 2, (y0 + y1) / 2]))
+        width = float(np.linalg.norm(corners[1] - corners[0]))
+        height = float(np.linalg.norm(corners[3] - corners[0]))
+        plane = np.eye(4)
+        plane[:3, :3] = self.camera.rotation.T  # plane axes = image x, y; normal = optical axis
+        plane[:3, 3] = centre
+        cam["image"].set_object(
+            mg.Box([width, height, 1e-4]),
+            mg.MeshBasicMaterial(color=0xFFFFFF, transparent=True, opacity=0.55),
+        )
+        cam["image"].set_transform(plane)
+        cam["border"].set_object(_line(np.vstack([corners, corners[:1]]), CAMERA_COLOR))
+        marker = 0.02 * max(width, height)
+        for name in self.frames.image:
+            root["image"][name].set_object(
+                mg.Sphere(marker), mg.MeshBasicMaterial(color=IMAGE_MARKERS[name])
+            )
+        paths = root["paths"]
+        paths["travelled"].set_object(_line(self.frames.p, RED))
+        paths["desired"].set_object(_line(self.frames.p_desired, GREEN))
+        root["desired"].set_object(mg.Sphere(0.6 * self.radius), mg.MeshBasicMaterial(color=GREEN))
+        self.orbit_target = self.set_view(vis, about_origin)
+        self.show(vis, 0)
+
+    def set_view(self, vis, about_origin: bool = False) -> np.ndarray:
+        """Place the view camera through the ``/Cameras/default`` paths (pitfall 4).
+
+        meshcat's three.js world is y-up (its scene root is R_x(−90°)) and the camera's
+        parents cancel that rotation, so the camera position and the orbit-controls target are
+        three.js world coordinates ``(x, z, −y)``. The orbit target stays (0, 0, 0) unless a
+        page script moves it: returns the target to set there (zero with ``about_origin``).
+        """
+        centre, eye = self.view_pose(about_origin)
+        vis["/Cameras/default"].set_transform(np.eye(4))
+        vis["/Cameras/default/rotated/<object>"].set_property(
+            "position", [float(eye[0]), float(eye[2]), float(-eye[1])]
+        )
+        return np.array([centre[0], centre[2], -centre[1]])
+
+    def show(self, vis, k: int) -> None:
+        """Write frame ``k`` (robot, sphere, markers) into ``vis`` or an animation frame."""
+        if self._pin is None:
+            raise RuntimeError("Scene.load(vis) must be called before show()")
+        f = self.frames
+        self._pin.viewer = vis
+        self._pin.display(f.q[k])
+        root = vis["vservo"]
+        _set_position(root["target"], f.p[k])
+        _set_position(root["desired"], f.p_desired[k])
+        for name, xy in f.image.items():
+            _set_position(root["image"][name], self.image_point(xy[k]))
+
+    def animation(self, vis) -> Any:
+        """A ``meshcat.animation.Animation`` of every frame at :attr:`fps`."""
+        from meshcat.animation import Animation
+
+        anim = Animation(default_framerate=self.fps)
+        try:
+            for k in range(len(self.frames)):
+                with anim.at_frame(vis, k) as frame:
+                    self.show(frame, k)
+        finally:
+            self._pin.viewer = vis
+        return anim
