@@ -125,7 +125,8 @@ CASES = [
         "kinematic_loop.type",
         (
             "unknown kinematic controller 'ibvs'",
-            "Valid: indirect_adaptive_ibvs",
+            "Valid: ",
+            "indirect_adaptive_ibvs",
             "package.module:Class",
         ),
     ),
@@ -133,7 +134,12 @@ CASES = [
         "unknown-dynamic-type",
         _set("dynamic_loop.type", "slotine"),
         "dynamic_loop.type",
-        ("unknown dynamic controller 'slotine'", "Did you mean 'slotine_li'?", "Valid: slotine_li"),
+        (
+            "unknown dynamic controller 'slotine'",
+            "Did you mean 'slotine_li'?",
+            "Valid: ",
+            "slotine_li, ",
+        ),
     ),
     Case(
         "unknown-controller-param",

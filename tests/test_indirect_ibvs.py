@@ -266,3 +266,224 @@ def test_observer_starts_at_measurement_by_default(paper_robot):
     ctrl = IndirectAdaptiveIBVS([-5.67, -4.35, 9.82, 7.53], [0.027, 0.021], "paper_3r")
     ctrl.configure(ControllerContext(paper_robot, initial_features=np.array([213.9, 0.0, 100.0])))
     assert ctrl.state_blocks()[0].initial.tolist() == [213.9, 0.0]
+
+
+# --------------------------------------------------------------------------- options (issue 3)
+UR5_CAMERA = Camera(
+    np.array([600.0, 590.0]),
+    np.array([5.0, -3.0]),
+    rotation_from_sequence([("x", 170.0), ("z", 20.0)]),
+    np.array([0.4, 0.1, 1.5]),
+)
+UR5_Q = np.array([0.3, -1.2, 1.6, -1.9, -1.5, 0.2])
+NULLSPACE = {
+    "type": "joint_centering",
+    "gain": [1.0, 0.5, 2.0, 1.0, 1.0, 3.0],
+    "q_center": [0.1] * 6,
+}
+DAMPED = {"type": "damped", "lambda": [20.0, 30.0, 50.0]}
+HADAMARD = {"type": "hadamard", "min_ratio": 0.999}  # always active: exercises the projection
+
+
+def ur5_controller(ur5, **options):
+    rng = np.random.default_rng(4)
+    tp, tz = CameraOnly(ur5).true_parameters(UR5_CAMERA, BETA)
+    a_perp = tp + 3.0 * rng.standard_normal(6)
+    a_z = tz + 0.02 * rng.standard_normal(3)
+    ctrl = IndirectAdaptiveIBVS(
+        a_perp.tolist(),
+        a_z.tolist(),
+        "camera_only",
+        p_xyo0=[0.0, 0.0],
+        gamma_perp=[0.3, 0.2, 0.3, 0.4, 0.3, 0.2],
+        gamma_z=1e-4,
+        principal_point=[5.0, -3.0],
+        **options,
+    )
+    ctrl.configure(ControllerContext(ur5))
+    return ctrl
+
+
+OPTION_CASES = {
+    "ur5_nullspace": ("ur5", {"nullspace": NULLSPACE}),
+    "ur5_damped": ("ur5", {"safeguard": DAMPED}),
+    "ur5_hadamard": ("ur5", {"safeguard": HADAMARD}),
+    "ur5_all": ("ur5", {"nullspace": NULLSPACE, "safeguard": [DAMPED, HADAMARD]}),
+    "paper_damped": ("paper", {"safeguard": DAMPED}),
+    "paper_hadamard": ("paper", {"safeguard": HADAMARD}),
+    "paper_damped_hadamard_on_bound": ("paper", {"safeguard": [HADAMARD, DAMPED]}),
+}
+
+
+def option_case(case, paper_robot, ur5):
+    robot_name, options = OPTION_CASES[case]
+    rng = np.random.default_rng(8)
+    if robot_name == "ur5":
+        robot, camera, q = ur5, UR5_CAMERA, UR5_Q
+        ctrl = ur5_controller(ur5, **options)
+        _kin, p_v, _ = measure(robot, camera, q, np.zeros(6))
+        x = np.concatenate([p_v[:2] + np.array([3.0, -2.0]), ctrl.initial_state()[2:]])
+    else:
+        robot, camera = paper_robot, paper_camera()
+        q = PAPER_Q0 + np.array([0.1, 0.05, -0.1])
+        ctrl = make_paper_controller(robot, **options)
+        a_perp = np.array([-5.67, -4.35, 9.82, 7.53])
+        if case.endswith("on_bound"):
+            a_perp = a_perp / np.linalg.norm(a_perp) * 28.28
+        x = np.concatenate([[205.0, 3.0], a_perp, [0.027, 0.021]])
+    v = 0.4 * rng.standard_normal(robot.n)
+    if "hadamard" in case:  # find a state where the update would lower the ratio
+        reference = paper_reference()
+        inp = inputs(robot, camera, reference, 0.37, q, v)
+        for _ in range(50):
+            if ctrl.compute(0.37, x, inp)[2]["projection_ratio"] == 1:
+                break
+            x = x.copy()
+            x[:2] = inp.p_xy + rng.normal(0.0, 300.0, 2)  # flips the sign of e_xy − e_o
+            if not case.endswith("on_bound"):
+                x[2:] *= 1 + 0.05 * rng.standard_normal(x.size - 2)
+        else:
+            raise AssertionError("no state with an active ratio projection found")
+    return robot, camera, ctrl, q, v, x
+
+
+@pytest.mark.parametrize("case", sorted(OPTION_CASES))
+def test_u_dot_matches_directional_difference_with_options(case, paper_robot, ur5):
+    robot, camera, ctrl, q, v, x = option_case(case, paper_robot, ur5)
+    reference = paper_reference()
+    t = 0.37
+    ref, _x_dot, diag = ctrl.compute(t, x, inputs(robot, camera, reference, t, q, v))
+    if "hadamard" in case:
+        assert diag["projection_ratio"] == 1
+    if case.endswith("on_bound"):
+        assert diag["projection_perp"] != 0
+    fd = u_dot_by_directional_difference(ctrl, robot, camera, reference, t, x, q, v)
+    np.testing.assert_allclose(ref.u_dot, fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
+
+
+def test_nullspace_task_keeps_the_image_task_and_moves_in_the_null_space(ur5):
+    reference = paper_reference()
+    plain = ur5_controller(ur5)
+    task = ur5_controller(ur5, nullspace=NULLSPACE)
+    x = np.concatenate([[3.0, -2.0], plain.initial_state()[2:]])
+    inp = inputs(ur5, UR5_CAMERA, reference, 0.2, UR5_Q, np.zeros(6))
+    u0 = plain.compute(0.2, x, inp)[0].u
+    u1 = task.compute(0.2, x, inp)[0].u
+    # Ĵ* of the controller, column by column (eq. 31): Ĵ* e_j = (u with ν = e_j ...) — use the
+    # fact that both solve Ĵ* u = ν: the difference is in the null space of Ĵ*.
+    B_perp, B_z, _, _ = plain.regressor_.tensors(UR5_Q, np.zeros(6))
+    a_perp, a_z = x[2:8], x[8:]
+    Jp, jz = np.einsum("p,ipn->in", a_perp, B_perp), a_z @ B_z
+    sa = inp.a**0.5
+    rox, roy = x[0] - 5.0, x[1] + 3.0
+    J_hat = np.vstack([sa * (Jp[0] - rox * jz), sa * (Jp[1] - roy * jz), -2 * inp.a * sa * jz])
+    np.testing.assert_allclose(J_hat @ (u1 - u0), 0.0, atol=1e-9 * np.abs(J_hat).max())
+    z = np.array(NULLSPACE["gain"]) * (np.array(NULLSPACE["q_center"]) - UR5_Q)
+    P = np.eye(6) - np.linalg.pinv(J_hat) @ J_hat
+    np.testing.assert_allclose(u1 - u0, P @ z, rtol=1e-8, atol=1e-10)
+
+
+def test_hadamard_projection_does_not_lower_the_ratio_through_the_estimates(ur5, paper_robot):
+    reference = paper_reference()
+    for case in ("ur5_hadamard", "paper_hadamard"):
+        robot, camera, ctrl, q, v, x = option_case(case, paper_robot, ur5)
+        inp = inputs(robot, camera, reference, 0.37, q, v)
+        _, x_dot, diag = ctrl.compute(0.37, x, inp)
+
+        def ratio(a_hat, ctrl=ctrl, x=x, inp=inp):
+            return ctrl.compute(0.37, np.concatenate([x[:2], a_hat]), inp)[2]["jacobian_ratio"]
+
+        h = 1e-6
+        slope = (ratio(x[2:] + h * x_dot[2:]) - ratio(x[2:] - h * x_dot[2:])) / (2 * h)
+        assert abs(slope) < 1e-6 * (1 + np.abs(x_dot[2:]).max())
+        assert diag["projection_ratio"] == 1
+
+
+def test_damped_inverse_survives_a_singular_estimate(paper_robot):
+    reference = paper_reference()
+    x = np.concatenate([[210.0, 0.0], np.zeros(4), [0.027, 0.021]])  # â⊥ = 0: Ĵ* rank 1
+    inp = inputs(paper_robot, paper_camera(), reference, 0.1, PAPER_Q0, np.zeros(3))
+    ctrl = make_paper_controller(paper_robot, bounds_perp=None, safeguard=DAMPED)
+    ref, _, diag = ctrl.compute(0.1, x, inp)
+    assert np.all(np.isfinite(ref.u)) and np.all(np.isfinite(ref.u_dot))
+    assert diag["jacobian_ratio"] < 1e-12  # the undamped estimate is singular
+
+
+def test_options_off_keep_the_paper_law(paper_robot):
+    """Explicit ``None`` options are the paper's law, bit for bit."""
+    reference = paper_reference()
+    a = make_paper_controller(paper_robot)
+    b = make_paper_controller(paper_robot, nullspace=None, safeguard=None)
+    assert not b.extended_ and b.min_ratio_ is None
+    x = np.concatenate([[205.0, 3.0], [-5.67, -4.35, 9.82, 7.53], [0.027, 0.021]])
+    inp = inputs(paper_robot, paper_camera(), reference, 0.5, PAPER_Q0, np.full(3, 0.1))
+    (u0, ud0), xd0, _ = a.compute(0.5, x, inp)
+    (u1, ud1), xd1, _ = b.compute(0.5, x, inp)
+    assert np.array_equal(u0, u1) and np.array_equal(ud0, ud1) and np.array_equal(xd0, xd1)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"nullspace": {"type": "joint_centering", "gain": 1.0}}, "n > 3"),
+        ({"nullspace": {"type": "posture"}}, "joint_centering"),
+        ({"safeguard": {"type": "damped", "lambda": -1.0}}, "lambda"),
+        ({"safeguard": {"type": "hadamard", "min_ratio": 2.0}}, "min_ratio"),
+        ({"safeguard": {"type": "clip"}}, "damped"),
+    ],
+)
+def test_bad_options_are_named(paper_robot, options, message):
+    with pytest.raises(ParameterError, match=message) as info:
+        make_paper_controller(paper_robot, **options)
+    assert info.value.param == next(iter(options))
+
+
+def test_check_controller_with_options(ur5, paper_robot):
+    from vservo.testing import check_controller
+
+    params = dict(
+        parameterization={"type": "paper_3r", "placement": "above"},
+        a_perp0=[-5.67, -4.35, 9.82, 7.53],
+        a_z0=[0.027, 0.021],
+        p_xyo0=[210.0, 0.0],
+        safeguard=[DAMPED, {"type": "hadamard", "min_ratio": 0.05}],
+    )
+    check_controller(IndirectAdaptiveIBVS, paper_robot, params)
+    ctrl = IndirectAdaptiveIBVS(
+        [58.0, 0, 0, 0, -58.0, 0], [0, 0, -0.1], nullspace=NULLSPACE, safeguard=DAMPED
+    )
+    check_controller(ctrl, ur5)
+
+
+def test_model_area_rate_replaces_the_measured_one(paper_robot):
+    """area_rate: model uses ȧ ≈ −2 a^{3/2} ĵ_z θ̇ from the estimate, whatever is measured."""
+    camera, reference = paper_camera(), paper_reference()
+    q = PAPER_Q0 + np.array([0.1, 0.05, -0.1])
+    v = np.array([0.3, -0.2, 0.4])
+    x = np.concatenate([[205.0, 3.0], [-5.67, -4.35, 9.82, 7.53], [0.027, 0.021]])
+    inp = inputs(paper_robot, camera, reference, 0.4, q, v)
+    model = make_paper_controller(paper_robot, area_rate="model")
+    measured = make_paper_controller(paper_robot)
+    B_z = model.regressor_.tensors(q, v)[1]
+    a_dot_model = -2.0 * inp.a**1.5 * float((x[6:] @ B_z) @ v)
+    ref_model, xd_model, _ = model.compute(0.4, x, inp._replace(a_dot=123.0))
+    ref_meas, xd_meas, _ = measured.compute(0.4, x, inp._replace(a_dot=a_dot_model))
+    np.testing.assert_allclose(ref_model.u_dot, ref_meas.u_dot, rtol=1e-12)
+    np.testing.assert_array_equal(ref_model.u, ref_meas.u)
+    np.testing.assert_array_equal(xd_model, xd_meas)
+    assert not np.allclose(ref_model.u_dot, measured.compute(0.4, x, inp)[0].u_dot)
+    with pytest.raises(ParameterError) as info:
+        make_paper_controller(paper_robot, area_rate="filtered")
+    assert info.value.param == "area_rate"
+
+
+def test_paper_scenario_converges_with_the_model_area_rate():
+    from vservo.experiment import load_experiment
+    from vservo.integrators import make_integrator
+
+    exp = load_experiment()
+    exp.kinematic.set_params(area_rate="model")
+    exp.integrator = make_integrator("adaptive")
+    s = exp.run().summary
+    assert s["stop_reason"] is None
+    assert s["rms_exy_window"] <= 0.5 and s["rms_ea_window"] <= 0.15

@@ -109,7 +109,7 @@ def test_did_you_mean_for_a_misspelled_name() -> None:
     message = str(info.value)
     assert "unknown dynamic controller 'slotine_lee'" in message
     assert "Did you mean 'slotine_li'?" in message
-    assert "Valid: slotine_li" in message
+    assert "slotine_li," in message.split("Valid: ", 1)[1]
     assert "package.module:Class" in message
 
 
@@ -122,7 +122,7 @@ def test_unrelated_name_gets_no_suggestion() -> None:
     with pytest.raises(RegistryError) as info:
         resolve("dynamic", "zzzz")
     assert "Did you mean" not in str(info.value)
-    assert "Valid: slotine_li" in str(info.value)
+    assert "slotine_li," in str(info.value).split("Valid: ", 1)[1]
 
 
 def test_builtin_name_of_the_other_loop_is_unknown() -> None:

@@ -19,13 +19,24 @@ import inspect
 from importlib import metadata
 from typing import Any
 
-from vservo.controllers import IndirectAdaptiveIBVS, SlotineLiAdaptive
+from vservo.controllers import (
+    ComputedTorque,
+    IndirectAdaptiveIBVS,
+    PDGravity,
+    SlidingMode,
+    SlotineLiAdaptive,
+    VelocityServo,
+    VSRelayAdaptive,
+)
 from vservo.controllers.base import (
     Controller,
     DynamicController,
     KinematicController,
     ParameterError,
 )
+from vservo.controllers.calibrated_ibvs import CalibratedIBVS
+from vservo.controllers.direct_mrac_ibvs import DirectMRACIBVS
+from vservo.controllers.variable_structure_ibvs import VariableStructureIBVS
 
 __all__ = ["RegistryError", "available", "make_controller", "register", "resolve"]
 
@@ -114,3 +125,11 @@ def make_controller(loop: str, name: str, params: dict[str, Any] | None = None) 
 
 register("indirect_adaptive_ibvs", IndirectAdaptiveIBVS)
 register("slotine_li", SlotineLiAdaptive)
+register("sliding_mode", SlidingMode)
+register("vs_relay", VSRelayAdaptive)
+register("computed_torque", ComputedTorque)
+register("pd_gravity", PDGravity)
+register("velocity_servo", VelocityServo)
+register("calibrated_ibvs", CalibratedIBVS)
+register("direct_mrac_ibvs", DirectMRACIBVS)
+register("variable_structure_ibvs", VariableStructureIBVS)

@@ -13,21 +13,37 @@ from vservo.controllers.base import (
     StopSimulation,
     VelocityReference,
 )
+from vservo.controllers.calibrated_ibvs import CalibratedIBVS
+from vservo.controllers.computed_torque import ComputedTorque
+from vservo.controllers.direct_mrac_ibvs import DirectMRACIBVS
 from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
+from vservo.controllers.pd_gravity import PDGravity
+from vservo.controllers.sliding_mode import SlidingMode
 from vservo.controllers.slotine_li import SlotineLiAdaptive
+from vservo.controllers.variable_structure_ibvs import VariableStructureIBVS
+from vservo.controllers.velocity_servo import VelocityServo
+from vservo.controllers.vs_relay import VSRelayAdaptive
 
 __all__ = [
+    "CalibratedIBVS",
+    "ComputedTorque",
     "Controller",
     "ControllerContext",
+    "DirectMRACIBVS",
     "DynamicController",
     "DynamicInput",
     "IndirectAdaptiveIBVS",
     "KinematicController",
     "KinematicInput",
+    "PDGravity",
     "ParameterError",
     "SingularJacobianError",
+    "SlidingMode",
     "SlotineLiAdaptive",
     "StateBlock",
     "StopSimulation",
+    "VSRelayAdaptive",
+    "VariableStructureIBVS",
     "VelocityReference",
+    "VelocityServo",
 ]

@@ -27,6 +27,32 @@ exactly (see :func:`lyapunov_terms`). Both estimates are projected into norm ann
 it is known (θ̇ measured, ȧ_c measured, ṗ_xyo and â̇ from this controller): no image velocity.
 For ``n > 3`` the derivative of the pseudo-inverse solution, with ``w = (ĴĴᵀ)⁻¹ν``, is
 ``u̇ = Ĵ̇ᵀw + Ĵ⁺(ν̇ − Ĵ̇u − ĴĴ̇ᵀw)``.
+
+Options (all off by default; with them off the paper's law is computed exactly as above):
+
+* **Null-space secondary task** (``n > 3``, Remark 3), ``nullspace={type: joint_centering,
+  gain: k, q_center: q_c}``: with ``z = k ∘ (q_c − q)`` (``k`` scalar or per joint),
+
+      u = Ĵ⁺ν + (I − Ĵ⁺Ĵ) z = z + Ĵᵀ w,   w = M⁻¹(ν − Ĵ z),  M = ĴĴᵀ
+
+  so ``Ĵ* u = ν`` is unchanged (the task lives in the null space of Ĵ*). Its rate, with
+  ``ż = −k ∘ θ̇``: ``ẇ = M⁻¹(ν̇ − Ĵ̇z − Ĵż − Ṁw)``, ``u̇ = ż + Ĵ̇ᵀw + Ĵᵀẇ``,
+  ``Ṁ = Ĵ̇Ĵᵀ + ĴĴ̇ᵀ``. ``q_center`` defaults to the middle of the joint limits (0 where
+  a joint has none).
+* **Damped inverse** (``safeguard={type: damped, lambda: λ}``, any n): damped least squares,
+  the same formulas with ``M = ĴĴᵀ + Λ²``, ``Λ = diag(λ)`` — λ a scalar or one value per
+  row ``[λ_x, λ_y, λ_a]`` in the rows' units (px/rad, px/rad, px²/rad) — and ``Ṁ = Ĵ̇Ĵᵀ + ĴĴ̇ᵀ``
+  (Λ is constant). Then ``Ĵ*u = ν`` only approximately, but ``u`` stays bounded when Ĵ* loses
+  rank (math.md §6).
+* **Hadamard-ratio projection** (``safeguard={type: hadamard, min_ratio: r}``): with
+  ``ℓ(â) = log(|det F| / Π‖F_i‖)`` (``F = Ĵ*`` for n = 3, ``Ĵ*Ĵ*ᵀ`` for n > 3), when the
+  ratio ``e^ℓ ≤ r`` and the update would lower it (``∇ℓᵀâ̇ < 0``), the update is projected
+  onto the level set: ``â̇ ← â̇ − (∇ℓᵀâ̇ / ∇ℓᵀΓ∇ℓ) Γ∇ℓ`` (after the norm projections). It only
+  stops the *estimates* from lowering the ratio (θ and the features move it too) — a
+  Cheah-style heuristic with no proof. ``∂ℓ/∂â_k`` is exact:
+  ``tr(F⁻¹ ∂F/∂â_k) − Σ_i F_iᵀ ∂F_i/∂â_k / ‖F_i‖²``, ``∂Ĵ*/∂â_k = S B[:, k, :]``.
+
+Both safeguards can be combined as a list. ``u̇`` is exact for whatever is enabled.
 """
 
 from __future__ import annotations
@@ -49,9 +75,12 @@ from vservo.controllers.linalg import inverse3, matvec3
 from vservo.controllers.projection import PROJECTION_KINDS, project_update
 from vservo.kinematic_regressors import KinematicRegressor, make_kinematic_regressor
 
-__all__ = ["AZ_LAWS", "IndirectAdaptiveIBVS"]
+__all__ = ["AZ_LAWS", "NULLSPACE_TASKS", "SAFEGUARDS", "IndirectAdaptiveIBVS"]
 
 AZ_LAWS = ("corrected", "printed")
+AREA_RATES = ("measured", "model")
+NULLSPACE_TASKS = ("joint_centering",)
+SAFEGUARDS = ("damped", "hadamard")
 
 
 class IndirectAdaptiveIBVS(KinematicController):
@@ -83,7 +112,16 @@ class IndirectAdaptiveIBVS(KinematicController):
         The controller's value of ``O_c`` [px].
     singular_tol : float
         Stop the run when the Hadamard ratio of Ĵ* (``|det|`` over the product of row norms,
-        for n > 3 of ``Ĵ*Ĵ*ᵀ``) drops below this.
+        for n > 3 of ``Ĵ*Ĵ*ᵀ``) drops below this (with damping: of the damped matrix).
+    nullspace : dict, optional
+        ``{type: joint_centering, gain: k, q_center: [...]}`` (n > 3 only; module docs).
+    safeguard : dict or list of dict, optional
+        ``{type: damped, lambda: λ or [λ_x, λ_y, λ_a]}`` and/or
+        ``{type: hadamard, min_ratio: r}`` (module docs).
+    area_rate : {"measured", "model"}
+        Where ``ȧ_c`` comes from (math.md §4): the measured rate (Remark 4, default) or the
+        controller's own estimate ``ȧ_c ≈ −2 a_c^{3/2} ĵ_z θ̇`` (eq. 8 with ``β J_z ≈ ĵ_z``),
+        for a camera that gives no area rate. It enters only u̇ (via ν̇ and d/dt Ĵ*).
     """
 
     def __init__(
@@ -102,6 +140,9 @@ class IndirectAdaptiveIBVS(KinematicController):
         az_law: str = "corrected",
         principal_point=(0.0, 0.0),
         singular_tol: float = 1e-6,
+        nullspace: dict | None = None,
+        safeguard: dict | list | None = None,
+        area_rate: str = "measured",
     ) -> None:
         self.a_perp0 = a_perp0
         self.a_z0 = a_z0
@@ -117,6 +158,9 @@ class IndirectAdaptiveIBVS(KinematicController):
         self.az_law = az_law
         self.principal_point = principal_point
         self.singular_tol = singular_tol
+        self.nullspace = nullspace
+        self.safeguard = safeguard
+        self.area_rate = area_rate
 
     # ----------------------------------------------------------------- configure
     def configure(self, ctx: ControllerContext) -> None:
@@ -161,6 +205,11 @@ class IndirectAdaptiveIBVS(KinematicController):
         if not 0.0 <= tol < 1.0:
             raise ParameterError("singular_tol", f"must be in [0, 1), got {tol}")
         self.singular_tol_ = tol
+        if self.area_rate not in AREA_RATES:
+            raise ParameterError(
+                "area_rate", f"unknown {self.area_rate!r}; valid: {', '.join(AREA_RATES)}"
+            )
+        self.model_area_rate_ = self.area_rate == "model"
         weighted = self.projection == "gamma"
         self.proj_gamma_perp_ = self.gamma_perp_ if weighted else None
         self.proj_gamma_z_ = self.gamma_z_ if weighted else None
@@ -173,6 +222,69 @@ class IndirectAdaptiveIBVS(KinematicController):
         self.K_k_floats_ = ((k00, k01), (k10, k11), float(K_k[2, 2]))
         (o00, o01), (o10, o11) = self.K_o_.tolist()
         self.K_o_floats_ = ((o00, o01), (o10, o11))
+        self._configure_options(ctx)
+
+    def _configure_options(self, ctx: ControllerContext) -> None:
+        n = ctx.n
+        self.ns_gain_ = self.ns_center_ = None
+        if self.nullspace is not None:
+            spec = self.nullspace
+            if not isinstance(spec, dict) or spec.get("type") not in NULLSPACE_TASKS:
+                raise ParameterError(
+                    "nullspace",
+                    f"expected {{type: {'|'.join(NULLSPACE_TASKS)}, gain: k, q_center: [...]}}, "
+                    f"got {spec!r}",
+                )
+            unknown = sorted(set(spec) - {"type", "gain", "q_center"})
+            if unknown:
+                raise ParameterError(
+                    "nullspace", f"unknown key(s) {unknown}; valid: type, gain, q_center"
+                )
+            if n <= 3:
+                raise ParameterError(
+                    "nullspace",
+                    f"a null-space task needs n > 3 joints (Ĵ* is 3×n); the robot has n = {n}",
+                )
+            gain = np.asarray(spec.get("gain", 1.0), float)
+            gain = np.full(n, float(gain)) if gain.ndim == 0 else gain
+            gain = as_vector(gain, n, "nullspace")
+            if np.any(gain < 0):
+                raise ParameterError("nullspace", f"gain must be >= 0, got {gain.tolist()}")
+            if spec.get("q_center") is None:
+                model = ctx.robot.model
+                lo = np.asarray(model.lowerPositionLimit, float)
+                hi = np.asarray(model.upperPositionLimit, float)
+                ok = np.isfinite(lo) & np.isfinite(hi) & (hi > lo) & (hi - lo < 1e10)
+                center = np.where(ok, 0.5 * (lo + hi), 0.0)
+            else:
+                center = as_vector(spec["q_center"], n, "nullspace")
+            self.ns_gain_, self.ns_center_ = gain, center
+        self.damping_ = None
+        self.min_ratio_ = None
+        if self.safeguard is not None:
+            specs = self.safeguard if isinstance(self.safeguard, list) else [self.safeguard]
+            for spec in specs:
+                kind = spec.get("type") if isinstance(spec, dict) else None
+                if kind == "damped" and set(spec) <= {"type", "lambda"}:
+                    lam = np.asarray(spec.get("lambda", 1.0), float)
+                    lam = as_vector(
+                        np.full(3, float(lam)) if lam.ndim == 0 else lam, 3, "safeguard"
+                    )
+                    if np.any(lam <= 0):
+                        raise ParameterError("safeguard", f"lambda must be > 0, got {lam.tolist()}")
+                    self.damping_ = np.diag(lam * lam)
+                elif kind == "hadamard" and set(spec) <= {"type", "min_ratio"}:
+                    r = float(as_vector([spec.get("min_ratio", 0.05)], 1, "safeguard")[0])
+                    if not 0 < r < 1:
+                        raise ParameterError("safeguard", f"min_ratio must be in (0, 1), got {r}")
+                    self.min_ratio_ = r
+                else:
+                    raise ParameterError(
+                        "safeguard",
+                        f"expected {{type: damped, lambda: λ}} or {{type: hadamard, min_ratio: r}}"
+                        f" (or a list of them), got {spec!r}",
+                    )
+        self.extended_ = self.ns_gain_ is not None or self.damping_ is not None
 
     def state_blocks(self) -> list[StateBlock]:
         return [
@@ -215,6 +327,8 @@ class IndirectAdaptiveIBVS(KinematicController):
         G = a_hat @ B
         sa = a**0.5
         a32 = a * sa
+        if self.model_area_rate_:
+            a_dot = -2.0 * a32 * float(G[2] @ inp.v)
         rox, roy = xo - Ox, yo - Oy
         S = np.array([[sa, 0.0, -sa * rox], [0.0, sa, -sa * roy], [0.0, 0.0, -2.0 * a32]])
         A = S @ G
@@ -223,18 +337,21 @@ class IndirectAdaptiveIBVS(KinematicController):
         eox, eoy = xo - px, yo - py
         exo, eyo = xo - pdx, yo - pdy  # p_o − p_d (observer centroid)
         nu = (vdx - (kk00 * exo + kk01 * eyo), vdy - (kk10 * exo + kk11 * eyo), vda - k_a * e_a)
-        AAt = A if n == 3 else A @ A.T
-        inv, ratio = inverse3(AAt)
-        if not ratio >= self.singular_tol_:
-            raise SingularJacobianError(
-                f"estimated feature Jacobian singular at t = {t:.4f} s "
-                f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
-            )
-        if n == 3:
-            u = matvec3(inv, *nu)
+        if self.extended_:
+            u, w, inv, inv_M, z, ratio = self._extended_solve(t, A, nu, inp.q)
         else:
-            w = matvec3(inv, *nu)
-            u = A.T @ w
+            AAt = A if n == 3 else A @ A.T
+            inv, ratio = inverse3(AAt)
+            if not ratio >= self.singular_tol_:
+                raise SingularJacobianError(
+                    f"estimated feature Jacobian singular at t = {t:.4f} s "
+                    f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
+                )
+            if n == 3:
+                u = matvec3(inv, *nu)
+            else:
+                w = matvec3(inv, *nu)
+                u = A.T @ w
 
         # Observer (29) and adaptation (32-33) along Y(θ, u) = B u.
         Yu = B @ u  # (3, p+q): rows [Y⊥(θ,u) | 0] and [0 | Y_z(θ,u)]
@@ -262,6 +379,9 @@ class IndirectAdaptiveIBVS(KinematicController):
             )
         if self.bounds_z_ is not None:
             g[p:], proj_z = project_update(a_hat[p:], g[p:], *self.bounds_z_, self.proj_gamma_z_)
+        proj_ratio = 0
+        if self.min_ratio_ is not None and ratio <= self.min_ratio_ and inv is not None:
+            proj_ratio = self._project_ratio(A, S, B, inv, g)
 
         # u̇ in closed form: d/dt Ĵ* = Ṡ G + S Ġ from known rates only.
         G_dot = a_hat @ B_dot + g @ B
@@ -281,7 +401,9 @@ class IndirectAdaptiveIBVS(KinematicController):
             ady - (kk10 * exo_dot + kk11 * eyo_dot),
             ada - k_a * (a_dot - vda),
         )
-        if n == 3:
+        if self.extended_:
+            u_dot = self._extended_rate(A, A_dot, w, inv_M, z, nu_dot, inp.v)
+        elif n == 3:
             r0, r1, r2 = (A_dot @ u).tolist()
             u_dot = matvec3(inv, nu_dot[0] - r0, nu_dot[1] - r1, nu_dot[2] - r2)
         else:
@@ -295,4 +417,70 @@ class IndirectAdaptiveIBVS(KinematicController):
             "projection_perp": proj_perp,
             "projection_z": proj_z,
         }
+        if self.min_ratio_ is not None:
+            diagnostics["projection_ratio"] = proj_ratio
         return VelocityReference(u, u_dot), x_dot, diagnostics
+
+    # ----------------------------------------------------------------- options
+    def _extended_solve(self, t, A, nu, q):
+        """Null-space task and/or damped inverse: ``u = z + Aᵀ M⁻¹(ν − A z)`` (module docs).
+
+        Returns ``(u, w, inv_F, inv_M, z, ratio)`` with ``F = A`` (n = 3) or ``AAᵀ`` and
+        ``ratio`` its Hadamard ratio (the undamped one, for diagnostics and the projection).
+        """
+        n = self.n_
+        AAt = A @ A.T
+        inv_F, ratio = inverse3(A if n == 3 else AAt)
+        if self.damping_ is None:
+            inv_M, ratio_M = inv_F, ratio
+        else:
+            M = AAt + self.damping_
+            inv_M, ratio_M = inverse3(M)
+        if not ratio_M >= self.singular_tol_:
+            raise SingularJacobianError(
+                f"estimated feature Jacobian singular at t = {t:.4f} s "
+                f"(Hadamard ratio {ratio_M:.2e} < {self.singular_tol_:.0e})"
+            )
+        if self.ns_gain_ is None:
+            z = None
+            w = matvec3(inv_M, *nu)
+            u = A.T @ w
+        else:
+            z = self.ns_gain_ * (self.ns_center_ - q)
+            r0, r1, r2 = (A @ z).tolist()
+            w = matvec3(inv_M, nu[0] - r0, nu[1] - r1, nu[2] - r2)
+            u = z + A.T @ w
+        return u, w, inv_F, inv_M, z, ratio
+
+    def _extended_rate(self, A, A_dot, w, inv_M, z, nu_dot, v):
+        """``u̇ = ż + Ȧᵀw + Aᵀẇ``, ``ẇ = M⁻¹(ν̇ − Ȧz − Aż − Ṁw)`` (module docs)."""
+        M_dot = A_dot @ A.T
+        M_dot += M_dot.T
+        rhs = np.asarray(nu_dot) - M_dot @ w
+        if z is not None:
+            z_dot = -self.ns_gain_ * v
+            rhs -= A_dot @ z + A @ z_dot
+        w_dot = matvec3(inv_M, *rhs.tolist())
+        u_dot = A_dot.T @ w + A.T @ w_dot
+        if z is not None:
+            u_dot += z_dot
+        return u_dot
+
+    def _project_ratio(self, A, S, B, inv_F, g) -> int:
+        """Project ``g`` (in place) so that it does not lower the Hadamard ratio (docs)."""
+        Fi = np.array(inv_F).reshape(3, 3)
+        C = np.einsum("ij,jkn->ikn", S, B)  # ∂A/∂â_k = C[:, k, :]
+        if self.n_ == 3:
+            rn2 = np.einsum("ij,ij->i", A, A)
+            grad = np.einsum("ji,ikj->k", Fi, C) - np.einsum("ij,ikj->k", A / rn2[:, None], C)
+        else:
+            F = A @ A.T
+            W = F / np.einsum("ij,ij->i", F, F)[:, None]
+            grad = 2.0 * np.einsum("ij,ikj->k", Fi @ A, C)
+            grad -= np.einsum("il,ikj,lj->k", W, C, A) + np.einsum("il,ij,lkj->k", W, A, C)
+        slope = float(grad @ g)
+        if slope >= 0.0:
+            return 0
+        gg = self.gamma_ @ grad
+        g -= (slope / float(grad @ gg)) * gg
+        return 1

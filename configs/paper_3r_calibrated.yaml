@@ -1,0 +1,59 @@
+# Baseline: classical (calibrated) IBVS on the paper's Section 4 scenario. The controller knows
+# the camera exactly (set `rotation` to e.g. [[x, 180.0], [z, 120.0]] for the paper's 120-degree
+# misaligned prior: it then does not converge, the negative control of issue 3).
+# Known: camera (focal, rotation, beta), arm kinematics; adapted in the kinematic loop: nothing.
+name: paper_3r_calibrated
+description: >-
+  Calibrated IBVS (interaction matrix at the current features, true camera) in cascade with
+  Slotine-Li adaptive torque control on the paper's 3R arm.
+
+robot:                       # the plant (truth)
+  source: paper_3r           # robots/paper_3r.urdf
+  target_frame: target       # sphere centre at the tip of link 3
+  q0: [0.0, -0.7853981633974483, 1.5707963267948966]   # [0, -pi/4, pi/2] rad
+  v0: [0.0, 0.0, 0.0]
+
+camera:                      # the true camera: p_cam = R (p_b - p_bc)
+  focal: [581.816, 581.816]  # f * alpha = 0.008 m * 72727 px/m
+  principal_point: [0.0, 0.0]
+  position: [0.0, 0.0, 1.0]  # 1 m above the shoulder
+  rotation: [[x, 180.0], [z, 0.0]]   # R = R_x(pi) R_z(phi), true phi = 0
+
+target:
+  beta: 0.1                  # a_c = (beta z_c)^-2; radius = 1/(sqrt(pi) f alpha beta) = 9.70 mm
+
+reference:                   # p_d(t) = offset + sum_k amplitude sin(omega t + phase)
+  offset: [210.0, -60.0, 95.0]
+  terms:
+    - amplitude: [30.0, 30.0, 3.0]
+      omega: [0.6283185307179586, 0.6283185307179586, 0.1]    # pi/5, pi/5, 0.1 rad/s
+      phase: [0.0, 1.6, 0.0]
+    - amplitude: [30.0, 30.0, 0.0]
+      omega: [0.9424777960769379, 0.9424777960769379, 0.0]    # 1.5 pi/5 rad/s
+      phase: [0.0, 1.6, 0.0]
+
+kinematic_loop:
+  type: calibrated_ibvs
+  params:                    # the controller's belief about the camera
+    focal: [581.816, 581.816]
+    principal_point: [0.0, 0.0]
+    rotation: [[x, 180.0], [z, 0.0]]   # the true rotation (phi = 0)
+    position: [0.0, 0.0, 1.0]
+    beta: 0.1
+    interaction: current     # current | desired | mean
+    K_k: 2.0
+
+dynamic_loop:
+  type: slotine_li
+  params:
+    regressor: paper_3r                     # the paper's 6 parameters
+    a_d0: [0.166, 0.302, 0.011, 0.0114, 10.36, 0.4136]
+    K_D: 2.0
+    gamma_d: 1.0
+
+simulation:
+  duration: 30.0
+  integrator: rk4            # or: adaptive (embedded Runge-Kutta with error control)
+  dt: 0.001
+  record_dt: 0.01
+  metrics_window: 10.0

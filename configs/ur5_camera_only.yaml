@@ -1,0 +1,89 @@
+# UR5: the indirect adaptive cascade on an example-robot-data arm.
+#
+# What is KNOWN: the arm's kinematics (URDF), so the camera-only parameterization applies
+# (math.md §2(i)): the controller adapts only the camera, a_perp = beta [fa_x R[0], fa_y R[1]]
+# (6 numbers) and a_z = beta R[2] (3 numbers).
+# What is ADAPTED: the camera (rotation, focal length, beta) through a_perp and a_z, and the
+# 36 base inertial parameters of the arm (Slotine-Li, regressor: base).
+# What is WRONG at t = 0: the prior camera is the true one rotated by 45 deg about the axis
+# (0.3, 1, 0.2) (through its optical centre) with a focal length 20 % too long; a_perp0 and
+# a_z0 are CameraOnly(robot).true_parameters(prior_camera, prior_beta) of that camera, with
+# prior_beta = 1/(r sqrt(pi) f_prior) (the sphere radius r is known, so beta fa and hence
+# |a_perp| are right, and the focal error shows as |a_z0| = beta / 1.2). The inertial prior
+# a_d0 is 1.25 x the true base parameters (every link 25 % too heavy).
+#
+# Eye-to-hand camera 1.43 m from the target, looking at the target's initial position
+# (rotation: look_at), so the target stays near the image centre over the whole reference;
+# the reference moves the centroid by ~±45 px and the area by ±15 % (depth ±7 %).
+# Gains were tuned for this scene, honestly: with the paper's values (K_k 2, gamma_perp ~0.6)
+# the image error creeps at 1-2 px for 20 s, even with computed torque in place of Slotine-Li
+# (so it is the kinematic loop's adaptation that is slow, not the dynamic loop). K_k 5, K_o 8,
+# gamma_perp 3 and gamma_z 2e-5 (small because a_c ~ 221 px enters as a_c^3/2) give
+# RMS |e_xy| ~0.4 px and |e_a| ~0.1 px over the last 5 s of the 20 s run; the estimates converge
+# only partly (no persistent excitation). Checked by tests/test_arm_configs.py.
+name: ur5_camera_only
+description: >-
+  UR5, eye-to-hand camera: indirect adaptive IBVS (camera-only parameterization,
+  prior camera rotated by 45 deg and focal 20 % off) in cascade with base-parameter Slotine-Li.
+
+robot:
+  source: ur5
+  target_frame: tool0
+  target_offset: [0, 0, 0.1]   # sphere centre in the tool0 frame [m]
+  q0: [0, -1.2, 1.6, -1.97, -1.57, 0]
+  v0: [0, 0, 0, 0, 0, 0]
+
+camera:
+  focal: [600.0, 600.0]          # px
+  principal_point: [0.0, 0.0]
+  image_bounds: [[-320.0, 320.0], [-240.0, 240.0]]
+  position: [1.8098, 0.7093, 0.6502]     # target(q0) + [1.2, 0.6, 0.5] [m]
+  rotation: {look_at: [0.6098, 0.1093, 0.1502]}   # the target at q0
+
+target:
+  radius: 0.02                   # m
+
+reference:                       # starts at the initial features: p_d(0) = p_v(0)
+  offset: [0, -30, 220.7]
+  terms:
+    - amplitude: [30, 30, 33.1]
+      omega: [0.5, 0.5, 0.3]
+      phase: [0.0, 1.6, 0.0]
+    - amplitude: [15, -15, 0]
+      omega: [0.8, 0.8, 0.0]
+      phase: [0.0, 0.0, 0.0]
+
+kinematic_loop:
+  type: indirect_adaptive_ibvs
+  params:
+    parameterization: camera_only
+    # prior camera (45 deg off, focal x1.2). True values, for reference:
+    #   a_perp = [-12.616, 25.231, 0, 8.8112, 4.4056, -26.433]
+    #   a_z    = [-0.039405, -0.019702, -0.016419]
+    a_perp0: [-10.6097, 21.7218, 14.5387, -11.8019, 10.0192, -23.5819]
+    a_z0: [-0.0323919, -0.0207663, 0.00738813]
+    K_k: 5.0
+    K_o: 8.0
+    gamma_perp: 3.0
+    gamma_z: 2.0e-5
+
+dynamic_loop:
+  type: slotine_li
+  params:
+    regressor: base              # 36 identifiable combinations of the inertial parameters
+    K_D: 10.0
+    gamma_d: 0.5
+    a_d0: [
+      0, 5.54115, 0, 2.21266, 0, 0.242142, -2.19377, 0,
+      1.99845, 3.45553, 0, 0.744565, 0, -0.064153, 2.71609, 0,
+      0.022231, 0.005761, 0, 0.280036, 0, -0.002067, 0, -0.274275,
+      0, 0, 0, 0, 0, 0, 0.295696, 0,
+      0.021421, 0, 0, 0.316552,
+    ]
+
+simulation:
+  duration: 20.0
+  integrator: rk4
+  dt: 0.001
+  record_dt: 0.01
+  metrics_window: 5.0

@@ -1,0 +1,71 @@
+"""``vservo list``: the installed console script prints what a config can name."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = shutil.which("vservo") or str(Path(sys.executable).with_name("vservo"))
+
+
+def vservo(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([SCRIPT, *args], capture_output=True, text=True, timeout=120, check=False)
+
+
+@pytest.fixture(scope="module")
+def listing() -> str:
+    proc = vservo("list")
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_lists_every_builtin_controller_with_class_description_and_params(listing):
+    assert "kinematic controllers (kinematic_loop.type)" in listing
+    assert "dynamic controllers (dynamic_loop.type)" in listing
+    for name, cls in [
+        ("indirect_adaptive_ibvs", "vservo.controllers.indirect_ibvs:IndirectAdaptiveIBVS"),
+        ("slotine_li", "vservo.controllers.slotine_li:SlotineLiAdaptive"),
+        ("sliding_mode", "vservo.controllers.sliding_mode:SlidingMode"),
+        ("vs_relay", "vservo.controllers.vs_relay:VSRelayAdaptive"),
+        ("computed_torque", "vservo.controllers.computed_torque:ComputedTorque"),
+        ("pd_gravity", "vservo.controllers.pd_gravity:PDGravity"),
+        ("velocity_servo", "vservo.controllers.velocity_servo:VelocityServo"),
+    ]:
+        assert any(line.split()[:2] == [name, cls] for line in listing.splitlines()), name
+    # one-line description (first docstring line) and parameters with defaults
+    assert "Slotine-Li adaptive torque control in cascade with a kinematic loop." in listing
+    assert "params: a_d0=<required>, regressor='base', K_D=2.0, gamma_d=1.0" in listing
+    assert "params: time_constant=0.0, tau_min=0.01" in listing
+
+
+def test_lists_parameterizations_robots_and_configs(listing):
+    for name in ("camera_only", "camera_geometry", "paper_3r", "full", "base"):
+        assert f"\n  {name} " in listing
+    assert "robots (robot.source; or a URDF path)" in listing
+    assert "paper_3r" in listing and "ur5" in listing and "panda" in listing
+    for config in ("paper_3r.yaml", "ur5_camera_only.yaml", "panda_camera_only.yaml"):
+        assert re.search(rf"\n  {re.escape(config)} +run ", listing), config
+
+
+def test_one_section_and_json():
+    proc = vservo("list", "robots")
+    assert proc.returncode == 0
+    assert proc.stdout.startswith("robots") and "controllers" not in proc.stdout
+    proc = vservo("list", "controllers", "--json")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    dynamic = {c["name"]: c for c in data["controllers"]["dynamic"]}
+    assert dynamic["computed_torque"]["params"] == {"K_v": 10.0}
+    assert dynamic["sliding_mode"]["loop"] == "dynamic"
+
+
+def test_unknown_section_is_a_usage_error():
+    proc = vservo("list", "widgets")
+    assert proc.returncode == 2
+    assert "invalid choice" in proc.stderr

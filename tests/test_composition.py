@@ -1,0 +1,68 @@
+"""Composition: every registered kinematic loop with every registered dynamic loop runs through
+the same runner (paper 3R scene, 0.1 s horizon): no exception, finite signals.
+
+Kinematic-loop parameters come from the shipped paper-3R configs (one per kinematic type);
+a kinematic loop without such a config is reported as missing rather than skipped silently.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from vservo.experiment import experiment_from_dict
+from vservo.registry import available
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+PAPER_A_D0 = [0.166, 0.302, 0.011, 0.0114, 10.36, 0.4136]
+DYNAMIC_PARAMS = {
+    "slotine_li": {"a_d0": PAPER_A_D0, "regressor": "paper_3r"},
+    "sliding_mode": {"a_d0": PAPER_A_D0, "regressor": "paper_3r"},
+    "vs_relay": {"a_bar": [0.3, 0.4, 0.02, 0.02, 15.0, 0.8], "regressor": "paper_3r"},
+    "computed_torque": {},
+    "pd_gravity": {"K_D": [5.0, 5.0, 0.5]},
+    "velocity_servo": {"time_constant": 0.02},
+}
+
+
+def _paper_configs() -> dict[str, dict]:
+    """One paper-3R config per kinematic-loop type (the first in name order)."""
+    out: dict[str, dict] = {}
+    for path in sorted(CONFIGS.glob("paper_3r*.yaml")):
+        data = yaml.safe_load(path.read_text())
+        if not isinstance(data, dict) or "kinematic_loop" not in data:
+            continue
+        out.setdefault(data["kinematic_loop"]["type"], data)
+    return out
+
+
+PAPER = _paper_configs()
+BUILTIN_KINEMATIC = sorted(
+    n for n, c in available("kinematic").items() if c.__module__.startswith("vservo.")
+)
+BUILTIN_DYNAMIC = sorted(
+    n for n, c in available("dynamic").items() if c.__module__.startswith("vservo.")
+)
+
+
+def test_every_builtin_has_a_scene():
+    assert set(BUILTIN_DYNAMIC) <= set(DYNAMIC_PARAMS), "add the new dynamic loop to DYNAMIC_PARAMS"
+    missing = [k for k in BUILTIN_KINEMATIC if k not in PAPER]
+    assert not missing, f"no configs/paper_3r*.yaml uses kinematic loop(s) {missing}"
+
+
+@pytest.mark.parametrize("dynamic", BUILTIN_DYNAMIC)
+@pytest.mark.parametrize("kinematic", [k for k in BUILTIN_KINEMATIC if k in PAPER])
+def test_pair_runs(kinematic, dynamic):
+    data = copy.deepcopy(PAPER[kinematic])
+    data["dynamic_loop"] = {"type": dynamic, "params": DYNAMIC_PARAMS[dynamic]}
+    data["simulation"] = {"duration": 0.1, "integrator": "rk4", "dt": 1e-3, "record_dt": 0.01}
+    result = experiment_from_dict(data, f"<{kinematic} + {dynamic}>").run()
+    assert result.stop_reason is None
+    assert result.t[-1] == pytest.approx(0.1)
+    for name in ("q", "v", "u", "u_dot", "tau", "p_v"):
+        assert np.all(np.isfinite(result[name])), name

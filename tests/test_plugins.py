@@ -1,0 +1,130 @@
+"""Entry-point plugins (group ``vservo.controllers``): lazy, named errors, never fatal."""
+
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+import yaml
+
+from vservo import registry
+from vservo.experiment import experiment_from_dict
+from vservo.registry import RegistryError, make_controller, resolve
+
+TESTS = Path(__file__).resolve().parent
+GROUP = registry.ENTRY_POINT_GROUP
+
+
+def _eps(**values: str) -> dict[str, metadata.EntryPoint]:
+    return {n: metadata.EntryPoint(name=n, value=v, group=GROUP) for n, v in values.items()}
+
+
+@pytest.fixture
+def fake_plugins(monkeypatch: pytest.MonkeyPatch):
+    monkeypatch.syspath_prepend(str(TESTS))
+    eps = _eps(
+        damping="plugin_controllers:Damping",
+        broken_import="vservo_no_such_plugin_module:Controller",
+        broken_attr="plugin_controllers:DoesNotExist",
+        not_a_controller="plugin_controllers:NotAController",
+    )
+    monkeypatch.setattr(registry, "_entry_points", lambda: eps)
+    return eps
+
+
+def test_an_entry_point_resolves_by_name(fake_plugins):
+    import plugin_controllers
+
+    assert resolve("dynamic", "damping") is plugin_controllers.Damping
+    ctrl = make_controller("dynamic", "damping", {"K": 4.0})
+    assert ctrl.get_params() == {"K": 4.0}
+
+
+def test_an_entry_point_runs_in_an_experiment(fake_plugins):
+    data = yaml.safe_load((TESTS.parent / "configs" / "paper_3r.yaml").read_text())
+    data = copy.deepcopy(data)
+    data["dynamic_loop"] = {"type": "damping", "params": {"K": 3.0}}
+    data["simulation"]["duration"] = 0.05
+    result = experiment_from_dict(data, "<entry point>").run()
+    assert result.stop_reason is None
+
+
+@pytest.mark.parametrize(
+    ("name", "detail"),
+    [
+        ("broken_import", "ModuleNotFoundError: No module named 'vservo_no_such_plugin_module'"),
+        ("broken_attr", "AttributeError"),
+    ],
+)
+def test_a_broken_entry_point_gives_a_clear_registry_error(fake_plugins, name, detail):
+    with pytest.raises(RegistryError) as info:
+        resolve("dynamic", name)
+    message = str(info.value)
+    assert f"plugin controller {name!r}" in message
+    assert fake_plugins[name].value in message
+    assert "failed to load" in message and detail in message
+
+
+def test_an_entry_point_that_is_not_a_controller_is_rejected(fake_plugins):
+    with pytest.raises(RegistryError, match="is not a DynamicController subclass"):
+        resolve("dynamic", "not_a_controller")
+
+
+def test_plugins_are_suggested_and_builtins_win(fake_plugins):
+    with pytest.raises(RegistryError) as info:
+        resolve("dynamic", "dampin")
+    assert "Did you mean 'damping'?" in str(info.value)
+    assert "broken_import" in str(info.value)  # listed, not loaded
+    # a registered name is resolved without touching entry points
+    assert resolve("dynamic", "slotine_li").__name__ == "SlotineLiAdaptive"
+
+
+def test_broken_plugins_do_not_break_the_listing(fake_plugins):
+    from vservo.catalog import catalog
+
+    dynamic = {c["name"]: c for c in catalog()["controllers"]["dynamic"]}
+    assert dynamic["damping"]["params"] == {"K": 1.0}
+    assert dynamic["damping"]["origin"].startswith("plugin")
+    broken = catalog()["controllers"]["?"]
+    assert {c["name"] for c in broken} == {"broken_import", "broken_attr", "not_a_controller"}
+
+
+def test_installed_broken_plugin_does_not_break_import_vservo(tmp_path):
+    """A real (dist-info) installation of a broken and a good plugin, in a fresh interpreter."""
+    dist = tmp_path / "vservo_fake_plugins-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: vservo-fake-plugins\nVersion: 0.1\n"
+    )
+    (dist / "entry_points.txt").write_text(
+        f"[{GROUP}]\n"
+        "broken = vservo_no_such_plugin_module:X\n"
+        "damping = plugin_controllers:Damping\n"
+    )
+    code = (
+        "import vservo\n"
+        "from vservo.registry import RegistryError, resolve\n"
+        "print(resolve('dynamic', 'damping').__name__)\n"
+        "try:\n"
+        "    resolve('dynamic', 'broken')\n"
+        "except RegistryError as exc:\n"
+        "    print('RegistryError:', exc)\n"
+    )
+    env_path = f"{tmp_path}:{TESTS}"
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": env_path, "PATH": "/usr/bin:/bin"},
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0] == "Damping"
+    assert lines[1].startswith("RegistryError: plugin controller 'broken'")
+    assert "vservo_no_such_plugin_module" in lines[1]

@@ -1,0 +1,35 @@
+"""The damped-inverse safeguard of IndirectAdaptiveIBVS (math.md §6) on a prior the plain law
+cannot survive: φ̂(0) = 150° (true 0), kinematic loop with an ideal velocity servo."""
+
+from __future__ import annotations
+
+import numpy as np
+from kinematic_scenarios import paper_config, run_config
+
+from vservo.config import load_yaml
+
+
+def _rotated_prior(phi_deg: float) -> dict:
+    params = load_yaml(None)[0]["kinematic_loop"]["params"]
+    ap = np.array(params["a_perp0"])
+    r2, r3 = np.hypot(ap[0], ap[2]), np.hypot(ap[1], ap[3])  # β fα l2, β fα l3 of the prior
+    c, s = np.cos(np.radians(phi_deg)), np.sin(np.radians(phi_deg))
+    return dict(params, a_perp0=[r2 * c, r3 * c, r2 * s, r3 * s])
+
+
+def _run(params: dict, duration: float, integrator: str = "rk4") -> dict:
+    data = paper_config("indirect_adaptive_ibvs", params, duration)
+    data["simulation"] = {"duration": duration, "integrator": integrator, "metrics_window": 2.0}
+    return run_config(data).summary
+
+
+def test_damped_inverse_rescues_a_150_degree_prior():
+    params = _rotated_prior(150.0)
+    # Without the safeguard Ĵ* collapses: the adaptive integrator stops on the singular
+    # estimate at t ≈ 0.22 s (with RK4 1 ms the run goes on but diverges: 66 px RMS, 515 px peak).
+    plain = _run(params, 1.0, "adaptive")
+    assert plain["stop_reason"] is not None and "singular" in plain["stop_reason"]
+    damped = _run(dict(params, safeguard={"type": "damped", "lambda": [5.0, 5.0, 20.0]}), 6.0)
+    assert damped["stop_reason"] is None
+    assert damped["min_jacobian_ratio"] < 1e-3  # Ĵ* did pass near singularity
+    assert damped["rms_exy_window"] < 1.5  # measured 0.69 px at 8 s, 0.38 px at 10 s
