@@ -257,3 +257,41 @@ def test_urdf_path_and_shipped_name_load_the_same_robot(tmp_path, monkeypatch):
     assert Robot.load("paper_3r").n == 3
     assert "paper_3r" in available_robots()["shipped"]
     assert "ur5" in available_robots()["example-robot-data"]
+
+
+def test_user_urdf_with_package_meshes_and_missing_frame(tmp_path):
+    """A URDF a user brings: package:// meshes resolve through package_dirs; errors list frames."""
+    meshes = tmp_path / "pkgs" / "myarm" / "meshes"
+    meshes.mkdir(parents=True)
+    (meshes / "tri.stl").write_text(
+        "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\n"
+        "vertex 0 0.1 0\nendloop\nendfacet\nendsolid t\n"
+    )
+    urdf = tmp_path / "arm" / "arm.urdf"
+    urdf.parent.mkdir()
+    urdf.write_text(
+        """<robot name="myarm">
+  <link name="base"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+  <link name="l1">
+    <inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0"
+      iyz="0"/></inertial>
+    <visual><geometry><mesh filename="package://myarm/meshes/tri.stl"/></geometry></visual>
+  </link>
+  <joint name="tip_joint" type="fixed"><parent link="l1"/><child link="tip"/>
+    <origin xyz="0.3 0 0"/></joint>
+  <link name="tip"/>
+</robot>"""
+    )
+    robot = Robot.load(str(urdf), "tip", package_dirs=[str(tmp_path / "pkgs")])
+    assert robot.visual_model is not None and robot.visual_model.ngeoms == 1
+    assert robot.visual_model.geometryObjects[0].meshPath.endswith("tri.stl")
+    np.testing.assert_allclose(
+        robot.target_position(np.array([np.pi / 2])), [0, 0.3, 0], atol=1e-12
+    )
+    with pytest.raises(RobotError, match=r"Available frames: .*tip") as info:
+        Robot.load(str(urdf), "tool0", package_dirs=[str(tmp_path / "pkgs")])
+    assert info.value.key == "target_frame"
+    with pytest.raises(RobotError, match="is not a folder"):
+        Robot.load(str(urdf), "tip", package_dirs=[str(tmp_path / "nope")])

@@ -57,9 +57,12 @@ from vservo.registry import make_controller, register
 from vservo.results import Result
 from vservo.robot import Robot, RobotError, TargetKinematics, available_robots
 from vservo.runner import CascadeRunner
+from vservo.sampled import SampledCascadeRunner
+from vservo.sensing import ActuationOptions, FeatureSensor, SensingOptions
 
 __all__ = [
     "RK4",
+    "ActuationOptions",
     "BaseParameters",
     "Camera",
     "CameraError",
@@ -74,6 +77,7 @@ __all__ = [
     "DynamicRegressor",
     "EmbeddedRK",
     "Experiment",
+    "FeatureSensor",
     "FullInertial",
     "IndirectAdaptiveIBVS",
     "Integrator",
@@ -86,6 +90,8 @@ __all__ = [
     "Result",
     "Robot",
     "RobotError",
+    "SampledCascadeRunner",
+    "SensingOptions",
     "SingularJacobianError",
     "SlotineLiAdaptive",
     "SphereTarget",

@@ -4,7 +4,9 @@ An experiment file has these top-level sections (``configs/paper_3r.yaml`` is th
 reference; every key is listed in the README):
 
 ``name``, ``description``, ``robot``, ``nominal_robot`` (optional), ``camera``, ``target``,
-``reference``, ``kinematic_loop``, ``dynamic_loop``, ``simulation``.
+``reference``, ``kinematic_loop``, ``dynamic_loop``, ``simulation``, and the optional realism
+sections ``sensing`` and ``actuation`` (:func:`parse_sensing`, :func:`parse_actuation`,
+:mod:`vservo.sensing`; ``simulation.controller_rate`` selects sampled-data control).
 
 Every error is a :class:`ConfigError` whose message names the file, the key path and the valid
 choices, e.g. ``paper.yaml: kinematic_loop.params.K_k: must be positive definite``. YAML is
@@ -32,15 +34,25 @@ from vservo.camera import (
 )
 from vservo.reference import SumOfSines
 from vservo.robot import Robot, RobotError
+from vservo.sensing import (
+    AREA_RATES,
+    ON_TARGET_LOST,
+    PROJECTIONS,
+    ActuationOptions,
+    SensingError,
+    SensingOptions,
+)
 
 __all__ = [
     "DEFAULT_CONFIG",
     "ConfigError",
     "Section",
     "load_yaml",
+    "parse_actuation",
     "parse_camera",
     "parse_reference",
     "parse_robot",
+    "parse_sensing",
     "parse_target",
 ]
 
@@ -170,7 +182,15 @@ def parse_robot(sec: Section) -> tuple[Robot, np.ndarray, np.ndarray]:
     """``robot:`` → (Robot, q0, v0)."""
     sec.check_keys(
         ("source",),
-        ("target_frame", "target_offset", "locked_joints", "lock_configuration", "q0", "v0"),
+        (
+            "target_frame",
+            "target_offset",
+            "locked_joints",
+            "lock_configuration",
+            "package_dirs",
+            "q0",
+            "v0",
+        ),
     )
     robot = load_robot(sec)
     q0 = sec.vector("q0", robot.n, default=robot.neutral())
@@ -195,8 +215,13 @@ def load_robot(sec: Section) -> Robot:
     if frame is not None and not isinstance(frame, str):
         raise sec.error("target_frame", f"expected a frame name, got {frame!r}")
     offset = sec.vector("target_offset", 3, default=np.zeros(3))
+    package_dirs = sec.get("package_dirs", []) or []
+    if not isinstance(package_dirs, list) or not all(isinstance(d, str) for d in package_dirs):
+        raise sec.error("package_dirs", f"expected a list of folders, got {package_dirs!r}")
+    here = Path(sec.file).parent if Path(sec.file).is_file() else Path(".")
+    package_dirs = [str(here / d) if not Path(d).is_absolute() else d for d in package_dirs]
     try:
-        return Robot.load(source, frame, offset, locked, lock_cfg)
+        return Robot.load(source, frame, offset, locked, lock_cfg, package_dirs)
     except RobotError as exc:
         raise sec.error(exc.key, str(exc)) from None
 
@@ -268,3 +293,145 @@ def parse_reference(sec: Section) -> SumOfSines:
         return SumOfSines(offset, *(np.reshape(rows[k], (-1, 3)) for k in rows))
     except ValueError as exc:
         raise ConfigError(f"{sec.file}: {sec.path}: {exc}") from None
+
+
+SENSING_KEYS = (
+    "frame_rate",
+    "latency_frames",
+    "latency",
+    "pixel_noise",
+    "area_noise",
+    "quantize",
+    "outliers",
+    "area_rate",
+    "area_rate_filter",
+    "projection",
+    "image_pipeline",
+    "seed",
+    "on_target_lost",
+)
+ACTUATION_KEYS = ("torque_limit", "velocity_limit", "position_limit", "friction")
+
+
+def _integer(sec: Section, key: str, default: int) -> int:
+    value = sec.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise sec.error(key, f"expected a whole number, got {value!r}")
+    if value < 0:
+        raise sec.error(key, f"must be >= 0, got {value}")
+    return value
+
+
+def parse_sensing(sec: Section) -> SensingOptions:
+    """``sensing:`` → SensingOptions (see :mod:`vservo.sensing`); every key optional.
+
+    ``quantize``: true (1 px), false or a grid [px]; ``outliers``: ``{probability, scale}``;
+    ``image_pipeline``: true/false or ``{supersample: k}``.
+    """
+    sec.check_keys((), SENSING_KEYS)
+    kw: dict[str, Any] = {}
+    if sec.get("frame_rate") is not None:
+        kw["frame_rate"] = sec.number("frame_rate", positive=True)
+    if "latency_frames" in sec.data:
+        kw["latency_frames"] = _integer(sec, "latency_frames", 0)
+    for key in ("latency", "pixel_noise", "area_noise"):
+        if key in sec.data:
+            value = sec.number(key)
+            if value < 0:
+                raise sec.error(key, f"must be >= 0, got {value}")
+            kw[key] = value
+    if "area_rate_filter" in sec.data:
+        kw["area_rate_filter"] = sec.number("area_rate_filter", positive=True)
+    quantize = sec.get("quantize", False)
+    if isinstance(quantize, bool):
+        kw["quantize"] = 1.0 if quantize else 0.0
+    else:
+        kw["quantize"] = sec.number("quantize", positive=True)
+    if sec.get("outliers") is not None:
+        osec = sec.section("outliers")
+        osec.check_keys(("probability", "scale"))
+        prob = osec.number("probability")
+        if not 0.0 <= prob <= 1.0:
+            raise osec.error("probability", f"must be in [0, 1], got {prob}")
+        kw["outlier_probability"] = prob
+        kw["outlier_scale"] = osec.number("scale", positive=True)
+    if sec.get("area_rate") == "model":
+        raise sec.error(
+            "area_rate",
+            "'model' is a controller option, not a sensor: set "
+            "kinematic_loop.params.area_rate: model (valid here: measured, filtered)",
+        )
+    kw["area_rate"] = sec.choice("area_rate", AREA_RATES, default="measured")
+    kw["projection"] = sec.choice("projection", PROJECTIONS, default="law7")
+    kw["on_target_lost"] = sec.choice("on_target_lost", ON_TARGET_LOST, default="stop")
+    pipeline = sec.get("image_pipeline", False)
+    if isinstance(pipeline, dict):
+        psec = sec.section("image_pipeline")
+        psec.check_keys((), ("supersample",))
+        kw["image_pipeline"] = True
+        kw["supersample"] = _integer(psec, "supersample", 1)
+        if not 1 <= kw["supersample"] <= 16:
+            raise psec.error("supersample", f"must be in 1..16, got {kw['supersample']}")
+    elif isinstance(pipeline, bool):
+        kw["image_pipeline"] = pipeline
+    else:
+        raise sec.error(
+            "image_pipeline", f"expected true, false or {{supersample: k}}, got {pipeline!r}"
+        )
+    kw["seed"] = _integer(sec, "seed", 0)
+    try:
+        return SensingOptions(**kw)
+    except SensingError as exc:
+        raise sec.error(exc.key, str(exc)) from None
+
+
+def _limit(sec: Section, key: str) -> Any:
+    value = sec.get(key)
+    if value is None or value == "urdf":
+        return value
+    if isinstance(value, bool) or isinstance(value, str):
+        raise sec.error(key, f"expected 'urdf', a number or one number per joint, got {value!r}")
+    if isinstance(value, int | float):
+        return sec.number(key, positive=True)
+    return sec.vector(key)
+
+
+def parse_actuation(sec: Section, robot: Robot) -> ActuationOptions:
+    """``actuation:`` → ActuationOptions, resolved once against the plant ``robot``.
+
+    ``torque_limit`` / ``velocity_limit``: ``urdf`` (the URDF ``effort`` / ``velocity``), a
+    number or one per joint; ``position_limit``: ``urdf`` or ``[[lower, upper], ...]``;
+    ``friction: {viscous, coulomb, coulomb_smoothing}`` (numbers or one per joint, ≥ 0).
+    """
+    sec.check_keys((), ACTUATION_KEYS)
+    kw: dict[str, Any] = {k: _limit(sec, k) for k in ("torque_limit", "velocity_limit")}
+    pos = sec.get("position_limit")
+    if pos is not None and pos != "urdf":
+        try:
+            arr = np.asarray(pos, dtype=float)
+        except (TypeError, ValueError):
+            raise sec.error(
+                "position_limit", f"expected 'urdf' or [[lower, upper], ...], got {pos!r}"
+            ) from None
+        if not np.all(np.isfinite(arr)):
+            raise sec.error("position_limit", f"must be finite, got {pos!r}")
+        pos = arr
+    kw["position_limit"] = pos
+    fsec = None
+    if sec.get("friction") is not None:
+        fsec = sec.section("friction")
+        fsec.check_keys((), ("viscous", "coulomb", "coulomb_smoothing"))
+        for key in ("viscous", "coulomb"):
+            value = fsec.get(key, 0.0)
+            if isinstance(value, bool) or isinstance(value, str):
+                raise fsec.error(key, f"expected a number or one number per joint, got {value!r}")
+            kw[key] = fsec.number(key, 0.0) if isinstance(value, int | float) else fsec.vector(key)
+        kw["coulomb_smoothing"] = fsec.number("coulomb_smoothing", default=0.01, positive=True)
+    options = ActuationOptions(**kw)
+    try:
+        options.resolve(robot.model)
+    except SensingError as exc:
+        friction_keys = ("viscous", "coulomb", "coulomb_smoothing")
+        where = fsec if fsec is not None and exc.key in friction_keys else sec
+        raise where.error(exc.key, str(exc)) from None
+    return options

@@ -21,9 +21,11 @@ from vservo.config import (
     Section,
     load_robot,
     load_yaml,
+    parse_actuation,
     parse_camera,
     parse_reference,
     parse_robot,
+    parse_sensing,
     parse_target,
 )
 from vservo.controllers.base import Controller, ParameterError
@@ -34,11 +36,13 @@ from vservo.registry import RegistryError, make_controller
 from vservo.results import Result
 from vservo.robot import Robot
 from vservo.runner import CascadeRunner
+from vservo.sampled import CONTROLLER_INTEGRATIONS, SampledCascadeRunner
+from vservo.sensing import ActuationOptions, SensingError, SensingOptions
 
 __all__ = ["Experiment", "experiment_from_dict", "load_experiment"]
 
 TOP_KEYS = ("robot", "camera", "target", "reference", "kinematic_loop", "dynamic_loop")
-OPTIONAL_TOP = ("name", "description", "nominal_robot", "simulation")
+OPTIONAL_TOP = ("name", "description", "nominal_robot", "simulation", "sensing", "actuation")
 INTEGRATORS = ("rk4", "adaptive")
 
 
@@ -63,9 +67,42 @@ class Experiment:
     window: float
     config: dict[str, Any]
     source: str
+    sensing: SensingOptions | None = None
+    actuation: ActuationOptions | None = None
+    controller_rate: float | None = None
+    controller_integration: str = "euler"
+
+    @property
+    def realistic(self) -> bool:
+        """Whether a sensing / actuation / sampled-data option is on (else the ideal runner)."""
+        return bool(
+            (self.sensing is not None and self.sensing.active)
+            or (self.actuation is not None and self.actuation.active)
+            or self.controller_rate is not None
+        )
 
     def runner(self) -> CascadeRunner:
-        """A runner with freshly cloned (unconfigured) controllers."""
+        """A runner with freshly cloned (unconfigured) controllers.
+
+        The ideal :class:`CascadeRunner` when every realism option is off (bit-identical
+        results), else a :class:`~vservo.sampled.SampledCascadeRunner`.
+        """
+        if self.realistic:
+            return SampledCascadeRunner(
+                self.plant,
+                self.camera,
+                self.target,
+                self.reference,
+                self.kinematic.clone(),
+                self.dynamic.clone(),
+                self.q0,
+                self.v0,
+                self.nominal,
+                sensing=self.sensing,
+                actuation=self.actuation,
+                controller_rate=self.controller_rate,
+                controller_integration=self.controller_integration,
+            )
         return CascadeRunner(
             self.plant,
             self.camera,
@@ -108,7 +145,18 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
     sec = top.section("simulation", default={})
     sec.check_keys(
         (),
-        ("duration", "integrator", "dt", "method", "rtol", "atol", "record_dt", "metrics_window"),
+        (
+            "duration",
+            "integrator",
+            "dt",
+            "method",
+            "rtol",
+            "atol",
+            "record_dt",
+            "metrics_window",
+            "controller_rate",
+            "controller_integration",
+        ),
     )
     duration = sec.number("duration", default=30.0, positive=True)
     kind = sec.choice("integrator", INTEGRATORS, default="rk4")
@@ -131,6 +179,26 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
     return duration, integrator, record_dt, window
 
 
+def _realism(
+    top: Section, plant: Robot
+) -> tuple[SensingOptions | None, ActuationOptions | None, float | None, str]:
+    """``sensing:``, ``actuation:``, ``simulation.controller_rate`` / ``controller_integration``."""
+    sensing = parse_sensing(top.section("sensing")) if "sensing" in top.data else None
+    actuation = None
+    if "actuation" in top.data:
+        actuation = parse_actuation(top.section("actuation"), plant)
+    sim = top.section("simulation", default={})
+    rate = None
+    if sim.get("controller_rate") is not None:
+        rate = sim.number("controller_rate", positive=True)
+    if "controller_integration" in sim.data and rate is None and not (sensing and sensing.sampled):
+        raise sim.error(
+            "controller_integration", "only used with sampled-data control (controller_rate)"
+        )
+    integration = sim.choice("controller_integration", CONTROLLER_INTEGRATIONS, default="euler")
+    return sensing, actuation, rate, integration
+
+
 def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experiment:
     """Validate a config mapping and build the experiment (see :mod:`vservo.config`)."""
     top = Section(data, "", source)
@@ -139,7 +207,14 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     if "nominal_robot" in data:
         nsec = top.section("nominal_robot")
         nsec.check_keys(
-            ("source",), ("target_frame", "target_offset", "locked_joints", "lock_configuration")
+            ("source",),
+            (
+                "target_frame",
+                "target_offset",
+                "locked_joints",
+                "lock_configuration",
+                "package_dirs",
+            ),
         )
         nominal = load_robot(nsec)
     else:
@@ -150,6 +225,7 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     kinematic, ksec = _controller(top, "kinematic_loop", "kinematic")
     dynamic, dsec = _controller(top, "dynamic_loop", "dynamic")
     duration, integrator, record_dt, window = _simulation(top)
+    sensing, actuation, controller_rate, controller_integration = _realism(top, plant)
     name = data.get("name") or Path(source).stem.strip("<>")
     exp = Experiment(
         name=str(name),
@@ -169,13 +245,23 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
         window=window,
         config=data,
         source=source,
+        sensing=sensing,
+        actuation=actuation,
+        controller_rate=controller_rate,
+        controller_integration=controller_integration,
     )
     try:  # configure once now, so parameter errors surface before any run
         exp.runner()
     except ParameterError as exc:
         loop_sec = ksec if exc.loop == "kinematic" else dsec
         raise ConfigError(f"{loop_sec.where('params.' + exc.param)}: {exc.detail}") from None
+    except SensingError as exc:
+        raise ConfigError(f"{source}: sensing.{exc.key}: {exc}") from None
     except ValueError as exc:
+        if str(exc).startswith("initial configuration: target"):
+            raise ConfigError(
+                f"{source}: camera: {exc} (check camera.position, camera.rotation, robot.q0)"
+            ) from None
         raise ConfigError(f"{source}: {exc}") from None
     return exp
 

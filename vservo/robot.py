@@ -20,7 +20,11 @@ target Jacobian ``J`` is the 3×n translational Jacobian of the target point in 
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+import os
+import sys
+import tempfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -68,6 +72,48 @@ class TargetKinematics:
     J: np.ndarray | None
     J_dot: np.ndarray | None
     data: pin.Data
+
+
+class _Captured:
+    def __init__(self, fh) -> None:
+        self.fh = fh
+
+    def text(self) -> str:
+        self.fh.flush()
+        self.fh.seek(0)
+        return self.fh.read().decode(errors="replace")
+
+
+@contextlib.contextmanager
+def _native_stderr():
+    """Capture what C++ code (urdfdom) writes to file descriptor 2 while parsing a URDF.
+
+    On success the captured text is written back to stderr unchanged; on failure the caller
+    folds its first line into a one-line error message (the CLI promises one line).
+    """
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield _Captured(tempfile.TemporaryFile())
+        return
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    with tempfile.TemporaryFile() as fh:
+        os.dup2(fh.fileno(), fd)
+        captured = _Captured(fh)
+        failed = False
+        try:
+            yield captured
+        except BaseException:
+            failed = True
+            raise
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
+            if not failed:
+                text = captured.text()
+                if text:
+                    sys.stderr.write(text)
 
 
 def _shipped_robots() -> dict[str, Path]:
@@ -187,6 +233,7 @@ class Robot:
         target_offset=None,
         locked_joints=(),
         lock_configuration=None,
+        package_dirs=(),
     ) -> Robot:
         """Load a robot from a URDF path, a shipped name or an example-robot-data name.
 
@@ -203,8 +250,12 @@ class Robot:
             Joints removed through ``pin.buildReducedModel``, fixed at ``lock_configuration``.
         lock_configuration : dict[str, float], optional
             Positions of locked joints [rad or m]; default the neutral configuration.
+        package_dirs : sequence of str
+            Folders searched for ``package://<name>/...`` mesh paths of a URDF (each folder
+            contains ``<name>/``); the URDF's own folder is always searched. Meshes are only
+            needed for visualization: a URDF whose meshes are missing still loads.
         """
-        model, visual, collision = cls._load_model(source)
+        model, visual, collision = cls._load_model(source, [str(d) for d in package_dirs])
         if locked_joints:
             model, visual, collision = cls._lock(
                 source, model, visual, collision, list(locked_joints), lock_configuration or {}
@@ -221,12 +272,15 @@ class Robot:
         )
 
     @staticmethod
-    def _load_model(source: str):
+    def _load_model(source: str, package_dirs: list[str]):
         path = Path(source).expanduser()
         if path.suffix.lower() == ".urdf" or path.is_file():
             if not path.is_file():
                 raise RobotError(f"URDF file {str(path)!r} does not exist")
-            return Robot._parse_urdf(path, [str(path.parent)])
+            for folder in package_dirs:
+                if not Path(folder).is_dir():
+                    raise RobotError(f"package dir {folder!r} is not a folder", key="package_dirs")
+            return Robot._parse_urdf(path, [str(path.parent), *package_dirs])
         shipped = _shipped_robots()
         if source in shipped:
             return Robot._parse_urdf(shipped[source], [str(shipped[source].parent)])
@@ -245,10 +299,13 @@ class Robot:
 
     @staticmethod
     def _parse_urdf(path: Path, package_dirs: list[str]):
-        try:
-            model = pin.buildModelFromUrdf(str(path))
-        except (RuntimeError, ValueError) as exc:
-            raise RobotError(f"URDF {str(path)!r} does not parse: {exc}") from exc
+        with _native_stderr() as native:
+            try:
+                model = pin.buildModelFromUrdf(str(path))
+            except (RuntimeError, ValueError) as exc:
+                detail = " ".join(line.strip() for line in native.text().splitlines()[:1])
+                detail = f" ({detail})" if detail else ""
+                raise RobotError(f"URDF {str(path)!r} does not parse: {exc}{detail}") from exc
         try:
             visual = pin.buildGeomFromUrdf(
                 model, str(path), pin.GeometryType.VISUAL, package_dirs=package_dirs

@@ -208,7 +208,11 @@ class CascadeRunner:
         """True values of the controllers' estimated state blocks (for reporting only)."""
         out = {}
         for ctrl in (self.kinematic, self.dynamic):
-            for name, value in ctrl.true_state(self.plant, self.camera, self.beta).items():
+            try:
+                values = ctrl.true_state(self.plant, self.camera, self.beta)
+            except ValueError:  # no true value in this model (e.g. a camera outside the
+                continue  # parameterization's form): report none rather than lose the run
+            for name, value in values.items():
                 out[name] = np.asarray(value, float).tolist()
         return out
 

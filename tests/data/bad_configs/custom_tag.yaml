@@ -1,0 +1,3 @@
+# a custom tag
+# expect-key: <file>
+robot: !robot paper_3r

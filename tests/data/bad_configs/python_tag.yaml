@@ -1,0 +1,3 @@
+# an object tag (never constructed: safe loading)
+# expect-key: <file>
+name: !!python/object/apply:os.system ["echo pwned"]

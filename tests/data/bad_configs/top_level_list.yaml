@@ -1,0 +1,4 @@
+# the top level is a list
+# expect-key: <file>
+- robot
+- camera

@@ -1,0 +1,498 @@
+"""The realistic cascade runner: sampled-data (dual-rate) control, camera timing, actuation.
+
+:class:`SampledCascadeRunner` is a separate code path from the ideal
+:class:`~vservo.runner.CascadeRunner` (whose hot path it leaves untouched); the experiment
+builds it only when a ``sensing:``, ``actuation:`` or ``simulation.controller_rate`` option
+is on (:mod:`vservo.sensing` documents the options). It runs in one of two modes.
+
+**Continuous** (no option needs sampling: only ``projection: exact``, torque saturation,
+friction, limit reporting). The closed loop stays one smooth-enough ODE ``ẋ = f(t, x)``
+integrated exactly as by the ideal runner; the options enter the right-hand side as pure
+functions of the state (``τ_applied = clip(τ)``, friction in the plant's ABA, the exact
+ellipse instead of law (7)).
+
+**Sampled** (``controller_rate``, a camera ``frame_rate``, latency, noise, quantization,
+outliers, the image pipeline, the filtered area rate or ``on_target_lost: hold``). The
+controllers are a **digital controller** at ``controller_rate`` [Hz] (default 4000 Hz: the
+paper scenario's first second, with its 120°-rotated camera prior and fast adaptation, diverges
+at 0.41 s with a 1 kHz controller and converges at 2 kHz and above; measured):
+
+* events are the controller samples ``t_k = k T_c`` and the camera frames ``t_j = j T_f``
+  (``T_f = 1/frame_rate``, default ``T_c``); at a frame the camera captures the plant's true
+  state through :class:`~vservo.sensing.FeatureSensor` (noise drawn once per frame from the
+  run's seeded generator) and the frame becomes available ``delay`` seconds later
+  (``latency_frames / frame_rate`` or ``latency``); the scene before t = 0 is taken as the one
+  at t = 0, so frame 0 is used until the first frame arrives;
+* at a sample the controller reads the **latest available frame** (zero-order hold) and the
+  joint encoders ``q(t_k), θ̇(t_k)``, evaluates the kinematic then the dynamic loop, and holds
+  ``τ`` (saturated) until ``t_{k+1}``; its own states (observer, estimates, filters) are
+  integrated **by the controller** over the sample period with its inputs held:
+  forward Euler ``x_{k+1} = x_k + T_c ẋ_k`` (``controller_integration: euler``, default, what
+  a real digital controller runs) or classical RK4 with the measurements and encoders held and
+  the reference evaluated at the stage times (``controller_integration: rk4``; the τ applied
+  is the one of the first stage);
+* between events the **plant** ``[q, θ̇]`` with ``τ`` held is integrated continuously by the
+  configured integrator (RK4 substeps of at most ``dt``, or the adaptive integrator restarted
+  on each interval); friction acts inside the plant's right-hand side.
+
+If both happen at the same instant the frame is captured first (a zero-latency frame taken at
+``t_k`` is used at ``t_k``). Recorded signals are sampled at ``record_dt`` and are
+right-continuous: at an event time they show the values after that event. Signals:
+
+``p_v``, ``e_xy``, ``e_a``   the **true** features (noise-free projection model) and errors
+                            against the reference at the record time (NaN while the target is
+                            not imaged with ``on_target_lost: hold``): metrics use them;
+``p_m``, ``a_dot_m``        the measurement the controller is using (held, delayed, noisy);
+``u``, ``u_dot``, ``tau``   held controller outputs (``tau`` = applied, after saturation),
+                            ``tau_cmd`` the controller's command; controller state blocks and
+                            diagnostics are those of the latest sample;
+flags                       ``tau_saturated``, ``velocity_limit_active``,
+                            ``position_limit_active`` (per joint, 0/1; when the option is on),
+                            ``target_visible`` (0/1, sampled mode).
+
+Stops (reason kept, data kept): non-finite state or command, target behind the camera or
+outside the image (``on_target_lost: stop``), a controller's
+:class:`~vservo.controllers.base.StopSimulation`, Ctrl-C (``"interrupted"``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from vservo.camera import Camera, CameraError, SphereTarget
+from vservo.controllers.base import (
+    DynamicController,
+    DynamicInput,
+    KinematicController,
+    KinematicInput,
+    StopSimulation,
+)
+from vservo.integrators import IntegrationStats, Integrator
+from vservo.metrics import DEFAULT_WINDOW, summarize
+from vservo.reference import SumOfSines
+from vservo.results import Result
+from vservo.robot import Robot
+from vservo.runner import CascadeRunner, Progress
+from vservo.sensing import ActuationOptions, FeatureSensor, SensingOptions
+
+__all__ = ["CONTROLLER_INTEGRATIONS", "DEFAULT_CONTROLLER_RATE", "SampledCascadeRunner"]
+
+DEFAULT_CONTROLLER_RATE = 4000.0
+CONTROLLER_INTEGRATIONS = ("euler", "rk4")
+_TOL = 1e-9  # [s] two event times closer than this are the same instant
+
+
+class SampledCascadeRunner(CascadeRunner):
+    """A cascade with realistic sensing and actuation (module docstring).
+
+    Parameters
+    ----------
+    plant, camera, target, reference, kinematic, dynamic, q0, v0, nominal
+        As for :class:`~vservo.runner.CascadeRunner`.
+    sensing : SensingOptions, optional
+    actuation : ActuationOptions, optional
+    controller_rate : float, optional
+        Digital controller rate [Hz]; None = continuous control unless a sensing option
+        needs sampling (then :data:`DEFAULT_CONTROLLER_RATE`).
+    controller_integration : {"euler", "rk4"}
+        How the controller integrates its own states between samples.
+
+    Raises
+    ------
+    ValueError
+        Invalid options (a :class:`~vservo.sensing.SensingError` names the option).
+    """
+
+    def __init__(
+        self,
+        plant: Robot,
+        camera: Camera,
+        target: SphereTarget,
+        reference: SumOfSines,
+        kinematic: KinematicController,
+        dynamic: DynamicController,
+        q0,
+        v0=None,
+        nominal: Robot | None = None,
+        *,
+        sensing: SensingOptions | None = None,
+        actuation: ActuationOptions | None = None,
+        controller_rate: float | None = None,
+        controller_integration: str = "euler",
+    ) -> None:
+        super().__init__(plant, camera, target, reference, kinematic, dynamic, q0, v0, nominal)
+        self.sensing = sensing or SensingOptions()
+        self.actuation = actuation or ActuationOptions()
+        if controller_rate is not None and not (
+            np.isfinite(controller_rate) and controller_rate > 0
+        ):
+            raise ValueError(f"controller_rate must be > 0 Hz, got {controller_rate}")
+        if controller_integration not in CONTROLLER_INTEGRATIONS:
+            raise ValueError(
+                f"controller_integration {controller_integration!r} is not one of: "
+                f"{', '.join(CONTROLLER_INTEGRATIONS)}"
+            )
+        self.sampled = controller_rate is not None or self.sensing.sampled
+        self.controller_rate = (
+            float(controller_rate or DEFAULT_CONTROLLER_RATE) if self.sampled else None
+        )
+        self.frame_rate = (
+            (self.sensing.frame_rate or self.controller_rate) if self.sampled else None
+        )
+        self.controller_integration = controller_integration
+        if self.sensing.area_rate == "filtered" and self.sampled:
+            if 1.0 / self.controller_rate >= 2.0 * self.sensing.area_rate_filter:
+                from vservo.sensing import SensingError
+
+                raise SensingError(
+                    f"the filter time constant {self.sensing.area_rate_filter:g} s must exceed "
+                    f"half the controller period ({0.5 / self.controller_rate:g} s)",
+                    "area_rate_filter",
+                )
+        self.radius = target.radius_for(camera)
+        self.sensor = FeatureSensor(camera, self.beta, self.radius, self.sensing)
+        if self.sensing.image_pipeline and camera.image_bounds is None:
+            from vservo.sensing import SensingError
+
+            raise SensingError(
+                "needs camera.image_bounds (the image size to render into)", "image_pipeline"
+            )
+        lim = self.actuation.resolve(plant.model)
+        self._tau_max = lim["torque_limit"]
+        self._v_max = lim["velocity_limit"]
+        self._q_lo, self._q_hi = lim["position_lower"], lim["position_upper"]
+        self._viscous, self._coulomb = lim["viscous"], lim["coulomb"]
+        self._eps = float(self.actuation.coulomb_smoothing)
+        self._exact = self.sensing.projection == "exact"
+
+    # ------------------------------------------------------------------ plant side
+    def _saturate(self, tau: np.ndarray) -> np.ndarray:
+        if self._tau_max is None:
+            return tau
+        return np.clip(tau, -self._tau_max, self._tau_max)
+
+    def _plant_accel(self, q, v, tau) -> np.ndarray:
+        if self._viscous is not None or self._coulomb is not None:
+            tau = tau.copy()
+            if self._viscous is not None:
+                tau -= self._viscous * v
+            if self._coulomb is not None:
+                tau -= self._coulomb * np.tanh(v / self._eps)
+        return self.plant.forward_dynamics(q, v, tau, self._data)
+
+    def _true_features(self, p, p_dot):
+        if self._exact:
+            return self.sensor.true_features(p, p_dot)
+        return self.camera.measure(p, p_dot, self.beta)
+
+    def _flags(self, q, v, tau_cmd) -> dict[str, np.ndarray]:
+        out = {}
+        if self._tau_max is not None:
+            out["tau_saturated"] = (np.abs(tau_cmd) > self._tau_max).astype(float)
+        if self._v_max is not None:
+            out["velocity_limit_active"] = (np.abs(v) > self._v_max).astype(float)
+        if self._q_lo is not None:
+            out["position_limit_active"] = ((q < self._q_lo) | (q > self._q_hi)).astype(float)
+        return out
+
+    # ------------------------------------------------------------------ continuous mode
+    def _evaluate_full(self, t: float, x: np.ndarray):
+        q, v = x[self._sq], x[self._sv]
+        kin = self.plant.target_kinematics(q, v, self._data)
+        try:
+            p_v, a_dot = self._true_features(kin.p, kin.p_dot)
+        except CameraError as exc:
+            if not np.all(np.isfinite(x)):
+                raise StopSimulation(f"non-finite state at t = {t:.4f} s") from None
+            raise StopSimulation(f"{exc} at t = {t:.4f} s") from None
+        p_d, p_d_dot, p_d_ddot = self.reference(t)
+        kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), a_dot, p_d, p_d_dot, p_d_ddot)
+        ref, xk_dot, kdiag = self.kinematic.compute(t, x[self._sk], kin_in)
+        tau_cmd, xd_dot, ddiag = self.dynamic.compute(
+            t, x[self._sd], DynamicInput(q, v, ref.u, ref.u_dot)
+        )
+        tau = self._saturate(tau_cmd)
+        x_dot = np.empty(self.state_size)
+        x_dot[self._sq] = v
+        x_dot[self._sv] = self._plant_accel(q, v, tau)
+        x_dot[self._sk] = xk_dot
+        x_dot[self._sd] = xd_dot
+        return x_dot, (kin, p_v, p_d, ref, tau, kdiag, ddiag), tau_cmd
+
+    def _evaluate(self, t: float, x: np.ndarray):
+        x_dot, parts, _ = self._evaluate_full(t, x)
+        return x_dot, parts
+
+    def signals(self, t: float, x: np.ndarray) -> dict[str, Any]:
+        out = super().signals(t, x)
+        if self._tau_max is not None or self._v_max is not None or self._q_lo is not None:
+            tau_cmd = self._evaluate_full(t, x)[2]
+            if self._tau_max is not None:
+                out["tau_cmd"] = tau_cmd
+            out.update(self._flags(x[self._sq], x[self._sv], tau_cmd))
+        return out
+
+    # ------------------------------------------------------------------ run
+    def run(
+        self,
+        duration: float,
+        integrator: Integrator,
+        record_dt: float = 0.01,
+        progress: Progress | None = None,
+        window: float = DEFAULT_WINDOW,
+    ) -> Result:
+        """As :meth:`CascadeRunner.run`; sampled-data when an option needs it."""
+        if not self.sampled:
+            result = super().run(duration, integrator, record_dt, progress, window)
+        else:
+            result = self._run_sampled(duration, integrator, record_dt, progress, window)
+        s = result.summary
+        s["realism"] = {
+            "mode": "sampled" if self.sampled else "continuous",
+            "controller_rate": self.controller_rate,
+            "frame_rate": self.frame_rate,
+            "delay": self.sensing.delay if self.sampled else 0.0,
+            "controller_integration": self.controller_integration if self.sampled else None,
+            "sensing": self.sensing.describe(),
+            "actuation": self.actuation.describe(),
+        }
+        for name in ("tau_saturated", "velocity_limit_active", "position_limit_active"):
+            if name in result.signals and len(result.t):
+                s[f"{name}_fraction"] = np.mean(result[name], axis=0).tolist()
+        return result
+
+    def _controller_step(self, t, xc, q, v, meas_p, a_dot_m):
+        """Evaluate both loops at a sample: (u, u̇, τ_cmd, ẋ_c, kdiag, ddiag)."""
+        p_d, p_d_dot, p_d_ddot = self.reference(t)
+        nk = self._sk.stop - self._sk.start
+        xk, xd = xc[:nk], xc[nk:]
+        kin_in = KinematicInput(
+            q, v, meas_p[:2], float(meas_p[2]), float(a_dot_m), p_d, p_d_dot, p_d_ddot
+        )
+        ref, xk_dot, kdiag = self.kinematic.compute(t, xk, kin_in)
+        tau, xd_dot, ddiag = self.dynamic.compute(t, xd, DynamicInput(q, v, ref.u, ref.u_dot))
+        xc_dot = np.concatenate([np.asarray(xk_dot, float), np.asarray(xd_dot, float)])
+        return ref, np.asarray(tau, float), xc_dot, kdiag, ddiag
+
+    def _run_sampled(self, duration, integrator, record_dt, progress, window) -> Result:
+        if not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be > 0 s, got {duration}")
+        if not (np.isfinite(record_dt) and record_dt > 0):
+            raise ValueError(f"record_dt must be > 0 s, got {record_dt}")
+        n = self.plant.n
+        opt = self.sensing
+        Tc = 1.0 / self.controller_rate
+        Tf = 1.0 / self.frame_rate
+        delay = opt.delay
+        n_samples = int(np.floor(duration / record_dt + 1e-9)) + 1
+        record_times = np.arange(n_samples) * record_dt
+        rng = np.random.Generator(np.random.PCG64(opt.seed)) if opt.noisy else None
+        data = self._data
+        filtered = opt.area_rate == "filtered"
+        T_f = opt.area_rate_filter
+        hold = opt.on_target_lost == "hold"
+
+        x0 = self.initial_state()
+        xp = x0[: 2 * n].copy()
+        xc = x0[2 * n :].copy()
+        state_slices = {
+            name: slice(sl.start - 2 * n, sl.stop - 2 * n) for name, sl in self.state_slices.items()
+        }
+
+        # held controller-side values (set at the first sample)
+        held: dict[str, Any] = {}
+        queue: deque = deque()
+        counters = {"frames": 0, "lost": 0, "samples": 0}
+        buffers: dict[str, np.ndarray] = {}
+        count = 0
+        stats = IntegrationStats()
+
+        def plant_rhs(t, x):
+            q, v = x[:n], x[n:]
+            out = np.empty(2 * n)
+            out[:n] = v
+            out[n:] = self._plant_accel(q, v, held["tau"])
+            return out
+
+        last: list[np.ndarray] = [xp]
+
+        def on_step(t, x):
+            last[0] = x
+            if not np.all(np.isfinite(x)):
+                raise StopSimulation(f"non-finite state at t = {t:.4f} s")
+            if not hold:
+                p = self.plant.target_kinematics(x[:n], x[n:], data).p
+                reason = self.camera.visibility(p)
+                if reason is not None:
+                    raise StopSimulation(f"{reason} at t = {t:.4f} s")
+
+        def record(t, x):
+            nonlocal count
+            q, v = x[:n], x[n:]
+            kin = self.plant.target_kinematics(q, v, data)
+            visible = self.camera.visibility(kin.p) is None
+            try:
+                p_v = self._true_features(kin.p, kin.p_dot)[0] if visible else None
+            except CameraError:
+                p_v = None
+            if p_v is None:
+                p_v = np.full(3, np.nan)
+            p_d = self.reference(t)[0]
+            sig: dict[str, Any] = {
+                "t": t,
+                "q": q,
+                "v": v,
+                "p": kin.p,
+                "p_v": p_v,
+                "p_d": p_d,
+                "e_xy": p_v[:2] - p_d[:2],
+                "e_a": p_v[2] - p_d[2],
+                "u": held["u"],
+                "u_dot": held["u_dot"],
+                "tau": held["tau"],
+            }
+            for name, sl in state_slices.items():
+                sig[name] = held["xc"][sl]
+            for diag in (held["kdiag"], held["ddiag"]):
+                for name, value in diag.items():
+                    if name in sig:
+                        raise ValueError(f"diagnostic {name!r} clashes with a recorded signal")
+                    sig[name] = value
+            sig["p_m"] = held["p_m"]
+            sig["a_dot_m"] = held["a_dot_m"]
+            sig["target_visible"] = float(visible)
+            if self._tau_max is not None:
+                sig["tau_cmd"] = held["tau_cmd"]
+            sig.update(self._flags(q, v, held["tau_cmd"]))
+            if not buffers:
+                for name, value in sig.items():
+                    arr = np.asarray(value, float)
+                    buffers[name] = np.full((n_samples, *arr.shape), np.nan)
+            for name, value in sig.items():
+                buffers[name][count] = value
+            count += 1
+            if progress is not None:
+                progress(t, duration)
+
+        def capture(t, x):
+            kin = self.plant.target_kinematics(x[:n], x[n:], data)
+            meas = self.sensor.capture(t, kin.p, kin.p_dot, rng)
+            counters["frames"] += 1
+            if meas is None:
+                counters["lost"] += 1
+                if not hold:
+                    reason = self.camera.visibility(kin.p) or "target lost (no blob in the image)"
+                    raise StopSimulation(f"{reason} at t = {t:.4f} s")
+                return
+            if "meas" not in held:  # frame 0 stands for the scene before t = 0
+                held["meas"] = meas
+            queue.append((t + delay, meas))
+
+        def sample(t, x):
+            while queue and queue[0][0] <= t + _TOL:
+                held["meas"] = queue.popleft()[1]
+            meas = held.get("meas")
+            if meas is None:
+                raise StopSimulation(f"no camera frame of the target yet at t = {t:.4f} s")
+            q, v = x[:n].copy(), x[n:].copy()
+            a_m = float(meas.p[2])
+            if filtered:
+                w = held.setdefault("w", a_m)
+                a_dot_m = (a_m - w) / T_f
+                held["w"] = w + Tc * (a_m - w) / T_f
+            else:
+                a_dot_m = meas.a_dot
+            xc_now = held["xc_next"]
+            ref, tau_cmd, xc_dot, kdiag, ddiag = self._controller_step(
+                t, xc_now, q, v, meas.p, a_dot_m
+            )
+            if self.controller_integration == "euler":
+                xc_next = xc_now + Tc * xc_dot
+            else:
+                h = Tc
+
+                def F(tt, xx):
+                    return self._controller_step(tt, xx, q, v, meas.p, a_dot_m)[2]
+
+                k2 = F(t + 0.5 * h, xc_now + 0.5 * h * xc_dot)
+                k3 = F(t + 0.5 * h, xc_now + 0.5 * h * k2)
+                k4 = F(t + h, xc_now + h * k3)
+                xc_next = xc_now + (h / 6.0) * (xc_dot + 2.0 * (k2 + k3) + k4)
+            if not (np.all(np.isfinite(tau_cmd)) and np.all(np.isfinite(xc_next))):
+                raise StopSimulation(f"non-finite controller output at t = {t:.4f} s")
+            held.update(
+                u=np.asarray(ref.u, float),
+                u_dot=np.asarray(ref.u_dot, float),
+                tau_cmd=tau_cmd,
+                tau=self._saturate(tau_cmd),
+                xc=xc_now,
+                xc_next=xc_next,
+                kdiag=kdiag,
+                ddiag=ddiag,
+                p_m=meas.p,
+                a_dot_m=a_dot_m,
+            )
+            counters["samples"] += 1
+
+        held["xc_next"] = xc
+        stop_reason = None
+        start = time.perf_counter()
+        kf = kc = ri = 0
+        t = 0.0
+        try:
+            while True:
+                if abs(kf * Tf - t) <= _TOL:
+                    capture(t, xp)
+                    kf += 1
+                if abs(kc * Tc - t) <= _TOL:
+                    sample(t, xp)
+                    kc += 1
+                while ri < n_samples and record_times[ri] <= t + _TOL:
+                    record(float(record_times[ri]), xp)
+                    ri += 1
+                if t >= duration - _TOL:
+                    break
+                t_next = min(kf * Tf, kc * Tc, duration)
+                inside = record_times[ri:]
+                inside = inside[inside < t_next - _TOL]
+                rec_inside = []
+
+                def on_sample(tt, xx, _rec=rec_inside):
+                    _rec.append((tt, xx))
+
+                integrator.integrate(plant_rhs, t, xp, t_next, inside, on_sample, on_step, stats)
+                for tt, xx in rec_inside:
+                    record(float(tt), xx)
+                    ri += 1
+                xp = last[0]  # the integrator's last accepted step ends at t_next
+                t = t_next
+        except StopSimulation as stop:
+            stop_reason = stop.reason
+        except KeyboardInterrupt:
+            stop_reason = "interrupted"
+        except (ArithmeticError, np.linalg.LinAlgError) as exc:
+            stop_reason = f"numerical failure: {type(exc).__name__}: {exc}"
+        wall = time.perf_counter() - start
+        signals = {name: buf[:count] for name, buf in buffers.items()}
+        if not signals:
+            signals = {"t": np.zeros(0)}
+        summary = summarize(signals, stop_reason, window)
+        summary.update(
+            stop_reason=stop_reason,
+            wall_time=wall,
+            integrator=f"{integrator.describe()} (plant, between controller samples)",
+            steps=stats.steps,
+            rejected_steps=stats.rejected,
+            rhs_evaluations=stats.evaluations,
+            controller_samples=counters["samples"],
+            camera_frames=counters["frames"],
+            frames_lost=counters["lost"],
+            duration=duration,
+            record_dt=record_dt,
+            true_parameters=self.true_parameters(),
+        )
+        return Result(signals, summary)
