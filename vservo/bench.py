@@ -147,6 +147,12 @@ def run_benchmarks(quick: bool = False, stream: TextIO | None = None) -> dict[st
         pass
     say(f"machine: {os.cpu_count()} cores, {cpu}; numpy {np.__version__}, pin {pin.__version__}")
     calls, repeats = (500, 3) if quick else (2000, 7)
+    vec = np.ones(3)
+    out["numpy_op_us"] = _median_call_us(lambda: vec + vec, 20 * calls, repeats)
+    say(
+        f"speed reference: one numpy add of two 3-vectors = {out['numpy_op_us']:.2f} µs "
+        "(the rhs is bound by such call overheads; scale figures by it across machines)"
+    )
 
     say("\n1. rhs cost (median µs per closed-loop derivative)")
     paper = load_experiment().runner()
