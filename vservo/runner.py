@@ -114,6 +114,11 @@ class CascadeRunner:
                 exc.loop = ctrl.loop
                 raise
         self._layout(n)
+        try:  # name clashes between the two loops' diagnostics surface now, not mid-run
+            with np.errstate(all="ignore"):
+                CascadeRunner.signals(self, 0.0, self.initial_state())
+        except StopSimulation:
+            pass  # e.g. a singular initial estimate: run() reports it at t = 0
 
     def _layout(self, n: int) -> None:
         names = list(RESERVED)

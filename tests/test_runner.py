@@ -1,0 +1,108 @@
+"""CascadeRunner: state layout, name clashes, stop conditions, reporting of true values."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from vservo.camera import Camera, SphereTarget, rotation_from_sequence
+from vservo.config import ConfigError, load_yaml
+from vservo.controllers import StateBlock
+from vservo.experiment import experiment_from_dict, load_experiment
+from vservo.integrators import make_integrator
+from vservo.robot import Robot
+
+
+class _Clashing:
+    """Mixin: a dynamic loop that reports a diagnostic the kinematic loop also reports."""
+
+    def compute(self, t, x, inp):
+        tau, x_dot, diag = super().compute(t, x, inp)
+        return tau, x_dot, {**diag, "e_o": np.zeros(2)}
+
+
+def test_layout_names_every_block_and_initial_state_is_flat():
+    runner = load_experiment().runner()
+    assert list(runner.state_slices) == ["p_xyo", "a_perp", "a_z", "a_d"]
+    x0 = runner.initial_state()
+    assert x0.size == runner.state_size == 3 + 3 + 2 + 4 + 2 + 6
+    np.testing.assert_array_equal(x0[runner.state_slices["a_perp"]], [-5.67, -4.35, 9.82, 7.53])
+    assert runner.rhs(0.0, x0).shape == x0.shape
+
+
+def test_diagnostic_clash_between_loops_is_a_config_error():
+    from vservo.controllers import SlotineLiAdaptive
+
+    class Clashing(_Clashing, SlotineLiAdaptive):
+        pass
+
+    exp = load_experiment()
+    exp.dynamic = Clashing(**exp.dynamic.get_params())
+    with pytest.raises(ValueError, match="'e_o' clashes"):
+        exp.runner()
+
+
+def test_state_block_clash_is_reported():
+    from vservo.controllers import SlotineLiAdaptive
+
+    class Reusing(SlotineLiAdaptive):
+        def state_blocks(self):
+            return [StateBlock("a_z", self.a_d0_)]
+
+    exp = load_experiment()
+    exp.dynamic = Reusing(**exp.dynamic.get_params())
+    with pytest.raises(ValueError, match="state block name 'a_z' is already used"):
+        exp.runner()
+
+
+def test_target_behind_camera_at_start_is_a_config_error(tmp_path):
+    data, _ = load_yaml(None)
+    data = copy.deepcopy(data)
+    data["camera"]["rotation"] = [["x", 0.0]]  # looking up, away from the arm below
+    with pytest.raises(ConfigError, match="behind the camera"):
+        experiment_from_dict(data, "away.yaml")
+
+
+def test_leaving_the_image_stops_with_reason_and_keeps_data():
+    exp = load_experiment()
+    exp.camera = Camera(
+        np.array([581.816, 581.816]),
+        np.zeros(2),
+        rotation_from_sequence([("x", 180.0)]),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([[150.0, 230.0], [-20.0, 20.0]]),
+    )
+    exp.duration = 5.0
+    exp.integrator = make_integrator("adaptive")
+    result = exp.run()
+    assert result.stop_reason is not None and "outside the image" in result.stop_reason
+    assert 0.0 < result.t[-1] < 5.0
+    assert np.all(np.isfinite(result["p_v"]))
+    assert result.summary["converged"] is False
+
+
+def test_true_parameters_are_reported_not_used():
+    runner = load_experiment().runner()
+    truth = runner.true_parameters()
+    np.testing.assert_allclose(truth["a_perp"], [15.127216, 15.127216, 0.0, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(truth["a_z"], [0.026, 0.026])
+    np.testing.assert_allclose(truth["a_d"][4], 9.92772)
+
+
+def test_nominal_robot_must_match_the_plant_size():
+    from vservo.runner import CascadeRunner
+
+    exp = load_experiment()
+    with pytest.raises(ValueError, match="joints"):
+        CascadeRunner(
+            exp.plant,
+            exp.camera,
+            SphereTarget(beta=0.1),
+            exp.reference,
+            exp.kinematic.clone(),
+            exp.dynamic.clone(),
+            exp.q0,
+            nominal=Robot.load("ur5"),
+        )
