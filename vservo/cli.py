@@ -2,6 +2,9 @@
 
     vservo run [CONFIG] [--out DIR] [--force] [--plot] [--quiet] [--integrator rk4|adaptive]
     vservo bench [--quick]
+    vservo list [controllers|parameterizations|robots|configs] [--json]
+    vservo compare CONFIG [--out DIR] [--force] [--no-plot] [--quiet]
+    vservo sweep CONFIG [--out DIR] [--workers N | --scheduler ADDRESS] [--force] [--retry-failed]
 
 With no CONFIG, ``run`` runs the shipped paper scenario. Exit status: 0 when the run reached
 its final time, 1 when it stopped early (the partial result is saved), 2 for bad input
@@ -128,6 +131,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         _print_table(summary_rows(result), sys.stdout)
         for path in figures:
             sys.stdout.write(f"  figure: {path}\n")
+    if args.viz or args.html:
+        code = _visualize(args, result)
+        if code:
+            return code
     return 0 if result.stop_reason is None else 1
 
 
@@ -136,6 +143,149 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     run_benchmarks(quick=args.quick, stream=sys.stdout)
     return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from vservo.compare import load_comparison, print_table, run_comparison
+
+    comp = load_comparison(args.config)
+    out = _out_dir(args.out, comp.name, args.force)
+    log = None if args.quiet else (lambda line: sys.stderr.write(f"vservo compare: {line}\n"))
+    outcomes = run_comparison(comp, out, plot=not args.no_plot, log=log)
+    if not args.quiet:
+        sys.stdout.write(f"{comp.name}: {len(outcomes)} variants, results in {out}/\n")
+        print_table(outcomes, sys.stdout)
+        sys.stdout.write(f"  table: {out / 'comparison.md'}\n")
+    return 0 if all(o.status != "failed" for o in outcomes) else 1
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from vservo.sweep import load_sweep, print_summary, run_sweep
+
+    sweep = load_sweep(args.config)
+    out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
+    if not args.quiet:
+        where = args.scheduler or (
+            "this process (no Dask)"
+            if args.workers == 0
+            else f"{args.workers or 'one per core'} local worker(s)"
+        )
+        sys.stderr.write(f"vservo sweep: {sweep.name} — {sweep.n_runs()} runs on {where}\n")
+    try:
+        report = run_sweep(
+            sweep,
+            out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            force=args.force,
+            retry_failed=args.retry_failed,
+            progress=None if args.quiet else sys.stderr,
+            plot=not args.no_plot,
+        )
+    except KeyboardInterrupt:
+        sys.stderr.write(f"\nvservo sweep: interrupted; rerun the same command to resume ({out})\n")
+        return 130
+    if not args.quiet:
+        sys.stdout.write(
+            f"{sweep.name}: {report.ran} runs now, {report.skipped} already done, "
+            f"{report.failed} failed, {report.wall_time:.1f} s; results in {out}/\n"
+        )
+        print_summary(report.summary, sys.stdout)
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from vservo.catalog import SECTIONS, catalog, format_catalog
+
+    sections = SECTIONS if args.what in (None, "all") else (args.what,)
+    format_catalog(catalog(), sys.stdout, sections, as_json=args.json)
+    return 0
+
+
+VIZ_INSTALL = 'pip install "vservo[viz]"  (or: pip install "meshcat>=0.3.2")'
+
+
+def _visualize(args: argparse.Namespace, result: Result) -> int:
+    """``--html OUT`` and/or ``--viz`` on a result; 0 on success, 2 when viz cannot run."""
+    try:
+        from vservo.viz import VizError, export_html, play_live
+        from vservo.viz.scene import import_meshcat
+
+        import_meshcat()
+    except ImportError as exc:
+        sys.stderr.write(
+            f"vservo: error: visualization needs the 'viz' extra ({exc}); install it with\n"
+            f"    {VIZ_INSTALL}\n"
+        )
+        return 2
+    try:
+        if args.html:
+            start = time.perf_counter()
+            path = export_html(result, args.html, fps=args.fps, meshes=args.meshes)
+            size = path.stat().st_size / 1e6
+            sys.stdout.write(
+                f"  replay: {path} ({size:.1f} MB, {args.fps:g} fps, "
+                f"{time.perf_counter() - start:.1f} s)\n"
+            )
+        if args.viz:
+            status = play_live(
+                result,
+                speed=args.speed,
+                fps=args.fps,
+                hold=not args.no_hold,
+                wait=args.wait,
+                meshes=args.meshes,
+            )
+            if status == "interrupted":
+                sys.stderr.write("vservo: viewer stopped\n")
+    except (VizError, ValueError, RuntimeError) as exc:
+        sys.stderr.write(f"vservo: error: {exc}\n")
+        return 2
+    return 0
+
+
+def _add_viz_arguments(parser: argparse.ArgumentParser) -> None:
+    viz = parser.add_argument_group("visualization (needs the viz extra: meshcat)")
+    viz.add_argument(
+        "--viz",
+        action="store_true",
+        help="play the result in a live Meshcat viewer on 127.0.0.1 (URL printed; Ctrl-C quits)",
+    )
+    viz.add_argument(
+        "--html", metavar="OUT.html", help="write a self-contained HTML replay (opens offline)"
+    )
+    viz.add_argument(
+        "--speed", type=float, default=1.0, help="--viz playback speed x real time (default 1)"
+    )
+    viz.add_argument(
+        "--fps", type=float, default=30.0, help="replay frame rate (default 30 frames/s)"
+    )
+    viz.add_argument(
+        "--no-hold",
+        action="store_true",
+        help="--viz: exit when playback ends (default: keep the viewer up until Ctrl-C)",
+    )
+    viz.add_argument(
+        "--wait", action="store_true", help="--viz: wait for a browser tab before playing"
+    )
+    viz.add_argument(
+        "--meshes",
+        choices=("compact", "file"),
+        default="compact",
+        help="robot meshes: Pinocchio's copy (compact, default) or the original mesh files",
+    )
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    if not (args.viz or args.html):
+        raise ConfigError("replay: give --viz and/or --html OUT.html")
+    result = Result.load(args.result)
+    if not result.summary.get("config"):
+        raise ConfigError(
+            f"{args.result}: the result has no experiment config in summary.json; "
+            "replays need one (results written by 'vservo run' have it)"
+        )
+    return _visualize(args, result)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -160,10 +310,61 @@ def build_parser() -> argparse.ArgumentParser:
         help="override simulation.integrator (with its defaults)",
     )
     run.add_argument("--dt", type=float, help="RK4 step [s] with --integrator rk4")
+    _add_viz_arguments(run)
     run.set_defaults(func=_cmd_run)
+    replay = sub.add_parser(
+        "replay",
+        help="replay a saved result: live Meshcat viewer (--viz) or HTML file (--html)",
+        description="Replay a result folder written by 'vservo run' (result.npz + summary.json).",
+    )
+    replay.add_argument("result", help="result folder (with result.npz and summary.json)")
+    _add_viz_arguments(replay)
+    replay.set_defaults(func=_cmd_replay)
     bench = sub.add_parser("bench", help="print the performance figures (performance.md 1-2)")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions, no reference")
     bench.set_defaults(func=_cmd_bench)
+    compare = sub.add_parser(
+        "compare",
+        help="run a comparison of controller variants (table, CSV, overlay plots)",
+        description="Run every variant of a comparison file on the same time grid.",
+    )
+    compare.add_argument("config", help="comparison YAML (e.g. compare_paper.yaml)")
+    compare.add_argument("--out", help="output folder (default: runs/<name>-<timestamp>)")
+    compare.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    compare.add_argument("--no-plot", action="store_true", help="skip the overlay plot")
+    compare.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    compare.set_defaults(func=_cmd_compare)
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a parameter sweep on Dask (resumable)",
+        description="Run a sweep file on a local Dask cluster or an existing scheduler. "
+        "Rerunning the same command resumes an interrupted sweep.",
+    )
+    sweep.add_argument("config", help="sweep YAML (e.g. sweep_misalignment.yaml)")
+    sweep.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
+    sweep.add_argument(
+        "--workers", type=int, help="local worker processes (default: one per core; 0: no Dask)"
+    )
+    sweep.add_argument("--scheduler", help="address of an existing Dask scheduler")
+    sweep.add_argument("--force", action="store_true", help="discard a previous sweep in --out")
+    sweep.add_argument("--retry-failed", action="store_true", help="redo runs that failed")
+    sweep.add_argument("--no-plot", action="store_true", help="skip the plots")
+    sweep.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    sweep.set_defaults(func=_cmd_sweep)
+    listing = sub.add_parser(
+        "list",
+        help="list controllers, parameterizations, robots and shipped configs",
+        description="List what a config can name: controllers per loop (with their parameters "
+        "and defaults), kinematic parameterizations, dynamic regressors, robots, shipped configs.",
+    )
+    listing.add_argument(
+        "what",
+        nargs="?",
+        choices=("all", "controllers", "parameterizations", "robots", "configs"),
+        help="one section only (default: all)",
+    )
+    listing.add_argument("--json", action="store_true", help="machine-readable output")
+    listing.set_defaults(func=_cmd_list)
     return parser
 
 

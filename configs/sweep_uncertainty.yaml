@@ -1,0 +1,42 @@
+# Monte Carlo robustness of the paper cascade: random prior errors, plant mass and pixel noise.
+#
+#   vservo sweep sweep_uncertainty.yaml --out runs/sweep_uncertainty [--workers N]
+#
+# 2 variants x 3 noise levels x 20 random draws = 120 runs. Random parameters are drawn per
+# (grid point, sample) from SeedSequence(seed, spawn_key=(point,)): both variants see the same
+# draws and the same noise seed (common random numbers), on any number of workers.
+name: sweep_uncertainty
+description: >-
+  Monte Carlo robustness of the paper cascade: prior f*alpha and beta errors, plant mass
+  scale, Slotine-Li initial estimates and pixel noise (120 runs).
+base: paper_3r.yaml
+overrides:
+  simulation: {duration: 20.0, metrics_window: 5.0}
+  sensing: {frame_rate: 1000.0, pixel_noise: 0.0}   # a 1 kHz camera (100 Hz destabilizes the
+                                                    # nominal loop); noise set per run
+seed: 7
+samples: 20
+seed_path: sensing.seed            # each run's noise seed
+
+parameters:
+  pixel_noise:                     # [px], standard deviation of the centroid noise
+    values: [0.0, 0.5, 2.0]
+    set: sensing.pixel_noise
+  focal_error:                     # prior fα off by up to +-30 %
+    uniform: [-0.3, 0.3]
+    effect: prior_focal_error
+  beta_error:                      # prior β off by -10 % .. +30 % (below about -12 %,
+    uniform: [-0.1, 0.3]           # |a_z(0)| starts under the projection bound 0.03)
+    effect: prior_beta_error
+  mass_scale:                      # plant link masses x [0.7, 1.4] (log-uniform)
+    loguniform: [0.7, 1.4]
+    effect: mass_scale
+  dynamic_prior_scale:             # Slotine-Li initial estimates x N(1, 0.2)
+    normal: [1.0, 0.2]
+    scale: dynamic_loop.params.a_d0
+    variants: [indirect + Slotine-Li]   # computed torque has no estimates
+
+variants:
+  indirect + Slotine-Li: {}
+  indirect + computed torque (nominal model):
+    dynamic_loop: {type: computed_torque, params: {K_v: 10.0}}

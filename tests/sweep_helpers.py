@@ -1,0 +1,48 @@
+"""Helpers for the compare/sweep tests: a controller that raises mid-run, tiny configs.
+
+Importable as ``sweep_helpers`` when ``tests/`` is on ``sys.path`` (pytest puts it there; the
+Dask tests put it on the workers' ``PYTHONPATH``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vservo.controllers.base import ControllerContext, DynamicController, DynamicInput, StateBlock
+
+__all__ = ["Exploding", "tiny_base"]
+
+
+class Exploding(DynamicController):
+    """Damping ``τ = −σ`` that raises ``RuntimeError`` once ``t >= at`` [s]."""
+
+    def __init__(self, at: float = 0.05) -> None:
+        self.at = at
+
+    def configure(self, ctx: ControllerContext) -> None:
+        self.n_ = ctx.n
+
+    def state_blocks(self) -> list[StateBlock]:
+        return []
+
+    def compute(
+        self, t: float, x: np.ndarray, inp: DynamicInput
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+        if t >= self.at:
+            raise RuntimeError(f"boom at t = {t:.3f}")
+        return -(inp.v - inp.u), np.zeros(0), {}
+
+
+def tiny_base(duration: float = 0.3) -> dict[str, Any]:
+    """Overrides that make the paper scenario a fast test run."""
+    return {
+        "simulation": {
+            "duration": duration,
+            "integrator": "adaptive",
+            "dt": None,
+            "record_dt": 0.01,
+            "metrics_window": duration / 2,
+        }
+    }

@@ -1,0 +1,137 @@
+"""Tests of vservo.compare: deep-merge overrides, comparison files and `vservo compare`."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+from sweep_helpers import tiny_base
+
+from vservo.cli import main
+from vservo.compare import deep_merge, load_comparison, merge_variant, run_comparison
+from vservo.config import ConfigError
+
+
+# ----------------------------------------------------------------------------- deep_merge
+def test_deep_merge_merges_mappings_and_replaces_other_values() -> None:
+    base = {"a": {"x": 1, "y": [1, 2]}, "b": 2}
+    over = {"a": {"y": [3], "z": {"k": 1}}, "c": 3}
+    out = deep_merge(base, over)
+    assert out == {"a": {"x": 1, "y": [3], "z": {"k": 1}}, "b": 2, "c": 3}
+    assert base == {"a": {"x": 1, "y": [1, 2]}, "b": 2}  # inputs untouched
+    out["a"]["y"].append(9)
+    assert over["a"]["y"] == [3]
+
+
+def test_deep_merge_null_deletes_and_replace_marker() -> None:
+    base = {"a": {"x": 1, "y": 2}, "b": 2}
+    assert deep_merge(base, {"a": {"x": None}}) == {"a": {"y": 2}, "b": 2}
+    assert deep_merge(base, {"b": None}) == {"a": {"x": 1, "y": 2}}
+    assert deep_merge(base, {"a": {"__replace__": True, "z": 5}}) == {"a": {"z": 5}, "b": 2}
+
+
+def test_deep_merge_errors_name_the_key_path() -> None:
+    with pytest.raises(ConfigError, match=r"variants\.v\.a\.nope: null deletes a key"):
+        deep_merge({"a": {"x": 1}}, {"a": {"nope": None}}, "variants.v")
+    with pytest.raises(ConfigError, match="__replace__ must be true or false"):
+        deep_merge({"a": {}}, {"a": {"__replace__": "yes"}})
+
+
+def test_merge_variant_drops_params_when_a_loop_type_changes() -> None:
+    base = {
+        "dynamic_loop": {"type": "slotine_li", "params": {"K_D": 2.0, "gamma_d": 1.0}},
+        "kinematic_loop": {"type": "indirect_adaptive_ibvs", "params": {"K_k": 2.0}},
+    }
+    out = merge_variant(base, {"dynamic_loop": {"type": "computed_torque"}})
+    assert out["dynamic_loop"] == {"type": "computed_torque"}
+    out = merge_variant(base, {"kinematic_loop": {"params": {"K_o": 3.0}}})
+    assert out["kinematic_loop"]["params"] == {"K_k": 2.0, "K_o": 3.0}
+
+
+# ----------------------------------------------------------------------------- files
+def write(path: Path, data) -> Path:
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def test_base_relative_to_the_file_or_shipped(tmp_path: Path) -> None:
+    shipped = load_comparison({"base": "paper_3r.yaml", "variants": {"a": {}}}, "<t>")
+    assert shipped.variants["a"]["robot"]["source"] == "paper_3r"
+    local = dict(shipped.base, name="mine")
+    local["simulation"] = dict(local["simulation"], duration=1.0)
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    write(sub / "base.yaml", local)
+    comp_file = write(tmp_path / "c.yaml", {"base": "sub/base.yaml", "variants": {"v": {}}})
+    comp = load_comparison(comp_file)
+    assert comp.base_label == str(sub / "base.yaml")
+    assert comp.variants["v"]["simulation"]["duration"] == 1.0
+    assert comp.variants["v"]["name"] == "v"
+
+
+def test_variants_must_share_the_time_grid() -> None:
+    data = {"base": "paper_3r.yaml", "variants": {"a": {"simulation": {"duration": 3.0}}}}
+    with pytest.raises(ConfigError, match=r"variants\.a\.simulation\.duration: every variant"):
+        load_comparison(data, "<t>")
+
+
+def test_unknown_top_level_key_is_an_error() -> None:
+    with pytest.raises(ConfigError, match="unknown key"):
+        load_comparison({"base": "paper_3r.yaml", "variants": {"a": {}}, "varients": 1}, "<t>")
+
+
+# ----------------------------------------------------------------------------- running
+def tiny_comparison(tmp_path: Path) -> Path:
+    return write(
+        tmp_path / "cmp.yaml",
+        {
+            "name": "tiny",
+            "base": "paper_3r.yaml",
+            "overrides": tiny_base(0.3),
+            "variants": {
+                "paper": {},
+                "computed torque": {"dynamic_loop": {"type": "computed_torque"}},
+                "bad gain": {"kinematic_loop": {"params": {"K_k": -1.0}}},
+                "explodes": {"dynamic_loop": {"type": "sweep_helpers:Exploding"}},
+            },
+        },
+    )
+
+
+def test_run_comparison_records_failures_and_writes_outputs(tmp_path: Path) -> None:
+    comp = load_comparison(tiny_comparison(tmp_path))
+    out = tmp_path / "out"
+    outcomes = {o.name: o for o in run_comparison(comp, out)}
+    assert outcomes["paper"].status == "ok"
+    assert outcomes["computed torque"].status == "ok"
+    assert outcomes["bad gain"].status == "failed"
+    assert "kinematic_loop.params.K_k" in outcomes["bad gain"].message
+    assert outcomes["explodes"].status == "failed"
+    assert "RuntimeError: boom at t =" in outcomes["explodes"].message
+    # same time grid for every run, one result folder per successful run
+    from vservo.results import Result
+
+    ts = [Result.load(out / "runs" / n).t for n in ("paper", "computed_torque")]
+    assert (ts[0] == ts[1]).all() and ts[0][-1] == pytest.approx(0.3)
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    assert [r["variant"] for r in rows] == list(outcomes)
+    assert float(rows[0]["rms_exy_window"]) > 0
+    md = (out / "comparison.md").read_text()
+    assert "| paper |" in md and "boom" in md
+    assert (out / "overlay.png").stat().st_size > 1000
+    saved = json.loads((out / "metrics.json").read_text())
+    assert saved[2]["status"] == "failed"
+
+
+def test_cli_compare(tmp_path: Path, capsys) -> None:
+    path = tiny_comparison(tmp_path)
+    code = main(["compare", str(path), "--out", str(tmp_path / "o"), "--no-plot", "--quiet"])
+    assert code == 1  # some variants failed
+    assert (tmp_path / "o" / "comparison.md").is_file()
+    assert not (tmp_path / "o" / "overlay.png").exists()
+    code = main(["compare", str(tmp_path / "missing.yaml")])
+    assert code == 2
+    assert "no such file" in capsys.readouterr().err

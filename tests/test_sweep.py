@@ -1,0 +1,224 @@
+"""Tests of vservo.sweep: reproducibility across workers, resume after a kill, failures."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from sweep_helpers import tiny_base
+
+from vservo.config import ConfigError
+from vservo.sweep import build_run, load_sweep, read_index, run_sweep, set_path
+
+TESTS = Path(__file__).parent
+
+
+def sweep_data(duration: float = 0.3, **extra) -> dict:
+    data = {
+        "name": "tiny",
+        "base": "paper_3r.yaml",
+        "overrides": tiny_base(duration),
+        "seed": 11,
+        "variants": {
+            "cascade": {},
+            "computed torque": {"dynamic_loop": {"type": "computed_torque"}},
+        },
+        "parameters": {
+            "misalignment": {
+                "values": [90.0, 120.0],
+                "effect": "paper_camera_angle",
+                "prior_angle": 120.0,
+            },
+            "focal_error": {"uniform": [-0.1, 0.1], "effect": "prior_focal_error"},
+        },
+    }
+    data.update(extra)
+    return data
+
+
+def records(out: Path) -> dict[str, dict]:
+    """Run files without the wall time and host (which legitimately differ)."""
+    recs = {}
+    for path in sorted((out / "runs").glob("*.json")):
+        r = json.loads(path.read_text())
+        r.pop("host")
+        r["metrics"].pop("wall_time")
+        recs[r["run_id"]] = r
+    return recs
+
+
+# ----------------------------------------------------------------------------- config
+def test_tasks_are_seeded_and_shared_across_variants() -> None:
+    sw = load_sweep(sweep_data(samples=3), "<t>")
+    tasks = list(sw.tasks())
+    assert len(tasks) == sw.n_runs() == 2 * 3 * 2
+    assert [t["index"] for t in tasks] == list(range(12))
+    again = list(load_sweep(sweep_data(samples=3), "<t>").tasks())
+    assert tasks == again
+    by_point: dict[int, list[dict]] = {}
+    for t in tasks:
+        by_point.setdefault(t["point"], []).append(t)
+    for group in by_point.values():  # common random numbers: same draws for every variant
+        assert len({json.dumps(t["params"]) for t in group}) == 1
+        assert len({t["seed"] for t in group}) == 1
+    draws = [g[0]["params"]["focal_error"] for g in by_point.values()]
+    assert len(set(draws)) == len(draws) and all(-0.1 <= d <= 0.1 for d in draws)
+    other = list(load_sweep(sweep_data(samples=3, seed=12), "<t>").tasks())
+    assert other[0]["params"]["focal_error"] != tasks[0]["params"]["focal_error"]
+
+
+@pytest.mark.parametrize(
+    ("param", "match"),
+    [
+        ({"values": [1], "effect": "nope"}, "unknown 'nope'"),
+        ({"effect": "mass_scale"}, "exactly one source"),
+        ({"values": [1], "uniform": [0, 1], "set": "a.b"}, "exactly one source"),
+        ({"values": [1]}, "exactly one target"),
+        ({"grid": {"start": 0, "stop": 1}, "set": "a"}, "grid"),
+        ({"uniform": [0], "set": "a"}, r"expected \[a, b\]"),
+        ({"values": [1], "set": "a[x]"}, "bad path"),
+        ({"values": [1], "effect": "mass_scale", "axis": "z"}, "unknown key 'axis'"),
+    ],
+)
+def test_parameter_errors(param, match) -> None:
+    with pytest.raises(ConfigError, match=match):
+        load_sweep(sweep_data(parameters={"p": param}), "<t>")
+
+
+def test_grid_and_paths() -> None:
+    data = sweep_data(
+        parameters={"g": {"grid": {"start": -180, "stop": 180, "step": 90}, "set": "x"}}
+    )
+    assert load_sweep(data, "<t>").parameters[0].grid_values() == [-180, -90, 0, 90, 180]
+    cfg = {"robot": {"q0": [1.0, 2.0, 3.0]}, "k": {"v": [1.0, 2.0]}}
+    set_path(cfg, "robot.q0[1]", 5.0)
+    set_path(cfg, "k.v", 2.0, "scale")
+    set_path(cfg, "new.key", 1)
+    assert cfg == {"robot": {"q0": [1.0, 5.0, 3.0]}, "k": {"v": [2.0, 4.0]}, "new": {"key": 1}}
+
+
+def test_effects_change_the_run() -> None:
+    data = sweep_data(
+        parameters={
+            "m": {"values": [0.0], "effect": "paper_camera_angle", "prior_angle": 120.0},
+            "r": {"values": [30.0], "effect": "prior_rotation"},
+            "s": {"values": [2.0], "effect": "mass_scale"},
+        }
+    )
+    sw = load_sweep(data, "<t>")
+    bundle = {"base_label": sw.base_label, "variants": sw.variants, "parameters": sw.parameters}
+    task = next(sw.tasks())
+    exp = build_run(bundle, task)
+    # true phi = 120 deg, theta1(0) = -120 deg; the image at t = 0 is the paper's
+    assert exp.q0[0] == pytest.approx(-np.radians(120.0))
+    runner = exp.runner()
+    a_perp = runner.true_parameters()["a_perp"]
+    assert np.degrees(np.arctan2(a_perp[2], a_perp[0])) == pytest.approx(120.0)
+    # the prior is the true camera rotated by 30 deg about its optical axis: phi_hat = 90 deg
+    prior = exp.config["kinematic_loop"]["params"]["a_perp0"]
+    assert np.degrees(np.arctan2(prior[2], prior[0])) == pytest.approx(90.0)
+    # the plant is twice as heavy, the controllers' nominal model is not
+    assert exp.plant.model.inertias[2].mass == pytest.approx(2 * exp.nominal.model.inertias[2].mass)
+
+
+# ----------------------------------------------------------------------------- execution
+def test_same_metrics_with_one_and_two_workers_and_worker_failures(
+    tmp_path: Path, monkeypatch
+) -> None:
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])
+    )
+    data = sweep_data()
+    data["variants"]["explodes"] = {"dynamic_loop": {"type": "sweep_helpers:Exploding"}}
+    sw = load_sweep(data, "<t>")
+    one = run_sweep(sw, tmp_path / "one", workers=1, plot=False)  # a LocalCluster of its own
+    from distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, dashboard_address=None, silence_logs=50
+    ) as cluster:  # an "existing cluster", reached through --scheduler
+        two = run_sweep(sw, tmp_path / "two", scheduler=cluster.scheduler_address)
+    assert one.workers == 1 and two.workers == 2
+    assert one.ran == two.ran == sw.n_runs() == 6
+    a, b = records(tmp_path / "one"), records(tmp_path / "two")
+    assert a == b
+    failed = [r for r in a.values() if r["variant"] == "explodes"]
+    assert len(failed) == 2 and one.failed == 2
+    for r in failed:
+        assert r["status"] == "failed"
+        assert "RuntimeError: boom at t =" in r["message"]
+    ok = [r for r in a.values() if r["variant"] != "explodes"]
+    assert all(r["status"] == "ok" and r["metrics"]["rms_exy_window"] > 0 for r in ok)
+    summary = json.loads((tmp_path / "two" / "summary.json").read_text())
+    assert summary["variants"]["explodes"]["failed"] == 2
+    assert (tmp_path / "two" / "success_region.png").is_file()
+    assert (tmp_path / "two" / "index.csv").read_text().count("\n") == 7
+
+
+def test_interrupted_sweep_resumes_without_redoing_runs(tmp_path: Path) -> None:
+    sw = load_sweep(sweep_data(samples=2), "<t>")
+    out = tmp_path / "out"
+    first = run_sweep(sw, out, workers=0, max_runs=3, plot=False)  # "interrupted" after 3
+    assert (first.ran, first.skipped) == (3, 0)
+    done = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.json")}
+    lines = (out / "index.jsonl").read_text().splitlines(keepends=True)
+    # a crash after writing run 000002's file, in the middle of its index line
+    (out / "index.jsonl").write_text("".join(lines[:2]) + lines[2][:25])
+    second = run_sweep(sw, out, workers=0, plot=False)
+    assert (second.skipped, second.ran) == (3, sw.n_runs() - 3)
+    for name, mtime in done.items():  # finished runs were not rewritten
+        assert (out / "runs" / name).stat().st_mtime_ns == mtime
+    index = read_index(out / "index.jsonl")
+    assert sorted(index) == [f"{i:06d}" for i in range(sw.n_runs())]
+    valid = [ln for ln in (out / "index.jsonl").read_text().splitlines() if ln.endswith("}")]
+    assert len(valid) == sw.n_runs()
+    third = run_sweep(sw, out, workers=0, plot=False)
+    assert third.ran == 0
+    changed = load_sweep(sweep_data(samples=2, seed=99), "<t>")
+    with pytest.raises(ConfigError, match="different config"):
+        run_sweep(changed, out, workers=0)
+
+
+def test_sweep_killed_with_sigkill_then_restarted_finishes_the_rest(tmp_path: Path) -> None:
+    cfg = tmp_path / "sweep.yaml"
+    cfg.write_text(yaml.safe_dump(sweep_data(duration=1.0, samples=3)))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "vservo.cli", "sweep", str(cfg), "--out", str(out)]
+    proc = subprocess.Popen([*cmd, "--workers", "0", "--quiet", "--no-plot"])
+    index_path = out / "index.jsonl"
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if index_path.is_file() and len(index_path.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.01)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    done = set(read_index(index_path))
+    total = 12
+    assert 2 <= len(done) < total, "the sweep was not killed halfway"
+    sw = load_sweep(cfg)
+    report = run_sweep(sw, out, workers=0, plot=False)
+    # runs whose file was written before the kill are recovered, never redone
+    assert report.skipped >= len(done)
+    assert report.skipped + report.ran == total
+    assert sorted(read_index(index_path)) == [f"{i:06d}" for i in range(total)]
+    assert len(index_path.read_text().splitlines()) == total
+
+
+def test_a_folder_that_holds_no_sweep_is_never_touched(tmp_path: Path) -> None:
+    (tmp_path / "precious.txt").write_text("keep me")
+    sw = load_sweep(sweep_data(), "<t>")
+    for force in (False, True):
+        with pytest.raises(ConfigError, match="holds no sweep"):
+            run_sweep(sw, tmp_path, workers=0, force=force)
+    assert (tmp_path / "precious.txt").read_text() == "keep me"
