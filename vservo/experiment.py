@@ -152,6 +152,7 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
             "method",
             "rtol",
             "atol",
+            "min_step",
             "record_dt",
             "metrics_window",
             "controller_rate",
@@ -161,7 +162,7 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
     duration = sec.number("duration", default=30.0, positive=True)
     kind = sec.choice("integrator", INTEGRATORS, default="rk4")
     if kind == "rk4":
-        for key in ("method", "rtol", "atol"):
+        for key in ("method", "rtol", "atol", "min_step"):
             if key in sec.data:
                 raise sec.error(key, "only used with integrator: adaptive")
         integrator = make_integrator("rk4", dt=sec.number("dt", default=1e-3, positive=True))
@@ -173,6 +174,7 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
             method=sec.choice("method", ("dopri5", "bs23"), default="dopri5"),
             rtol=sec.number("rtol", default=1e-5, positive=True),
             atol=sec.number("atol", default=1e-8, positive=True),
+            h_min=sec.number("min_step", default=1e-7, positive=True),
         )
     record_dt = sec.number("record_dt", default=0.01, positive=True)
     window = sec.number("metrics_window", default=DEFAULT_WINDOW, positive=True)

@@ -173,7 +173,9 @@ class EmbeddedRK(Integrator):
     h_max : float, optional
         Largest step [s]; default ``t_end − t0``.
     h_min : float
-        Smallest step [s]: reaching it stops the run ("step size underflow").
+        Smallest step [s]: reaching it stops the run ("step size underflow"). The default
+        0.1 µs is 2000× below the smallest step of the paper scenario (0.19 ms) and stops a
+        diverging stiff run in seconds instead of grinding on with nanosecond steps.
     """
 
     name = "adaptive"
@@ -185,7 +187,7 @@ class EmbeddedRK(Integrator):
         atol: float = 1e-8,
         h0: float | None = None,
         h_max: float | None = None,
-        h_min: float = 1e-12,
+        h_min: float = 1e-7,
     ) -> None:
         if method not in _TABLEAUS:
             raise ValueError(f"unknown method {method!r}; valid: {', '.join(_TABLEAUS)}")
