@@ -17,7 +17,6 @@ from __future__ import annotations
 import inspect
 import json
 import textwrap
-from importlib import resources
 from typing import Any, TextIO
 
 import yaml
@@ -27,6 +26,7 @@ from vservo.controllers.base import Controller
 from vservo.dynamic_regressors import _REGRESSORS
 from vservo.kinematic_regressors import _FAMILIES
 from vservo.robot import available_robots
+from vservo.shipped import shipped_folder
 
 __all__ = ["SECTIONS", "catalog", "controller_info", "format_catalog"]
 
@@ -84,7 +84,7 @@ def _plugins() -> list[dict[str, Any]]:
 
 def _configs() -> list[dict[str, str]]:
     out = []
-    folder = resources.files("vservo.configs")
+    folder = shipped_folder("configs")
     for entry in sorted(folder.iterdir(), key=lambda e: e.name):
         if not entry.name.endswith(".yaml"):
             continue

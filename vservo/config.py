@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import difflib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +41,7 @@ from vservo.sensing import (
     SensingError,
     SensingOptions,
 )
+from vservo.shipped import shipped_folder
 
 __all__ = [
     "DEFAULT_CONFIG",
@@ -66,17 +66,15 @@ class ConfigError(ValueError):
 def load_yaml(path: str | Path | None) -> tuple[dict[str, Any], str]:
     """Read an experiment file (``None``: the shipped default). Returns (data, label)."""
     if path is None:
-        entry = resources.files("vservo.configs") / DEFAULT_CONFIG
+        entry = shipped_folder("configs") / DEFAULT_CONFIG
         text, label = entry.read_text(), f"<default {DEFAULT_CONFIG}>"
     else:
         p = Path(path)
         if not p.is_file():
             shipped = sorted(
-                e.name
-                for e in resources.files("vservo.configs").iterdir()
-                if e.name.endswith(".yaml")
+                e.name for e in shipped_folder("configs").iterdir() if e.name.endswith(".yaml")
             )
-            candidate = resources.files("vservo.configs") / p.name
+            candidate = shipped_folder("configs") / p.name
             if p.parent == Path(".") and candidate.is_file():
                 text, label = candidate.read_text(), f"<shipped {p.name}>"
                 return _parse_text(text, label), label

@@ -26,11 +26,12 @@ import os
 import sys
 import tempfile
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+
+from vservo.shipped import shipped_folder
 
 __all__ = ["Robot", "RobotError", "TargetKinematics", "available_robots"]
 
@@ -117,7 +118,7 @@ def _native_stderr():
 
 
 def _shipped_robots() -> dict[str, Path]:
-    folder = resources.files("vservo.robots")
+    folder = shipped_folder("robots")
     return {
         Path(entry.name).stem: Path(str(entry))
         for entry in folder.iterdir()

@@ -114,11 +114,21 @@ class CascadeRunner:
                 exc.loop = ctrl.loop
                 raise
         self._layout(n)
-        try:  # name clashes between the two loops' diagnostics surface now, not mid-run
+        self._check_diagnostic_names()
+
+    def _check_diagnostic_names(self) -> None:
+        """Diagnostic names clashing with signals or across loops: an error now, not mid-run."""
+        try:
             with np.errstate(all="ignore"):
-                CascadeRunner.signals(self, 0.0, self.initial_state())
+                *_, kdiag, ddiag = CascadeRunner._evaluate(self, 0.0, self.initial_state())[1]
         except StopSimulation:
-            pass  # e.g. a singular initial estimate: run() reports it at t = 0
+            return  # e.g. a singular initial estimate: run() reports it at t = 0
+        used = set(RESERVED) | set(self.state_slices)
+        for diag in (kdiag, ddiag):
+            for name in diag:
+                if name in used:
+                    raise ValueError(f"diagnostic {name!r} clashes with a recorded signal")
+                used.add(name)
 
     def _layout(self, n: int) -> None:
         names = list(RESERVED)
