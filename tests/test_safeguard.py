@@ -25,10 +25,13 @@ def _run(params: dict, duration: float, integrator: str = "rk4") -> dict:
 
 def test_damped_inverse_rescues_a_150_degree_prior():
     params = _rotated_prior(150.0)
-    # Without the safeguard Ĵ* collapses: the adaptive integrator stops on the singular
-    # estimate at t ≈ 0.22 s (with RK4 1 ms the run goes on but diverges: 66 px RMS, 515 px peak).
+    # Without the safeguard Ĵ* collapses at t ≈ 0.22 s: the adaptive integrator's steps
+    # collapse with it (it stops on "step size underflow", 0.1 µs, just before the singular
+    # check trips; with RK4 1 ms the run goes on but diverges: 66 px RMS, 515 px peak).
     plain = _run(params, 1.0, "adaptive")
-    assert plain["stop_reason"] is not None and "singular" in plain["stop_reason"]
+    assert plain["stop_reason"] is not None
+    assert "singular" in plain["stop_reason"] or "underflow" in plain["stop_reason"]
+    assert 0.15 < plain["t_end"] < 0.3
     damped = _run(dict(params, safeguard={"type": "damped", "lambda": [5.0, 5.0, 20.0]}), 6.0)
     assert damped["stop_reason"] is None
     assert damped["min_jacobian_ratio"] < 1e-3  # Ĵ* did pass near singularity
