@@ -288,7 +288,20 @@ class CascadeRunner:
             stop_reason = "interrupted"
         except (ArithmeticError, np.linalg.LinAlgError) as exc:
             stop_reason = f"numerical failure: {type(exc).__name__}: {exc}"
-        wall = time.perf_counter() - start
+        return self._finish(
+            buffers,
+            count,
+            stop_reason,
+            time.perf_counter() - start,
+            stats,
+            window,
+            duration=duration,
+            record_dt=record_dt,
+            integrator=integrator.describe(),
+        )
+
+    def _finish(self, buffers, count, stop_reason, wall, stats, window, **facts) -> Result:
+        """The Result of a run: the recorded rows, summary metrics and run facts."""
         signals = {name: buf[:count] for name, buf in buffers.items()}
         if not signals:
             signals = {"t": np.zeros(0)}
@@ -296,12 +309,10 @@ class CascadeRunner:
         summary.update(
             stop_reason=stop_reason,
             wall_time=wall,
-            integrator=integrator.describe(),
             steps=stats.steps,
             rejected_steps=stats.rejected,
             rhs_evaluations=stats.evaluations,
-            duration=duration,
-            record_dt=record_dt,
+            **facts,
             true_parameters=self.true_parameters(),
         )
         return Result(signals, summary)

@@ -72,7 +72,7 @@ from vservo.controllers.base import (
     StopSimulation,
 )
 from vservo.integrators import IntegrationStats, Integrator
-from vservo.metrics import DEFAULT_WINDOW, summarize
+from vservo.metrics import DEFAULT_WINDOW
 from vservo.reference import SumOfSines
 from vservo.results import Result
 from vservo.robot import Robot
@@ -476,23 +476,17 @@ class SampledCascadeRunner(CascadeRunner):
             stop_reason = "interrupted"
         except (ArithmeticError, np.linalg.LinAlgError) as exc:
             stop_reason = f"numerical failure: {type(exc).__name__}: {exc}"
-        wall = time.perf_counter() - start
-        signals = {name: buf[:count] for name, buf in buffers.items()}
-        if not signals:
-            signals = {"t": np.zeros(0)}
-        summary = summarize(signals, stop_reason, window)
-        summary.update(
-            stop_reason=stop_reason,
-            wall_time=wall,
+        return self._finish(
+            buffers,
+            count,
+            stop_reason,
+            time.perf_counter() - start,
+            stats,
+            window,
             integrator=f"{integrator.describe()} (plant, between controller samples)",
-            steps=stats.steps,
-            rejected_steps=stats.rejected,
-            rhs_evaluations=stats.evaluations,
             controller_samples=counters["samples"],
             camera_frames=counters["frames"],
             frames_lost=counters["lost"],
             duration=duration,
             record_dt=record_dt,
-            true_parameters=self.true_parameters(),
         )
-        return Result(signals, summary)
