@@ -1,6 +1,8 @@
-"""Command line: ``vservo run`` and ``vservo bench``.
+"""Command line: ``vservo run | replay | list | compare | sweep | bench``.
 
     vservo run [CONFIG] [--out DIR] [--force] [--plot] [--quiet] [--integrator rk4|adaptive]
+               [--html OUT.html] [--viz [--speed S]]
+    vservo replay RESULT_DIR [--html OUT.html] [--viz] [--fps F]
     vservo bench [--quick]
     vservo list [controllers|parameterizations|robots|configs] [--json]
     vservo compare CONFIG [--out DIR] [--force] [--no-plot] [--quiet]
