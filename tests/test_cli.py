@@ -310,3 +310,13 @@ def test_progress_draws_a_bar_on_a_terminal() -> None:
     assert "[" + "#" * 30 + "]" in text
     assert text.endswith("\n")
     assert text.count("\n") == 1
+
+
+def test_missing_viz_extra_is_reported_before_the_run(tmp_path, monkeypatch, capsys):
+    from vservo import cli
+
+    monkeypatch.setattr(cli, "_viz_missing", lambda: "visualization needs the 'viz' extra")
+    code = cli.main(["run", "--html", str(tmp_path / "x.html"), "--out", str(tmp_path / "o")])
+    assert code == 2
+    assert "viz' extra" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()  # nothing was simulated

@@ -112,6 +112,9 @@ def _out_dir(arg: str | None, name: str, force: bool) -> Path:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     exp = load_experiment(args.config)
+    if (args.viz or args.html) and (missing := _viz_missing()):
+        sys.stderr.write(f"vservo: error: {missing}\n")  # before the run, not after it
+        return 2
     if args.integrator is not None:
         exp.integrator = make_integrator(args.integrator, **({"dt": args.dt} if args.dt else {}))
     out = _out_dir(args.out, exp.name, args.force)
@@ -207,19 +210,25 @@ def _cmd_list(args: argparse.Namespace) -> int:
 VIZ_INSTALL = 'pip install "vservo[viz]"  (or: pip install "meshcat>=0.3.2")'
 
 
-def _visualize(args: argparse.Namespace, result: Result) -> int:
-    """``--html OUT`` and/or ``--viz`` on a result; 0 on success, 2 when viz cannot run."""
+def _viz_missing() -> str | None:
+    """Why visualization cannot run here (the viz extra is not installed), or None."""
     try:
-        from vservo.viz import VizError, export_html, play_live
         from vservo.viz.scene import import_meshcat
 
         import_meshcat()
     except ImportError as exc:
-        sys.stderr.write(
-            f"vservo: error: visualization needs the 'viz' extra ({exc}); install it with\n"
-            f"    {VIZ_INSTALL}\n"
-        )
+        return f"visualization needs the 'viz' extra ({exc}); install it with\n    {VIZ_INSTALL}"
+    return None
+
+
+def _visualize(args: argparse.Namespace, result: Result) -> int:
+    """``--html OUT`` and/or ``--viz`` on a result; 0 on success, 2 when viz cannot run."""
+    missing = _viz_missing()
+    if missing:
+        sys.stderr.write(f"vservo: error: {missing}\n")
         return 2
+    from vservo.viz import VizError, export_html, play_live
+
     try:
         if args.html:
             start = time.perf_counter()
