@@ -87,23 +87,7 @@ class Experiment:
         The ideal :class:`CascadeRunner` when every realism option is off (bit-identical
         results), else a :class:`~vservo.sampled.SampledCascadeRunner`.
         """
-        if self.realistic:
-            return SampledCascadeRunner(
-                self.plant,
-                self.camera,
-                self.target,
-                self.reference,
-                self.kinematic.clone(),
-                self.dynamic.clone(),
-                self.q0,
-                self.v0,
-                self.nominal,
-                sensing=self.sensing,
-                actuation=self.actuation,
-                controller_rate=self.controller_rate,
-                controller_integration=self.controller_integration,
-            )
-        return CascadeRunner(
+        args = (
             self.plant,
             self.camera,
             self.target,
@@ -114,6 +98,15 @@ class Experiment:
             self.v0,
             self.nominal,
         )
+        if self.realistic:
+            return SampledCascadeRunner(
+                *args,
+                sensing=self.sensing,
+                actuation=self.actuation,
+                controller_rate=self.controller_rate,
+                controller_integration=self.controller_integration,
+            )
+        return CascadeRunner(*args)
 
     def run(self, progress: Callable[[float, float], None] | None = None) -> Result:
         """Run the experiment; the result's summary records the name and the config."""

@@ -49,6 +49,31 @@ Progress = Callable[[float, float], None]
 RESERVED = ("t", "q", "v", "p", "p_v", "p_d", "e_xy", "e_a", "u", "u_dot", "tau")
 
 
+class RunStop:
+    """Context manager that ends a run early and keeps why: a controller's or the runner's
+    :class:`~vservo.controllers.base.StopSimulation`, Ctrl-C (``"interrupted"``), or a
+    numerical failure. Anything else (a programming error) propagates."""
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+
+    def __enter__(self) -> RunStop:
+        return self
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        if kind is None:
+            return False
+        if issubclass(kind, StopSimulation):
+            self.reason = exc.reason
+        elif issubclass(kind, KeyboardInterrupt):
+            self.reason = "interrupted"
+        elif issubclass(kind, ArithmeticError | np.linalg.LinAlgError):
+            self.reason = f"numerical failure: {kind.__name__}: {exc}"
+        else:
+            return False
+        return True
+
+
 class CascadeRunner:
     """Wire and integrate a kinematic loop and a dynamic loop around a plant.
 
@@ -268,30 +293,22 @@ class CascadeRunner:
                 progress(t, duration)
 
         stats = IntegrationStats()
-        stop_reason = None
         start = time.perf_counter()
-        try:
-            with np.errstate(all="ignore"):  # non-finite values are detected and reported
-                integrator.integrate(
-                    self.rhs,
-                    0.0,
-                    self.initial_state(),
-                    duration,
-                    sample_times,
-                    on_sample,
-                    self._check,
-                    stats,
-                )
-        except StopSimulation as stop:
-            stop_reason = stop.reason
-        except KeyboardInterrupt:
-            stop_reason = "interrupted"
-        except (ArithmeticError, np.linalg.LinAlgError) as exc:
-            stop_reason = f"numerical failure: {type(exc).__name__}: {exc}"
+        with RunStop() as stop, np.errstate(all="ignore"):  # non-finite values are reported
+            integrator.integrate(
+                self.rhs,
+                0.0,
+                self.initial_state(),
+                duration,
+                sample_times,
+                on_sample,
+                self._check,
+                stats,
+            )
         return self._finish(
             buffers,
             count,
-            stop_reason,
+            stop.reason,
             time.perf_counter() - start,
             stats,
             window,

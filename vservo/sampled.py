@@ -76,7 +76,7 @@ from vservo.metrics import DEFAULT_WINDOW
 from vservo.reference import SumOfSines
 from vservo.results import Result
 from vservo.robot import Robot
-from vservo.runner import CascadeRunner, Progress
+from vservo.runner import CascadeRunner, Progress, RunStop
 from vservo.sensing import ActuationOptions, FeatureSensor, SensingOptions
 
 __all__ = ["CONTROLLER_INTEGRATIONS", "DEFAULT_CONTROLLER_RATE", "SampledCascadeRunner"]
@@ -439,11 +439,10 @@ class SampledCascadeRunner(CascadeRunner):
             counters["samples"] += 1
 
         held["xc_next"] = xc
-        stop_reason = None
         start = time.perf_counter()
         kf = kc = ri = 0
         t = 0.0
-        try:
+        with RunStop() as stop:
             while True:
                 if abs(kf * Tf - t) <= _TOL:
                     capture(t, xp)
@@ -470,16 +469,10 @@ class SampledCascadeRunner(CascadeRunner):
                     ri += 1
                 xp = last[0]  # the integrator's last accepted step ends at t_next
                 t = t_next
-        except StopSimulation as stop:
-            stop_reason = stop.reason
-        except KeyboardInterrupt:
-            stop_reason = "interrupted"
-        except (ArithmeticError, np.linalg.LinAlgError) as exc:
-            stop_reason = f"numerical failure: {type(exc).__name__}: {exc}"
         return self._finish(
             buffers,
             count,
-            stop_reason,
+            stop.reason,
             time.perf_counter() - start,
             stats,
             window,
