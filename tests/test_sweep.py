@@ -13,10 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from dask.config import get as dask_config_get
 from sweep_helpers import tiny_base
 
 from vservo.config import ConfigError
-from vservo.sweep import build_run, load_sweep, read_index, run_sweep, set_path
+from vservo.sweep import build_run, load_sweep, local_cluster, read_index, run_sweep, set_path
 
 TESTS = Path(__file__).parent
 
@@ -45,12 +46,13 @@ def sweep_data(duration: float = 0.3, **extra) -> dict:
 
 
 def records(out: Path) -> dict[str, dict]:
-    """Run files without the wall time and host (which legitimately differ)."""
+    """Run files without the timings and host (which legitimately differ)."""
     recs = {}
     for path in sorted((out / "runs").glob("*.json")):
         r = json.loads(path.read_text())
         r.pop("host")
         r["metrics"].pop("wall_time")
+        r["metrics"].pop("cpu_time")
         recs[r["run_id"]] = r
     return recs
 
@@ -140,12 +142,13 @@ def test_same_metrics_with_one_and_two_workers_and_worker_failures(
     data["variants"]["explodes"] = {"dynamic_loop": {"type": "sweep_helpers:Exploding"}}
     sw = load_sweep(data, "<t>")
     one = run_sweep(sw, tmp_path / "one", workers=1, plot=False)  # a LocalCluster of its own
-    from distributed import LocalCluster
+    from distributed import Client
 
-    with LocalCluster(
-        n_workers=2, threads_per_worker=1, dashboard_address=None, silence_logs=50
-    ) as cluster:  # an "existing cluster", reached through --scheduler
+    with local_cluster(2) as cluster:  # an "existing cluster", reached through --scheduler
         two = run_sweep(sw, tmp_path / "two", scheduler=cluster.scheduler_address)
+        with Client(cluster) as client:  # vservo's local workers run without the profiler
+            profiling = client.run(dask_config_get, "distributed.worker.profile.enabled")
+    assert list(profiling.values()) == [False, False]
     assert one.workers == 1 and two.workers == 2
     assert one.ran == two.ran == sw.n_runs() == 6
     a, b = records(tmp_path / "one"), records(tmp_path / "two")

@@ -96,6 +96,7 @@ __all__ = [
     "SweepReport",
     "build_run",
     "load_sweep",
+    "local_cluster",
     "read_index",
     "run_sweep",
     "run_task",
@@ -121,6 +122,7 @@ INDEX_FIELDS = (
     "min_jacobian_ratio",
     "t_end",
     "wall_time",
+    "cpu_time",
 )
 
 
@@ -505,7 +507,7 @@ def run_task(bundle: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
 
     from vservo.metrics import run_metrics
 
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.thread_time()
     record = {k: task[k] for k in ("index", "run_id", "variant", "point", "sample", "seed")}
     record["params"] = task["params"]
     record["host"] = f"{socket.gethostname()}:{os.getpid()}"
@@ -522,6 +524,8 @@ def run_task(bundle: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
         record["message"] = _message(exc)
         record["metrics"] = {"success": False}
     record["metrics"]["wall_time"] = time.perf_counter() - start
+    # CPU time of the thread that ran it: wall time above it is time the run waited for a core
+    record["metrics"]["cpu_time"] = time.thread_time() - cpu_start
     return _jsonable(record)
 
 
@@ -751,6 +755,30 @@ def run_sweep(
     )
 
 
+def local_cluster(n_workers: int):
+    """A Dask ``LocalCluster`` of ``n_workers`` single-threaded worker processes.
+
+    No dashboard, and no statistical profiler: Dask samples every worker's stack each
+    10 ms for the dashboard's profile page, which measured 4-7 % of each run's wall time.
+    """
+    import logging
+    import warnings
+
+    import dask
+    from distributed import LocalCluster
+
+    warnings.filterwarnings("ignore", message="Port .* is already in use")
+    # the nannies copy the configuration at construction and hand it to their workers
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        return LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+
+
 def _run_dask(
     bundle: dict[str, Any],
     pending: Iterator[dict[str, Any]],
@@ -758,24 +786,13 @@ def _run_dask(
     scheduler: str | None,
     store: Callable[[dict[str, Any]], None],
 ) -> int:
-    import logging
-    import warnings
-
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     cluster = None
-    warnings.filterwarnings("ignore", message="Port .* is already in use")
     if scheduler is not None:
         client = Client(scheduler)
     else:
-        n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
+        cluster = local_cluster(workers or os.cpu_count() or 1)
         client = Client(cluster)
     try:
         n_workers = len(client.scheduler_info()["workers"]) or 1
