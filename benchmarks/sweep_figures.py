@@ -1,14 +1,17 @@
 """Figures for the note: sweep throughput (1 vs 2 local Dask workers), coordinator memory,
 and the misalignment convergence regions.
 
-    python benchmarks/sweep_figures.py throughput [--runs 32] [--duration 6] [--repeats 3]
+    python benchmarks/sweep_figures.py throughput [--runs 40] [--duration 6] [--repeats 3]
     python benchmarks/sweep_figures.py memory [--runs 200] [--duration 0.5]
     python benchmarks/sweep_figures.py regions [--out runs/sweep_misalignment] [--workers 2]
 
 ``throughput`` runs the same sweep (the paper scenario, adaptive integrator, a random prior
 focal error per run) alternately with 1 and with 2 local workers, ``--repeats`` times, and
 prints runs/min, both over the whole call (cluster start-up included) and over the runs alone
-(first to last completion), and the medians (a shared machine's load drifts: alternate).
+(first to last completion), the mean CPU and wall time of a run, the CPU time the hypervisor
+stole meanwhile, and the median speed-up of the back-to-back pairs (a shared machine's speed
+drifts: alternate). Before and after, it measures the machine's own ceiling: what 2 bare
+processes of pure-Python work (no Dask) gain over 1 at that moment.
 ``memory`` runs sweeps of 50 and ``--runs`` runs, each in a fresh subprocess, and prints the
 coordinating process's peak RSS (``resource.getrusage(RUSAGE_SELF).ru_maxrss``; the workers are
 separate processes). ``regions`` runs (or resumes) ``configs/sweep_misalignment.yaml`` and
@@ -71,11 +74,41 @@ def _run_rate(out: Path) -> float:
     return (len(times) - 1) / (times[-1] - times[0]) * 60
 
 
-def _mean_run_wall(out: Path) -> float:
-    walls = [
-        json.loads(p.read_text())["metrics"]["wall_time"] for p in (out / "runs").glob("*.json")
-    ]
-    return sum(walls) / len(walls) if walls else float("nan")
+def _mean_run(out: Path, key: str) -> float:
+    values = [json.loads(p.read_text())["metrics"][key] for p in (out / "runs").glob("*.json")]
+    return sum(values) / len(values) if values else float("nan")
+
+
+def _stolen() -> float:
+    """CPU seconds the hypervisor took from this VM so far (Linux /proc/stat 'steal'; 0 else)."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
+def _burn(_: int) -> float:
+    start = time.perf_counter()
+    s = 0
+    for i in range(4_000_000):
+        s += i * i % 7
+    return time.perf_counter() - start
+
+
+def ceiling() -> float:
+    """What 2 bare processes of pure-Python work (no Dask) gain over 1 on this machine now."""
+    from multiprocessing import get_context
+
+    with get_context("spawn").Pool(2) as pool:
+        pool.map(_burn, [0, 1], chunksize=1)
+        one = min(pool.map(_burn, [0], chunksize=1)[0] for _ in range(3))
+        two = min(max(pool.map(_burn, [0, 1], chunksize=1)) for _ in range(3))
+    return 2 * one / two
+
+
+def _ceiling_line() -> str:
+    return f"  machine ceiling now: 2 bare pure-Python processes do {ceiling():.2f}x the work of 1"
 
 
 def throughput(runs: int, duration: float, repeats: int) -> None:
@@ -87,30 +120,40 @@ def throughput(runs: int, duration: float, repeats: int) -> None:
     sw = load_sweep(sweep_config(runs, duration), "<bench>")
     print(f"machine: {machine()}")
     print(f"sweep: {runs} runs of the paper scenario, {duration:g} s simulated, adaptive RK")
+    print(_ceiling_line())
     res: dict[int, list[tuple[float, float]]] = {1: [], 2: []}
     for trial in range(repeats):
         for n in (1, 2):
             with tempfile.TemporaryDirectory() as tmp:
-                start = time.perf_counter()
+                stolen, start = _stolen(), time.perf_counter()
                 report = run_sweep(sw, Path(tmp) / "out", workers=n, plot=False)
                 wall = time.perf_counter() - start
-                rates = (runs / wall * 60, _run_rate(Path(tmp) / "out"))
+                stolen = _stolen() - stolen
+                out = Path(tmp) / "out"
+                rates = (runs / wall * 60, _run_rate(out))
                 res[n].append(rates)
                 print(
-                    f"  trial {trial + 1}, {n} worker(s): {wall:6.1f} s wall, {rates[0]:6.1f} "
-                    f"runs/min overall, {rates[1]:6.1f} runs/min over the runs, mean run "
-                    f"{_mean_run_wall(Path(tmp) / 'out'):.2f} s ({report.failed} failed; "
-                    f"load {os.getloadavg()[0]:.2f})"
+                    f"  trial {trial + 1}, {n} worker(s): {wall:5.1f} s wall, {rates[0]:6.1f} "
+                    f"runs/min overall, {rates[1]:6.1f} over the runs; mean run "
+                    f"{_mean_run(out, 'wall_time'):.3f} s wall, {_mean_run(out, 'cpu_time'):.3f} s "
+                    f"CPU; {stolen:.1f} CPU-s stolen by the host ({report.failed} failed)"
                 )
     med = {n: [statistics.median(r[i] for r in res[n]) for i in (0, 1)] for n in res}
+    pairs = [[b[i] / a[i] for a, b in zip(res[1], res[2], strict=True)] for i in (0, 1)]
     for n in (1, 2):
         print(
             f"  median {n} worker(s): {med[n][0]:.1f} runs/min overall, {med[n][1]:.1f} over runs"
         )
     print(
-        f"  speed-up 2 vs 1 (medians): {med[2][0] / med[1][0]:.2f}x overall, "
-        f"{med[2][1] / med[1][1]:.2f}x over the runs (target >= 1.7x)"
+        f"  speed-up 2 vs 1, median of the {repeats} back-to-back pairs: "
+        f"{statistics.median(pairs[0]):.2f}x overall (pairs {_list(pairs[0])}), "
+        f"{statistics.median(pairs[1]):.2f}x over the runs (target >= 1.7x)"
     )
+    print(_ceiling_line())
+
+
+def _list(values: list[float]) -> str:
+    return ", ".join(f"{v:.2f}" for v in values)
 
 
 def _memory_child(runs: int, duration: float, workers: int) -> None:
@@ -158,7 +201,7 @@ def main() -> None:
     parser.add_argument("--out", default="runs/sweep_misalignment")
     a = parser.parse_args()
     if a.what == "throughput":
-        throughput(a.runs or 32, a.duration or 6.0, a.repeats)
+        throughput(a.runs or 40, a.duration or 6.0, a.repeats)
     elif a.what == "memory":
         memory(a.runs or 200, a.duration or 0.5, a.workers)
     elif a.what == "_memory_child":
