@@ -1,4 +1,4 @@
-"""Helpers for the compare/sweep tests: a controller that raises mid-run, tiny configs.
+"""Helpers for the compare/sweep tests: controllers that raise or overflow mid-run, tiny configs.
 
 Importable as ``sweep_helpers`` when ``tests/`` is on ``sys.path`` (pytest puts it there; the
 Dask tests put it on the workers' ``PYTHONPATH``).
@@ -12,7 +12,7 @@ import numpy as np
 
 from vservo.controllers.base import ControllerContext, DynamicController, DynamicInput, StateBlock
 
-__all__ = ["Exploding", "tiny_base"]
+__all__ = ["Exploding", "Overflowing", "tiny_base"]
 
 
 class Exploding(DynamicController):
@@ -33,6 +33,18 @@ class Exploding(DynamicController):
         if t >= self.at:
             raise RuntimeError(f"boom at t = {t:.3f}")
         return -(inp.v - inp.u), np.zeros(0), {}
+
+
+class Overflowing(Exploding):
+    """Damping whose torque overflows to ``inf`` (a numpy RuntimeWarning) once ``t >= at``."""
+
+    def compute(
+        self, t: float, x: np.ndarray, inp: DynamicInput
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+        tau = -(inp.v - inp.u)
+        if t >= self.at:
+            tau = np.full(self.n_, 1e300) * 1e300
+        return tau, np.zeros(0), {}
 
 
 def tiny_base(duration: float = 0.3) -> dict[str, Any]:

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,15 @@ from dask.config import get as dask_config_get
 from sweep_helpers import tiny_base
 
 from vservo.config import ConfigError
-from vservo.sweep import build_run, load_sweep, local_cluster, read_index, run_sweep, set_path
+from vservo.sweep import (
+    build_run,
+    load_sweep,
+    local_cluster,
+    read_index,
+    run_sweep,
+    run_task,
+    set_path,
+)
 
 TESTS = Path(__file__).parent
 
@@ -129,6 +138,25 @@ def test_effects_change_the_run() -> None:
     assert np.degrees(np.arctan2(prior[2], prior[0])) == pytest.approx(90.0)
     # the plant is twice as heavy, the controllers' nominal model is not
     assert exp.plant.model.inertias[2].mass == pytest.approx(2 * exp.nominal.model.inertias[2].mass)
+
+
+@pytest.mark.parametrize("sensing", [{}, {"frame_rate": 1000.0}], ids=["continuous", "sampled"])
+def test_an_overflowing_run_is_a_record_with_its_stop_reason_and_no_numpy_warnings(
+    sensing: dict,
+) -> None:
+    data = sweep_data(duration=0.2, parameters={"s": {"values": [1.0], "effect": "mass_scale"}})
+    data["overrides"]["sensing"] = sensing
+    data["variants"] = {"overflows": {"dynamic_loop": {"type": "sweep_helpers:Overflowing"}}}
+    sw = load_sweep(data, "<t>")
+    bundle = {"base_label": sw.base_label, "variants": sw.variants, "parameters": sw.parameters}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        record = run_task(bundle, next(sw.tasks()))
+    assert record["status"] == "stopped"
+    assert record["message"].startswith("non-finite")
+    assert 0.03 <= record["metrics"]["t_end"] < 0.06  # stopped at t = 0.05 s
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]
+    assert 0 < record["metrics"]["cpu_time"] <= record["metrics"]["wall_time"] * 1.05
 
 
 # ----------------------------------------------------------------------------- execution

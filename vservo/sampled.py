@@ -442,7 +442,7 @@ class SampledCascadeRunner(CascadeRunner):
         start = time.perf_counter()
         kf = kc = ri = 0
         t = 0.0
-        with RunStop() as stop:
+        with RunStop() as stop, np.errstate(all="ignore"):  # non-finite values are reported
             while True:
                 if abs(kf * Tf - t) <= _TOL:
                     capture(t, xp)
