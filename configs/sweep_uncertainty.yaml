@@ -2,23 +2,29 @@
 #
 #   vservo sweep sweep_uncertainty.yaml --out runs/sweep_uncertainty [--workers N]
 #
-# 2 variants x 3 noise levels x 20 random draws = 120 runs. Random parameters are drawn per
-# (grid point, sample) from SeedSequence(seed, spawn_key=(point,)): both variants see the same
-# draws and the same noise seed (common random numbers), on any number of workers.
+# 2 variants x 2 prior misalignments x 3 noise levels x 10 random draws = 120 runs. Random
+# parameters are drawn per (grid point, sample) from SeedSequence(seed, spawn_key=(point,)):
+# both variants see the same draws and the same noise seed (common random numbers), on any
+# number of workers.
 name: sweep_uncertainty
 description: >-
   Monte Carlo robustness of the paper cascade: prior f*alpha and beta errors, plant mass
-  scale, Slotine-Li initial estimates and pixel noise (120 runs).
+  scale, Slotine-Li initial estimates and pixel noise, from the paper's 120 deg prior
+  misalignment and from a milder 30 deg one (120 runs).
 base: paper_3r.yaml
 overrides:
   simulation: {duration: 20.0, metrics_window: 5.0}
   sensing: {frame_rate: 1000.0, pixel_noise: 0.0}   # a 1 kHz camera (100 Hz destabilizes the
                                                     # nominal loop); noise set per run
 seed: 7
-samples: 20
+samples: 10
 seed_path: sensing.seed            # each run's noise seed
 
 parameters:
+  misalignment:                    # [deg] prior camera angle minus the true one; the prior
+    values: [30.0, 120.0]          # stays the paper's (120 deg), the true camera turns and
+    effect: paper_camera_angle     # theta1(0) with it, so the first image is the paper's
+    prior_angle: 120.0
   pixel_noise:                     # [px], standard deviation of the centroid noise
     values: [0.0, 0.5, 2.0]
     set: sensing.pixel_noise
