@@ -11,7 +11,8 @@ prints runs/min, both over the whole call (cluster start-up included) and over t
 (first to last completion), the mean CPU and wall time of a run, the CPU time the hypervisor
 stole meanwhile, and the median speed-up of the back-to-back pairs (a shared machine's speed
 drifts: alternate). Before and after, it measures the machine's own ceiling: what 2 bare
-processes of pure-Python work (no Dask) gain over 1 at that moment.
+processes (no Dask) gain over 1 at that moment, on pure-Python work and on the paper scenario's
+closed-loop right-hand side (the runs' inner loop).
 ``memory`` runs sweeps of 50 and ``--runs`` runs, each in a fresh subprocess, and prints the
 coordinating process's peak RSS (``resource.getrusage(RUSAGE_SELF).ru_maxrss``; the workers are
 separate processes). ``regions`` runs (or resumes) ``configs/sweep_misalignment.yaml`` and
@@ -89,6 +90,7 @@ def _stolen() -> float:
 
 
 def _burn(_: int) -> float:
+    """Wall time of a pure-Python loop (branchy, latency-bound work)."""
     start = time.perf_counter()
     s = 0
     for i in range(4_000_000):
@@ -96,19 +98,43 @@ def _burn(_: int) -> float:
     return time.perf_counter() - start
 
 
-def ceiling() -> float:
-    """What 2 bare processes of pure-Python work (no Dask) gain over 1 on this machine now."""
+def _rhs_loop(_: int) -> float:
+    """Wall time of 10,000 closed-loop right-hand sides of the paper scenario (no Dask)."""
+    from vservo.experiment import load_experiment
+
+    runner = load_experiment().runner()
+    x = runner.initial_state()
+    for _ in range(1000):
+        runner.rhs(0.1, x)
+    start = time.perf_counter()
+    for _ in range(10_000):
+        runner.rhs(0.1, x)
+    return time.perf_counter() - start
+
+
+def ceiling() -> tuple[float, float]:
+    """What 2 bare processes (no Dask) gain over 1 on this machine right now.
+
+    Returns the speed-up on pure-Python work and on the paper scenario's right-hand side.
+    """
     from multiprocessing import get_context
 
+    out = []
     with get_context("spawn").Pool(2) as pool:
-        pool.map(_burn, [0, 1], chunksize=1)
-        one = min(pool.map(_burn, [0], chunksize=1)[0] for _ in range(3))
-        two = min(max(pool.map(_burn, [0, 1], chunksize=1)) for _ in range(3))
-    return 2 * one / two
+        for fn in (_burn, _rhs_loop):
+            pool.map(fn, [0, 1], chunksize=1)
+            one = min(pool.map(fn, [0], chunksize=1)[0] for _ in range(3))
+            two = min(max(pool.map(fn, [0, 1], chunksize=1)) for _ in range(3))
+            out.append(2 * one / two)
+    return out[0], out[1]
 
 
 def _ceiling_line() -> str:
-    return f"  machine ceiling now: 2 bare pure-Python processes do {ceiling():.2f}x the work of 1"
+    burn, rhs = ceiling()
+    return (
+        f"  machine ceiling now, 2 bare processes vs 1 (no Dask): {burn:.2f}x on pure-Python "
+        f"work, {rhs:.2f}x on the paper right-hand side"
+    )
 
 
 def throughput(runs: int, duration: float, repeats: int) -> None:
