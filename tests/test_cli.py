@@ -171,6 +171,22 @@ def test_no_command_is_a_usage_error(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------ bad input
+@pytest.mark.parametrize("command", ["sweep", "compare"])
+@pytest.mark.parametrize("value", ["-2", "two"])
+def test_bad_worker_count_is_a_usage_error(command: str, value: str, tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "vservo.cli", command, "x.yaml", "--workers", value],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert f"argument --workers: must be a whole number >= 0, got '{value}'" in proc.stderr
+
+
 def _bad_gain(folder: Path) -> tuple[str, str]:
     data = copy.deepcopy(BASE)
     data["kinematic_loop"]["params"]["K_k"] = -1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,8 @@ from sweep_helpers import tiny_base
 from vservo.cli import main
 from vservo.compare import deep_merge, load_comparison, merge_variant, run_comparison
 from vservo.config import ConfigError
+
+TESTS = Path(__file__).parent
 
 
 # ----------------------------------------------------------------------------- deep_merge
@@ -124,6 +127,30 @@ def test_run_comparison_records_failures_and_writes_outputs(tmp_path: Path) -> N
     assert (out / "overlay.png").stat().st_size > 1000
     saved = json.loads((out / "metrics.json").read_text())
     assert saved[2]["status"] == "failed"
+
+
+def test_variants_on_dask_workers_give_the_same_outcomes_in_file_order(
+    tmp_path: Path, monkeypatch
+) -> None:
+    monkeypatch.setenv(  # the workers import the Exploding test controller
+        "PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])
+    )
+    monkeypatch.chdir(tmp_path)
+    comp = load_comparison(tiny_comparison(tmp_path))
+    lines: list[str] = []
+    here = run_comparison(comp, tmp_path / "here", plot=False)
+    dask = run_comparison(comp, Path("dask"), plot=False, workers=2, log=lines.append)
+    assert [o.name for o in dask] == list(comp.variants)
+    for a, b in zip(here, dask, strict=True):
+        assert (a.status, a.message) == (b.status, b.message)
+        same = [{k: v for k, v in o.metrics.items() if k != "wall_time"} for o in (a, b)]
+        assert json.dumps(same[0], sort_keys=True) == json.dumps(same[1], sort_keys=True)  # NaN
+    # the workers wrote each run into the (relative) output folder of this process
+    assert (tmp_path / "dask" / "runs" / "paper" / "summary.json").is_file()
+    assert lines[0] == "4 variants on 2 Dask worker(s)"
+    assert sorted(line.split("] ", 1)[1].split(":")[0] for line in lines[1:]) == sorted(
+        comp.variants
+    )
 
 
 def test_cli_compare(tmp_path: Path, capsys) -> None:

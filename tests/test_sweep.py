@@ -14,14 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from dask.config import get as dask_config_get
 from sweep_helpers import tiny_base
 
+from vservo.cluster import local_cluster
 from vservo.config import ConfigError
 from vservo.sweep import (
     build_run,
     load_sweep,
-    local_cluster,
     read_index,
     run_sweep,
     run_task,
@@ -170,13 +169,8 @@ def test_same_metrics_with_one_and_two_workers_and_worker_failures(
     data["variants"]["explodes"] = {"dynamic_loop": {"type": "sweep_helpers:Exploding"}}
     sw = load_sweep(data, "<t>")
     one = run_sweep(sw, tmp_path / "one", workers=1, plot=False)  # a LocalCluster of its own
-    from distributed import Client
-
     with local_cluster(2) as cluster:  # an "existing cluster", reached through --scheduler
         two = run_sweep(sw, tmp_path / "two", scheduler=cluster.scheduler_address)
-        with Client(cluster) as client:  # vservo's local workers run without the profiler
-            profiling = client.run(dask_config_get, "distributed.worker.profile.enabled")
-    assert list(profiling.values()) == [False, False]
     assert one.workers == 1 and two.workers == 2
     assert one.ran == two.ran == sw.n_runs() == 6
     a, b = records(tmp_path / "one"), records(tmp_path / "two")

@@ -5,7 +5,8 @@
     vservo replay RESULT_DIR [--html OUT.html] [--viz] [--fps F]
     vservo bench [--quick]
     vservo list [controllers|parameterizations|robots|configs] [--json]
-    vservo compare CONFIG [--out DIR] [--force] [--no-plot] [--quiet]
+    vservo compare CONFIG [--out DIR] [--workers N | --scheduler ADDRESS] [--force] [--no-plot]
+                   [--quiet]
     vservo sweep CONFIG [--out DIR] [--workers N | --scheduler ADDRESS] [--force] [--retry-failed]
 
 With no CONFIG, ``run`` runs the shipped paper scenario. Exit status: 0 when the run reached
@@ -150,13 +151,26 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _worker_count(text: str) -> int:
+    """``--workers``: a whole number >= 0 (argparse reports anything else, exit 2)."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text!r}")
+    return n
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from vservo.compare import load_comparison, print_table, run_comparison
 
     comp = load_comparison(args.config)
     out = _out_dir(args.out, comp.name, args.force)
     log = None if args.quiet else (lambda line: sys.stderr.write(f"vservo compare: {line}\n"))
-    outcomes = run_comparison(comp, out, plot=not args.no_plot, log=log)
+    outcomes = run_comparison(
+        comp, out, plot=not args.no_plot, log=log, workers=args.workers, scheduler=args.scheduler
+    )
     if not args.quiet:
         sys.stdout.write(f"{comp.name}: {len(outcomes)} variants, results in {out}/\n")
         print_table(outcomes, sys.stdout)
@@ -342,6 +356,14 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("config", help="comparison YAML (e.g. compare_paper.yaml)")
     compare.add_argument("--out", help="output folder (default: runs/<name>-<timestamp>)")
     compare.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    compare.add_argument(
+        "--workers",
+        type=_worker_count,
+        default=1,
+        help="run variants on N local Dask workers (default 1: one after another, in-process, "
+        "so wall times do not include contention)",
+    )
+    compare.add_argument("--scheduler", help="address of an existing Dask scheduler")
     compare.add_argument("--no-plot", action="store_true", help="skip the overlay plot")
     compare.add_argument("--quiet", action="store_true", help="no progress and no summary")
     compare.set_defaults(func=_cmd_compare)
@@ -354,7 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("config", help="sweep YAML (e.g. sweep_misalignment.yaml)")
     sweep.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
     sweep.add_argument(
-        "--workers", type=int, help="local worker processes (default: one per core; 0: no Dask)"
+        "--workers",
+        type=_worker_count,
+        help="local worker processes (default: one per core; 0: no Dask)",
     )
     sweep.add_argument("--scheduler", help="address of an existing Dask scheduler")
     sweep.add_argument("--force", action="store_true", help="discard a previous sweep in --out")

@@ -266,24 +266,81 @@ def run_comparison(
     *,
     plot: bool = True,
     log: Callable[[str], None] | None = None,
+    workers: int | None = 1,
+    scheduler: str | None = None,
 ) -> list[VariantOutcome]:
-    """Run every variant into ``out`` and write the table, CSV, JSON and overlay plot."""
+    """Run every variant into ``out`` and write the table, CSV, JSON and overlay plot.
+
+    Parameters
+    ----------
+    workers : int, optional
+        ``1`` (default) or ``0``: one variant after another in this process, so wall times
+        compare controllers, not contention. ``N > 1`` or ``None`` (one per core): on a local
+        Dask cluster; each variant's wall time then includes sharing the machine.
+    scheduler : str, optional
+        Address of an existing Dask scheduler; workers must reach ``out``.
+
+    Returns the outcomes in the order of the file's variants.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    outcomes = []
-    for i, name in enumerate(comp.variants, 1):
-        if log:
-            log(f"[{i}/{len(comp.variants)}] {name} ...")
-        outcome = run_variant(comp, name, out / "runs" / slug(name))
+    names = list(comp.variants)
+    done: dict[str, VariantOutcome] = {}
+
+    def finished(outcome: VariantOutcome) -> None:
+        done[outcome.name] = outcome
         if log:
             extra = f" ({outcome.message})" if outcome.message else ""
             wall = outcome.metrics.get("wall_time") or 0.0
-            log(f"[{i}/{len(comp.variants)}] {name}: {outcome.status}{extra}, {wall:.1f} s wall")
-        outcomes.append(outcome)
+            head = f"[{len(done)}/{len(names)}] {outcome.name}"
+            log(f"{head}: {outcome.status}{extra}, {wall:.1f} s wall")
+
+    if workers in (0, 1) and scheduler is None:
+        for i, name in enumerate(names, 1):
+            if log:
+                log(f"[{i}/{len(names)}] {name} ...")
+            finished(run_variant(comp, name, out / "runs" / slug(name)))
+    else:
+        _run_on_dask(comp, names, out.resolve(), workers, scheduler, finished, log)
+    outcomes = [done[name] for name in names]
     write_tables(comp, outcomes, out)
     if plot:
         plot_overlay(outcomes, out / "overlay.png", comp.name)
     return outcomes
+
+
+def _run_on_dask(
+    comp: Comparison,
+    names: list[str],
+    out: Path,
+    workers: int | None,
+    scheduler: str | None,
+    finished: Callable[[VariantOutcome], None],
+    log: Callable[[str], None] | None,
+) -> None:
+    from distributed import as_completed
+
+    from vservo.cluster import dask_client
+
+    with dask_client(workers, scheduler) as client:
+        if log:
+            n = len(client.scheduler_info()["workers"])
+            log(f"{len(names)} variants on {n} Dask worker(s)")
+        comp_future = client.scatter(comp, broadcast=True)
+        futures = {
+            client.submit(
+                run_variant, comp_future, name, out / "runs" / slug(name), pure=False
+            ): name
+            for name in names
+        }
+        for fut in as_completed(futures):
+            try:
+                outcome = fut.result()
+            except Exception as exc:  # the worker died (killed, out of memory, ...)
+                outcome = VariantOutcome(
+                    futures[fut], "failed", f"worker lost: {_message(exc)}", {"success": False}
+                )
+            finished(outcome)
 
 
 # ----------------------------------------------------------------------------- tables

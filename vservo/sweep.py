@@ -86,6 +86,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from vservo.cluster import dask_client
 from vservo.compare import _message, _top, merge_variant, resolve_base
 from vservo.config import ConfigError
 from vservo.results import _jsonable
@@ -96,7 +97,6 @@ __all__ = [
     "SweepReport",
     "build_run",
     "load_sweep",
-    "local_cluster",
     "read_index",
     "run_sweep",
     "run_task",
@@ -755,30 +755,6 @@ def run_sweep(
     )
 
 
-def local_cluster(n_workers: int):
-    """A Dask ``LocalCluster`` of ``n_workers`` single-threaded worker processes.
-
-    No dashboard, and no statistical profiler: Dask samples every worker's stack each
-    10 ms for the dashboard's profile page, which measured 4-7 % of each run's wall time.
-    """
-    import logging
-    import warnings
-
-    import dask
-    from distributed import LocalCluster
-
-    warnings.filterwarnings("ignore", message="Port .* is already in use")
-    # the nannies copy the configuration at construction and hand it to their workers
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
-        return LocalCluster(
-            n_workers=n_workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
-
-
 def _run_dask(
     bundle: dict[str, Any],
     pending: Iterator[dict[str, Any]],
@@ -786,15 +762,9 @@ def _run_dask(
     scheduler: str | None,
     store: Callable[[dict[str, Any]], None],
 ) -> int:
-    from distributed import Client, as_completed
+    from distributed import as_completed
 
-    cluster = None
-    if scheduler is not None:
-        client = Client(scheduler)
-    else:
-        cluster = local_cluster(workers or os.cpu_count() or 1)
-        client = Client(cluster)
-    try:
+    with dask_client(workers, scheduler) as client:
         n_workers = len(client.scheduler_info()["workers"]) or 1
         bundle_future = client.scatter(bundle, broadcast=True)
         token = os.urandom(4).hex()
@@ -833,10 +803,6 @@ def _run_dask(
             store(record)
             submit()
         return n_workers
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 # ----------------------------------------------------------------------------- summary

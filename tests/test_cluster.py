@@ -1,0 +1,39 @@
+"""Tests of vservo.cluster: the local Dask cluster and the client context."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from dask.config import get as dask_config_get
+
+from vservo.cluster import dask_client, local_cluster
+
+
+def test_local_client_has_the_workers_asked_for_without_the_profiler() -> None:
+    with dask_client(workers=2) as client:
+        info = client.scheduler_info()["workers"]
+        assert len(info) == 2
+        assert all(w["nthreads"] == 1 for w in info.values())
+        # the workers are separate processes, and Dask's 10 ms stack sampler is off in them
+        pids = client.run(os.getpid)
+        assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
+        profiling = client.run(dask_config_get, "distributed.worker.profile.enabled")
+        assert list(profiling.values()) == [False, False]
+        assert client.submit(sum, [1, 2, 3]).result() == 6
+    assert client.status == "closed"
+
+
+def test_client_on_an_existing_scheduler_leaves_the_cluster_running() -> None:
+    with local_cluster(1) as cluster:
+        with dask_client(scheduler=cluster.scheduler_address) as client:
+            assert client.submit(pow, 2, 10).result() == 1024
+        assert client.status == "closed"
+        assert cluster.status.name == "running"
+        assert len(cluster.scheduler_info["workers"]) == 1
+
+
+def test_no_local_workers_is_an_error() -> None:
+    with pytest.raises(ValueError, match="needs workers >= 1, got 0"):
+        with dask_client(workers=0):
+            pass
