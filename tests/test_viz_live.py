@@ -82,6 +82,20 @@ def port_open(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+def released(port: int, timeout: float) -> bool:
+    """The port stops accepting connections within ``timeout`` [s].
+
+    A zombie thread-group leader can still have live threads holding sockets for a moment,
+    so a process that looks gone is not yet proof that its ports are closed.
+    """
+    deadline = time.monotonic() + timeout
+    while port_open(port):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+    return True
+
+
 def gone(pid: int, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -114,7 +128,7 @@ def test_live_viewer_binds_loopback_renders_and_dies_on_sigterm(saved_paper, bro
         assert proc.wait(timeout=15) == 0
         assert gone(server.pid, 5.0), "the meshcat server outlived SIGTERM"
         for port in ports:
-            assert not port_open(port), f"port {port} still open after SIGTERM"
+            assert released(port, 3.0), f"port {port} still open after SIGTERM"
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -129,7 +143,7 @@ def test_server_exits_when_its_parent_is_killed(saved_paper):
         proc.wait(timeout=5)
         assert gone(server.pid, 5.0), "the meshcat server outlived its killed parent"
         for port in ports:
-            assert not port_open(port)
+            assert released(port, 3.0), f"port {port} still open after the parent was killed"
     finally:
         if proc.poll() is None:
             proc.kill()
