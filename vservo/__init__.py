@@ -11,6 +11,8 @@ The public API, one concept per module:
 * :class:`CascadeRunner` (:mod:`vservo.runner`), integrators (:mod:`vservo.integrators`),
   :class:`Result` (:mod:`vservo.results`).
 * YAML experiments (:mod:`vservo.config`, :mod:`vservo.experiment`).
+* Run metrics (:mod:`vservo.metrics`), comparisons (:mod:`vservo.compare`), sweeps
+  (:mod:`vservo.sweep`) and the Dask client they share (:mod:`vservo.cluster`).
 """
 
 from vservo.camera import (
@@ -20,6 +22,8 @@ from vservo.camera import (
     look_at_rotation,
     rotation_from_sequence,
 )
+from vservo.cluster import dask_client
+from vservo.compare import Comparison, load_comparison, run_comparison
 from vservo.config import ConfigError
 from vservo.controllers import (
     CalibratedIBVS,
@@ -60,6 +64,7 @@ from vservo.kinematic_regressors import (
     Paper3R,
     make_kinematic_regressor,
 )
+from vservo.metrics import run_metrics
 from vservo.reference import SumOfSines
 from vservo.registry import make_controller, register
 from vservo.results import Result
@@ -67,6 +72,7 @@ from vservo.robot import Robot, RobotError, TargetKinematics, available_robots
 from vservo.runner import CascadeRunner
 from vservo.sampled import SampledCascadeRunner
 from vservo.sensing import ActuationOptions, FeatureSensor, SensingOptions
+from vservo.sweep import Sweep, load_sweep, run_sweep
 
 __all__ = [
     "RK4",
@@ -78,6 +84,7 @@ __all__ = [
     "CameraGeometry",
     "CameraOnly",
     "CascadeRunner",
+    "Comparison",
     "ComputedTorque",
     "ConfigError",
     "Controller",
@@ -111,14 +118,18 @@ __all__ = [
     "StateBlock",
     "StopSimulation",
     "SumOfSines",
+    "Sweep",
     "TargetKinematics",
     "VSRelayAdaptive",
     "VariableStructureIBVS",
     "VelocityReference",
     "VelocityServo",
     "available_robots",
+    "dask_client",
     "experiment_from_dict",
+    "load_comparison",
     "load_experiment",
+    "load_sweep",
     "look_at_rotation",
     "make_controller",
     "make_dynamic_regressor",
@@ -126,5 +137,8 @@ __all__ = [
     "make_kinematic_regressor",
     "register",
     "rotation_from_sequence",
+    "run_comparison",
+    "run_metrics",
+    "run_sweep",
 ]
 __version__ = "0.1.0"
