@@ -20,6 +20,8 @@ base's ``params`` of that loop are dropped (they belong to the other controller)
 Every variant runs on the same time grid (``simulation.duration`` and ``record_dt`` of the base;
 a variant may change the integrator but not the grid) through the same runner. A variant whose
 config is invalid, or whose run raises, is recorded as failed with its message; the others run.
+Variants run one after another in this process unless ``workers``/``scheduler`` put them on
+Dask (:mod:`vservo.cluster`).
 
 Output folder: ``comparison.md`` (Markdown table), ``metrics.csv`` and ``metrics.json`` (every
 metric of :func:`vservo.metrics.run_metrics`), ``overlay.png`` (‖e_xy‖, |e_a|, ‖τ‖ of all
