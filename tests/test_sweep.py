@@ -184,6 +184,25 @@ def test_same_metrics_with_one_and_two_workers_and_worker_failures(
     assert all(r["status"] == "ok" and r["metrics"]["rms_exy_window"] > 0 for r in ok)
     summary = json.loads((tmp_path / "two" / "summary.json").read_text())
     assert summary["variants"]["explodes"]["failed"] == 2
+    # per grid point and variant: converged / ran to the end / runs, in task order
+    assert summary["grid"] == ["misalignment"]
+    assert [p["at"] for p in summary["points"]] == [{"misalignment": 90.0}, {"misalignment": 120.0}]
+    for point in summary["points"]:
+        cells = point["variants"]
+        assert cells["explodes"] == {"runs": 1, "converged": 0, "completed": 0}
+        at = point["at"]["misalignment"]
+        for v in ("cascade", "computed torque"):
+            (row,) = [
+                r for r in a.values() if r["variant"] == v and r["params"]["misalignment"] == at
+            ]
+            assert cells[v] == {
+                "runs": 1,
+                "converged": int(row["metrics"]["success"]),
+                "completed": 1,
+            }
+    md = (tmp_path / "two" / "summary.md").read_text()
+    assert "| misalignment | cascade | computed torque | explodes |" in md
+    assert "| 120 | " in md and "| 0 / 0 / 1 |" in md
     assert (tmp_path / "two" / "success_region.png").is_file()
     assert (tmp_path / "two" / "index.csv").read_text().count("\n") == 7
 

@@ -875,11 +875,29 @@ def summarize_sweep(sweep: Sweep, out: Path, plot: bool = True) -> dict[str, Any
                 reasons[key] = reasons.get(key, 0) + 1
         entry["stop_reasons"] = reasons
         summary["variants"][vname] = entry
+    if grid:
+        summary["grid"] = [p.name for p in grid]
+        summary["points"] = _by_point(rows, summary["grid"])
     (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1) + "\n")
     (out / "summary.md").write_text(_summary_markdown(summary))
     if plot and rows:
         plot_sweep(sweep, rows, out)
     return summary
+
+
+def _by_point(rows: list[dict[str, Any]], names: list[str]) -> list[dict[str, Any]]:
+    """Per grid point (in task order) and variant: runs, converged, ran to the end."""
+    points: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        at = {name: r["params"][name] for name in names}
+        point = points.setdefault(json.dumps(at), {"at": at, "variants": {}})
+        cell = point["variants"].setdefault(
+            r["variant"], {"runs": 0, "converged": 0, "completed": 0}
+        )
+        cell["runs"] += 1
+        cell["converged"] += bool(r["success"])
+        cell["completed"] += r["status"] == "ok"
+    return list(points.values())
 
 
 def _reason_class(message: str) -> str:
@@ -909,6 +927,10 @@ def _write_index_csv(rows: list[dict[str, Any]], path: Path) -> None:
 
 def _fmt(v: Any, spec: str = ".3g") -> str:
     return "–" if v is None else format(v, spec)
+
+
+def _grid_value(v: Any) -> str:
+    return format(v, "g") if isinstance(v, int | float) and not isinstance(v, bool) else str(v)
 
 
 def _summary_markdown(summary: dict[str, Any]) -> str:
@@ -944,6 +966,28 @@ def _summary_markdown(summary: dict[str, Any]) -> str:
             "(reached the final time with window RMS ‖e_xy‖ ≤ 1 px and |e_a| ≤ 0.5 px); "
             "ran-to-the-end: where no run stopped early (bounded, possibly not converged).",
         ]
+    if summary.get("points"):
+        names, variants = summary["grid"], list(summary["variants"])
+        lines += [
+            "",
+            "By grid point — converged / ran to the end / runs:",
+            "",
+            "| " + " | ".join(names + variants) + " |",
+            "|" + "---|" * (len(names) + len(variants)),
+        ]
+        for point in summary["points"]:
+            cells = [point["variants"].get(v) for v in variants]
+            lines.append(
+                "| "
+                + " | ".join(
+                    [_grid_value(point["at"][n]) for n in names]
+                    + [
+                        f"{c['converged']} / {c['completed']} / {c['runs']}" if c else "–"
+                        for c in cells
+                    ]
+                )
+                + " |"
+            )
     lines += ["", "Stop reasons (non-ok runs):", ""]
     for name, e in summary["variants"].items():
         if e["stop_reasons"]:
