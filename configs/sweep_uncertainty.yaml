@@ -2,10 +2,10 @@
 #
 #   vservo sweep sweep_uncertainty.yaml --out runs/sweep_uncertainty [--workers N]
 #
-# 2 variants x 2 prior misalignments x 3 noise levels x 10 random draws = 120 runs. Random
-# parameters are drawn per (grid point, sample) from SeedSequence(seed, spawn_key=(point,)):
-# both variants see the same draws and the same noise seed (common random numbers), on any
-# number of workers.
+# 2 variants x 2 prior misalignments x 3 noise levels x 10 random draws = 120 runs. With
+# common_draws, sample k is drawn from SeedSequence(seed, spawn_key=(k,)): every variant and
+# every grid point sees the same 10 draws and noise seeds (common random numbers), so the
+# columns compare on paired samples, on any number of workers.
 name: sweep_uncertainty
 description: >-
   Monte Carlo robustness of the paper cascade: prior f*alpha and beta errors, plant mass
@@ -18,6 +18,7 @@ overrides:
                                                     # nominal loop); noise set per run
 seed: 7
 samples: 10
+common_draws: true
 seed_path: sensing.seed            # each run's noise seed
 
 parameters:

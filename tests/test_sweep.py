@@ -85,6 +85,24 @@ def test_tasks_are_seeded_and_shared_across_variants() -> None:
     assert other[0]["params"]["focal_error"] != tasks[0]["params"]["focal_error"]
 
 
+def test_common_draws_share_the_samples_across_grid_points() -> None:
+    def draws(**extra) -> dict[tuple, tuple]:
+        tasks = load_sweep(sweep_data(samples=3, **extra), "<t>").tasks()
+        return {
+            (t["params"]["misalignment"], t["sample"]): (t["params"]["focal_error"], t["seed"])
+            for t in tasks
+        }
+
+    per_point, common = draws(), draws(common_draws=True)
+    for sample in range(3):  # sample k is the same draw (and noise seed) at 90 and at 120 deg
+        assert common[(90.0, sample)] == common[(120.0, sample)]
+        assert per_point[(90.0, sample)] != per_point[(120.0, sample)]
+    assert len({common[(90.0, k)] for k in range(3)}) == 3
+    assert per_point[(90.0, 0)] == common[(90.0, 0)]  # point 0 is sample 0 either way
+    with pytest.raises(ConfigError, match="common_draws: expected true or false, got 'yes'"):
+        load_sweep(sweep_data(common_draws="yes"), "<t>")
+
+
 @pytest.mark.parametrize(
     ("param", "match"),
     [

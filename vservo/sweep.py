@@ -17,15 +17,18 @@ A sweep file (``configs/sweep_misalignment.yaml`` is the annotated example)::
         uniform: [1.0, 3.0]        # or normal: [mean, std], loguniform: [lo, hi],
         set: kinematic_loop.params.K_k             # integers: [lo, hi]; or scale:/add: PATH
     seed_path: null                # optional config path that receives each run's seed
+    common_draws: false            # true: every grid point gets the same random draws
     keep_results: false            # true: every run's result folder under results/
 
 Runs are the Cartesian product ``variants × grid points × samples``. Random parameters are
 drawn from ``numpy.random.default_rng(SeedSequence(seed, spawn_key=(point,)))`` where
 ``point`` numbers the (grid point, sample) pairs, so every variant sees the same draws
 (common random numbers) and a run's values depend only on (sweep seed, its point index) —
-never on the number of workers or the order in which runs finish. Run ``index = point ×
-n_variants + variant``; its id is the zero-padded index. The run's own integer seed (for
-``seed_path``, e.g. pixel noise) comes from the same sequence.
+never on the number of workers or the order in which runs finish. With ``common_draws: true``
+the key is the sample number instead, ``spawn_key=(sample,)``: every grid point then sees the
+same draws too, so grid levels (a noise level, say) compare on paired samples. Run ``index =
+point × n_variants + variant``; its id is the zero-padded index. The run's own integer seed
+(for ``seed_path``, e.g. pixel noise) comes from the same sequence.
 
 Built-in effects (``effect:``; the value's unit is in the name's description):
 
@@ -55,7 +58,8 @@ Output folder: ``sweep.json`` (the config and its hash), ``runs/<run_id>.json`` 
 run: parameters, seed, status, every metric; written atomically), ``index.jsonl`` (one line per
 finished run, appended by the coordinator, which keeps nothing else), ``index.csv``,
 ``summary.md`` / ``summary.json`` (success rate, metric quantiles and the success region per
-variant) and plots (``success_region.png``, ``rms_exy_box.png``, ``rms_exy_hist.png``).
+variant; converged / ran-to-the-end / runs per grid point) and plots
+(``success_region.png``, ``rms_exy_box.png``, ``rms_exy_hist.png``).
 
 A run's ``status`` is ``ok`` (reached the final time; ``success`` says whether it converged),
 ``stopped`` (ended early: diverged, singular Ĵ*, target lost; ``message`` says why) or
@@ -234,6 +238,7 @@ class Sweep:
     seed_path: str | None
     keep_results: bool
     raw: dict[str, Any]
+    common_draws: bool = False
 
     @property
     def grid_parameters(self) -> list[Parameter]:
@@ -259,7 +264,8 @@ class Sweep:
         point = 0
         for combo in itertools.product(*grids) if grids else [()]:
             for sample in range(self.samples):
-                ss = np.random.SeedSequence(self.seed, spawn_key=(point,))
+                key = sample if self.common_draws else point
+                ss = np.random.SeedSequence(self.seed, spawn_key=(key,))
                 rng = np.random.default_rng(ss)
                 run_seed = int(ss.generate_state(1, np.uint32)[0])
                 gvals = dict(zip([p.name for p in self.grid_parameters], combo, strict=True))
@@ -288,7 +294,11 @@ def load_sweep(path: str | Path | dict[str, Any], label: str | None = None) -> S
         from vservo.config import load_yaml
 
         data, label = load_yaml(path)
-    top = _top(data, label, ("seed", "samples", "parameters", "seed_path", "keep_results"))
+    top = _top(
+        data,
+        label,
+        ("seed", "samples", "parameters", "seed_path", "keep_results", "common_draws"),
+    )
     base_data, base_label = resolve_base(data["base"], label)
     base = merge_variant(base_data, data.get("overrides") or {}, "overrides")
     variants_raw = data.get("variants")
@@ -319,6 +329,9 @@ def load_sweep(path: str | Path | dict[str, Any], label: str | None = None) -> S
     seed_path = data.get("seed_path")
     if seed_path is not None:
         _split_path(seed_path, f"{label}: seed_path")
+    common = data.get("common_draws", False)
+    if not isinstance(common, bool):
+        raise top.error("common_draws", f"expected true or false, got {common!r}")
     return Sweep(
         name=str(data.get("name") or Path(label).stem.strip("<>")),
         source=label,
@@ -330,6 +343,7 @@ def load_sweep(path: str | Path | dict[str, Any], label: str | None = None) -> S
         seed_path=seed_path,
         keep_results=bool(data.get("keep_results", False)),
         raw={"sweep": data, "variants": variants},
+        common_draws=common,
     )
 
 
