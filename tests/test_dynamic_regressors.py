@@ -299,5 +299,7 @@ def test_make_dynamic_regressor_errors(robots):
         make_dynamic_regressor("paper_3r", ur5)
     with pytest.raises(ValueError, match="a type name or a dict"):
         make_dynamic_regressor(["base"], ur5)
-    with pytest.raises(ValueError, match="tol must be a positive number"):
+    with pytest.raises(ValueError, match=r"tol must be a number in \(0, 1\)"):
         make_dynamic_regressor({"type": "base", "tol": "small"}, ur5)
+    with pytest.raises(ValueError, match=r"tol must be a number in \(0, 1\)"):
+        make_dynamic_regressor({"type": "base", "tol": 1.5}, ur5)

@@ -269,7 +269,7 @@ def test_camera_geometry_errors(robots):
     CameraOnly(slider)  # camera-only works for any arm
     with pytest.raises(RegressorError, match="n_samples = 10 is below the 54 raw parameters"):
         CameraGeometry(robots["ur5"], n_samples=10)
-    with pytest.raises(RegressorError, match="tol must be > 0"):
+    with pytest.raises(RegressorError, match=r"tol must be in \(0, 1\)"):
         CameraGeometry(robots["ur5"], tol=0.0)
     reg = CameraGeometry(robots["ur5"])
     camera = random_camera(np.random.default_rng(6))

@@ -29,8 +29,8 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 import pinocchio as pin
-import scipy.linalg
 
+from vservo.basis import independent_columns
 from vservo.robot import Robot
 from vservo.specs import build_from_spec
 
@@ -196,19 +196,19 @@ class FullInertial(DynamicRegressor):
 class BaseParameters(DynamicRegressor):
     """Base (identifiable) parameters: the minimal linear combinations of the standard ones.
 
-    The full regressor ``W`` stacked over random samples ``(q, v, v_r, a_r)`` is factored by QR
-    with column pivoting, ``W P = Q [R11 R12; 0 0]``, with rank ``r`` the number of
-    ``|R_ii| > tol |R_00|``. The pivoted columns split into independent ``P1`` (``r``) and
-    dependent ``P2``; since ``W_2 = W_1 R11⁻¹ R12``,
+    The full regressor ``W`` stacked over random samples ``(q, v, v_r, a_r)`` splits into
+    independent columns ``W_1`` and dependent ones ``W_2 = W_1 K`` by the fixed-order rank test
+    of :func:`vservo.basis.independent_columns` (a column is kept when its part orthogonal to
+    the columns kept before it exceeds ``tol`` of its norm; the first column of each dependent
+    group is kept, whatever the CPU or BLAS). Then
 
-        W π = W_1 (π_1 + R11⁻¹ R12 π_2) = W_1 β
+        W π = W_1 (π_1 + K π_2) = W_1 β
 
     so the regressor is ``Y_full[:, independent_columns]`` (a column selection at run time) and
-    ``β = π_1 + K π_2`` with ``K = R11⁻¹ R12`` (:attr:`combination`). The independent columns are
-    kept in ascending order; each base parameter is named after its standard parameter, which
-    it equals plus ``K``'s combination of the dependent ones. Counts: UR5 60 → 36,
-    Panda (fingers locked) 70 → 43, 3R 30 → 15 (the regressor's structure only: the paper's
-    thin-link 3R also gives 15; its 6 parameters need :class:`Paper3RDynamics`).
+    ``β = π_1 + K π_2`` (:attr:`combination`). Each base parameter is named after its standard
+    parameter, which it equals plus ``K``'s combination of the dependent ones. Counts: UR5
+    60 → 36, Panda (fingers locked) 70 → 43, 3R 30 → 15 (the regressor's structure only: the
+    paper's thin-link 3R also gives 15; its 6 parameters need :class:`Paper3RDynamics`).
 
     Measured cost of :meth:`regressor` (median of 10k calls, 2-core Xeon): ≈ 12 µs (Panda),
     ≈ 10.5 µs (UR5).
@@ -221,13 +221,15 @@ class BaseParameters(DynamicRegressor):
         Number of random states stacked; needs ``n_samples · n ≥ 10 · n_bodies``.
     seed : int
         Seed of the sample generator (``q`` uniform in [−π, π], the rest standard normal).
+        The selection does not depend on it (nor on ``n_samples``): only ``K``'s last bits do.
     tol : float
-        Relative rank threshold on the diagonal of ``R``.
+        Relative residual threshold of the rank test (far from every residual: the test
+        refuses a decision within a factor 1000 of it).
 
     Attributes
     ----------
     independent_columns, dependent_columns : ndarray of int
-        Columns of the full regressor kept / eliminated.
+        Columns of the full regressor kept / eliminated (ascending).
     combination : (n_params, n_dependent) ndarray
         ``K``, the base combination ``β = π[independent] + K π[dependent]``.
     """
@@ -241,8 +243,8 @@ class BaseParameters(DynamicRegressor):
                 f"n_samples must be an integer >= {-(-n_full // robot.n)} for {robot.name!r} "
                 f"({n_full} standard parameters, {robot.n} rows per sample), got {n_samples!r}"
             )
-        if not isinstance(tol, numbers.Real) or not tol > 0:
-            raise ValueError(f"tol must be a positive number, got {tol!r}")
+        if not isinstance(tol, numbers.Real) or not 0 < tol < 1:
+            raise ValueError(f"tol must be a number in (0, 1), got {tol!r}")
         rng = np.random.default_rng(seed)
         n = robot.n
         stacked = np.vstack(
@@ -251,16 +253,12 @@ class BaseParameters(DynamicRegressor):
                 for _ in range(n_samples)
             ]
         )
-        _, R, perm = scipy.linalg.qr(stacked, mode="economic", pivoting=True)
-        diag = np.abs(np.diag(R))
-        rank = int(np.sum(diag > tol * diag[0]))
-        K = scipy.linalg.solve_triangular(R[:rank, :rank], R[:rank, rank:])
-        order = np.argsort(perm[:rank])
-        self.independent_columns = perm[:rank][order]
-        self.dependent_columns = perm[rank:]
-        self.combination = K[order]
+        basis = independent_columns(stacked, tol, f"base parameters of {robot.name!r}")
+        self.independent_columns = basis.independent
+        self.dependent_columns = basis.dependent
+        self.combination = basis.combination
         self.parameter_names = [self._full.parameter_names[i] for i in self.independent_columns]
-        self.n_params = rank
+        self.n_params = basis.rank
 
     def regressor(
         self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_r: np.ndarray

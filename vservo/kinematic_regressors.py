@@ -16,7 +16,8 @@ Three families (``design/math.md`` §2), chosen by what is uncertain:
 
 * :class:`CameraOnly` — kinematics known, camera unknown; any arm (p = 6, q = 3).
 * :class:`CameraGeometry` — camera and link translations unknown; any revolute chain; the
-  bilinear camera × geometry products are reduced to a base set by pivoted QR.
+  bilinear camera × geometry products are reduced to a base set by the fixed-order rank test
+  of :mod:`vservo.basis` (the same on every machine).
 * :class:`Paper3R` — the paper's 3R arm, 4 + 2 parameters, closed form.
 
 Use :func:`make_kinematic_regressor` to build one from a configuration entry.
@@ -28,8 +29,8 @@ import math
 from abc import ABC, abstractmethod
 
 import numpy as np
-import scipy.linalg
 
+from vservo.basis import BasisError, independent_columns
 from vservo.camera import Camera
 from vservo.robot import Robot
 from vservo.specs import build_from_spec
@@ -211,8 +212,9 @@ class CameraGeometry(KinematicRegressor):
     row ``β k_rᵀ D_k t_k = vec(D_k)ᵀ vec(β k_r t_kᵀ)`` (``k_r`` = ``fα_x R[0]``, ``fα_y R[1]`` or
     ``R[2]``) is linear in the raw products ``θ_r = vec(β k_r t_kᵀ)`` (9 per slot) with the same
     regressor row ``Φ(q, ζ) = [vec(D_k)ᵀ]_k`` for all three rows. Φ's columns are linearly
-    dependent; stacking Φ over random (q, ζ) and applying QR with column pivoting selects r
-    independent columns ("base" columns, kept in increasing order) and the relation
+    dependent; stacking Φ over random (q, ζ), the fixed-order rank test of
+    :func:`vservo.basis.independent_columns` selects r independent columns ("base" columns, the
+    first of each dependent group in raw order, the same on every CPU) and the relation
     ``Φ_dep = Φ_base K``; the base parameters are ``θ_base + K θ_dep``. Then
     ``Y_z = Φ_b(q, ζ) = B_z(q) ζ`` (q = r) and ``Y⊥ = [[Φ_b, 0], [0, Φ_b]]`` (p = 2r). The joint
     axes and placement rotations are those of the nominal model (known); only translations
@@ -232,17 +234,17 @@ class CameraGeometry(KinematicRegressor):
     seed : int
         Seed of the sampling (the reduction is deterministic for a given seed).
     tol : float
-        Rank tolerance, relative to the largest pivot of the QR factor.
+        Relative residual threshold of the rank test (:mod:`vservo.basis`).
 
     Raises
     ------
     RegressorError
         A prismatic (or other non-revolute) joint on the target's chain, a target fixed to the
-        base, too few samples, or a non-positive tolerance.
+        base, too few samples, a tolerance outside (0, 1), or an ambiguous rank decision.
     """
 
     def __init__(
-        self, robot: Robot, *, n_samples: int | None = None, seed: int = 0, tol: float = 1e-10
+        self, robot: Robot, *, n_samples: int | None = None, seed: int = 0, tol: float = 1e-8
     ) -> None:
         super().__init__(robot)
         model = robot.model
@@ -275,8 +277,8 @@ class CameraGeometry(KinematicRegressor):
                 f"camera_geometry: n_samples = {n_samples} is below the {n_raw} raw parameters "
                 f"of robot {robot.name!r}"
             )
-        if not tol > 0.0:
-            raise RegressorError(f"camera_geometry: tol must be > 0, got {tol!r}")
+        if not 0.0 < tol < 1.0:
+            raise RegressorError(f"camera_geometry: tol must be in (0, 1), got {tol!r}")
         rng = np.random.default_rng(seed)
         all_rows = self._gather(np.arange(n_raw))
         samples = np.array(
@@ -286,17 +288,17 @@ class CameraGeometry(KinematicRegressor):
                 for _ in range(n_samples)
             ]
         )
-        _, R_qr, pivots = scipy.linalg.qr(samples, mode="economic", pivoting=True)
-        diag = np.abs(np.diag(R_qr))
-        rank = int(np.sum(diag > tol * diag[0]))
-        base = np.sort(pivots[:rank])
-        dependent = np.setdiff1d(np.arange(n_raw), base)
+        try:
+            basis = independent_columns(samples, tol, f"camera_geometry of {robot.name!r}")
+        except BasisError as exc:
+            raise RegressorError(str(exc)) from None
+        base, dependent, rank = basis.independent, basis.dependent, basis.rank
         self._base, self._dependent = base, dependent
         self._base_rows = self._gather(base)
-        self._combination = np.linalg.lstsq(samples[:, base], samples[:, dependent], rcond=None)[0]
+        self._combination = basis.combination
         self.n_z = rank
         self.n_perp = 2 * rank
-        folded = np.count_nonzero(np.abs(self._combination) > 1e-9, axis=1)
+        folded = np.count_nonzero(self._combination, axis=1)
 
         def names(row: str) -> list[str]:
             raw = [
