@@ -41,13 +41,13 @@ camera:
   principal_point: [0.0, 0.0]
   image_bounds: [[-320.0, 320.0], [-240.0, 240.0]]
   position: [1.7539, 0.4, 1.0521]     # target(q0) + [1.3, 0.4, 0.6] [m]
-  rotation: {look_at: [0.4539, 0, 0.4521]}   # the target at q0
+  rotation: {look_at: target}   # the optical axis through the target at q0
 
 target:
   radius: 0.02                   # m
 
 reference:                       # starts at the initial features: p_d(0) = p_v(0)
-  offset: [0, -30, 204.7]
+  offset: initial
   terms:
     - amplitude: [30, 30, 30.7]
       omega: [0.5, 0.5, 0.3]
@@ -58,13 +58,12 @@ reference:                       # starts at the initial features: p_d(0) = p_v(
 
 kinematic_loop:
   type: indirect_adaptive_ibvs
+  prior:                         # the true camera turned 45 deg about the world axis (0.3, 1, 0.2)
+    rotate: {axis: [0.3, 1, 0.2], angle: 45, frame: world}   # through its optical centre,
+    focal_scale: 1.2             # a focal length 20 % too long,
+    beta: radius                 # and beta from the known sphere radius and that focal
   params:
     parameterization: camera_only
-    # prior camera (45 deg off, focal x1.2). True values, for reference:
-    #   a_perp = [-8.296, 26.962, 0, 10.882, 3.3483, -25.81]
-    #   a_z    = [-0.041114, -0.01265, -0.018976]
-    a_perp0: [-7.55012, 24.3047, 12.1676, -9.80634, 9.34193, -24.7455]
-    a_z0: [-0.0352079, -0.0150733, 0.008262]
     K_k: 5.0
     K_o: 8.0
     gamma_perp: 3.0
@@ -72,22 +71,15 @@ kinematic_loop:
 
 dynamic_loop:
   type: slotine_li
+  prior: {from: nominal, scale: 1.25}   # every link 25 % too heavy
   params:
     regressor: base              # 43 identifiable combinations of the inertial parameters
     K_D: [10, 10, 10, 10, 2, 2, 1]
     gamma_d: 0.5
-    a_d0: [
-      -0.011023, -0.00254, -4.18063, -0.004979, 0.057695, 0.012826, 0.000961, 0.933572,
-      0.035284, -0.000152, 1.39605, -0.00686, -0.005472, -1.24205, -0.690975, -0.00399,
-      1.41055, 0.004882, -0.002056, -1.283, -0.018317, 2.51565, -0.001894, 0.288179,
-      -0.00575, 0.002705, -0.284551, 0.289809, -0.217256, -0.084838, 0.018436, 0.325824,
-      -0.00013, 0.000117, -0.272019, 0.003217, 0.002543, 0.34078, 0.000489, 0.337754,
-      -0.001207, -0.001569, 0.008355,
-    ]
 
 simulation:
   duration: 20.0
-  integrator: rk4
-  dt: 0.001
+  integrator: adaptive       # error-controlled dopri5 (rtol 1e-5); or: rk4 with dt: 0.001,
+                             # the same figures to 1e-3 px, 5-10x slower
   record_dt: 0.01
   metrics_window: 5.0

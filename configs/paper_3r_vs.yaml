@@ -58,7 +58,7 @@ dynamic_loop:
 
 simulation:
   duration: 30.0
-  integrator: rk4            # or: adaptive (embedded Runge-Kutta with error control)
-  dt: 0.001
+  integrator: adaptive       # error-controlled dopri5 (rtol 1e-5); or: rk4 with dt: 0.001,
+                             # the same figures to 1e-3 px, 5-10x slower
   record_dt: 0.01
   metrics_window: 10.0

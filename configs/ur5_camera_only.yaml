@@ -38,13 +38,13 @@ camera:
   principal_point: [0.0, 0.0]
   image_bounds: [[-320.0, 320.0], [-240.0, 240.0]]
   position: [1.8098, 0.7093, 0.6502]     # target(q0) + [1.2, 0.6, 0.5] [m]
-  rotation: {look_at: [0.6098, 0.1093, 0.1502]}   # the target at q0
+  rotation: {look_at: target}   # the optical axis through the target at q0
 
 target:
   radius: 0.02                   # m
 
 reference:                       # starts at the initial features: p_d(0) = p_v(0)
-  offset: [0, -30, 220.7]
+  offset: initial
   terms:
     - amplitude: [30, 30, 33.1]
       omega: [0.5, 0.5, 0.3]
@@ -55,13 +55,12 @@ reference:                       # starts at the initial features: p_d(0) = p_v(
 
 kinematic_loop:
   type: indirect_adaptive_ibvs
+  prior:                         # the true camera turned 45 deg about the world axis (0.3, 1, 0.2)
+    rotate: {axis: [0.3, 1, 0.2], angle: 45, frame: world}   # through its optical centre,
+    focal_scale: 1.2             # a focal length 20 % too long,
+    beta: radius                 # and beta from the known sphere radius and that focal
   params:
     parameterization: camera_only
-    # prior camera (45 deg off, focal x1.2). True values, for reference:
-    #   a_perp = [-12.616, 25.231, 0, 8.8112, 4.4056, -26.433]
-    #   a_z    = [-0.039405, -0.019702, -0.016419]
-    a_perp0: [-10.6097, 21.7218, 14.5387, -11.8019, 10.0192, -23.5819]
-    a_z0: [-0.0323919, -0.0207663, 0.00738813]
     K_k: 5.0
     K_o: 8.0
     gamma_perp: 3.0
@@ -69,21 +68,15 @@ kinematic_loop:
 
 dynamic_loop:
   type: slotine_li
+  prior: {from: nominal, scale: 1.25}   # every link 25 % too heavy
   params:
     regressor: base              # 36 identifiable combinations of the inertial parameters
     K_D: 10.0
     gamma_d: 0.5
-    a_d0: [
-      0, 5.54115, 0, 2.21266, 0, 0.242142, -2.19377, 0,
-      1.99845, 3.45553, 0, 0.744565, 0, -0.064153, 2.71609, 0,
-      0.022231, 0.005761, 0, 0.280036, 0, -0.002067, 0, -0.274275,
-      0, 0, 0, 0, 0, 0, 0.295696, 0,
-      0.021421, 0, 0, 0.316552,
-    ]
 
 simulation:
   duration: 20.0
-  integrator: rk4
-  dt: 0.001
+  integrator: adaptive       # error-controlled dopri5 (rtol 1e-5); or: rk4 with dt: 0.001,
+                             # the same figures to 1e-3 px, 5-10x slower
   record_dt: 0.01
   metrics_window: 5.0

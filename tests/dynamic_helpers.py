@@ -30,7 +30,7 @@ def paper_cascade(dynamic_type: str, params: dict, duration=6.0, dt=2e-3, mild=T
         data["kinematic_loop"]["params"]["a_perp0"] = MILD_A_PERP0
     if v0 is not None:
         data["robot"]["v0"] = list(v0)
-    data["simulation"].update(duration=float(duration), dt=dt, metrics_window=1.0)
+    data["simulation"].update(duration=float(duration), integrator="rk4", dt=dt, metrics_window=1.0)
     return experiment_from_dict(data, f"<paper + {dynamic_type}>").run()
 
 

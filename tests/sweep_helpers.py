@@ -53,7 +53,6 @@ def tiny_base(duration: float = 0.3) -> dict[str, Any]:
         "simulation": {
             "duration": duration,
             "integrator": "adaptive",
-            "dt": None,
             "record_dt": 0.01,
             "metrics_window": duration / 2,
         }

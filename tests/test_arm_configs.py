@@ -1,10 +1,11 @@
 """The shipped any-URDF-arm configs converge: UR5 and Panda (fingers locked), camera-only IBVS
 with a 45°-rotated, 20 %-focal-off prior camera, in cascade with base-parameter Slotine-Li.
 
-Short horizon (6 s of the configs' 20 s, RK4 at 2 ms instead of 1 ms — the same RMS to 1e-3 px
-on Panda). Thresholds on RMS errors over the last 2 s (t ∈ [4, 6] s). The full 20 s runs
-(``vservo run ur5_camera_only.yaml``) reach ≈ 0.42 / 0.11 px (UR5) and 0.45 / 0.13 px (Panda)
-RMS |e_xy| / |e_a| over their last 5 s.
+Short horizon (6 s of the configs' 20 s, with the configs' own adaptive integrator). Thresholds
+on RMS errors over the last 2 s (t ∈ [4, 6] s). The full 20 s runs (``vservo run
+ur5_camera_only.yaml``) reach ≈ 0.42 / 0.11 px (UR5) and 0.45 / 0.14 px (Panda) RMS
+|e_xy| / |e_a| over their last 5 s; ``tests/test_robustness.py`` checks those runs keep their
+verdict under perturbations at the level of roundoff.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 import pytest
 
 from vservo.config import load_yaml
+from vservo.controllers.base import ControllerContext
 from vservo.experiment import experiment_from_dict
 from vservo.kinematic_regressors import CameraOnly
 
@@ -25,7 +27,7 @@ CASES = {
 
 def short_run(name: str):
     data, label = load_yaml(name)
-    data["simulation"].update(duration=6.0, dt=2e-3, metrics_window=2.0)
+    data["simulation"].update(duration=6.0, metrics_window=2.0)
     exp = experiment_from_dict(data, label)
     return exp, exp.run()
 
@@ -43,6 +45,11 @@ def test_config_is_what_it_says(case):
     assert exp.kinematic.get_params()["parameterization"] == "camera_only"
     assert exp.dynamic.get_params()["regressor"] == "base"
     assert len(exp.dynamic.get_params()["a_d0"]) == n_base
+    # the inertial prior means "every link 25 % too heavy", in this run's own basis
+    truth = exp.dynamic.clone()
+    truth.configure(ControllerContext(exp.nominal))
+    a_d = truth.regressor_.true_parameters(exp.plant)
+    np.testing.assert_allclose(exp.dynamic.get_params()["a_d0"], 1.25 * a_d, rtol=1e-12)
     # the prior is wrong: a_perp0 ≥ 30° away from the true a_perp; with the radius known,
     # β fα is unchanged by the 20 % focal error, which shows in ‖a_z‖ = β instead
     beta = exp.target.beta_for(exp.camera)

@@ -114,7 +114,8 @@ def test_quiet_run_exits_0_and_saves_a_loadable_result(quiet_run) -> None:
     assert summary["name"] == "paper_3r"
     assert summary["duration"] == 0.5
     assert summary["config"]["simulation"]["duration"] == 0.5
-    assert summary["steps"] == 500
+    assert summary["integrator"].startswith("adaptive dopri5")  # the shipped default
+    assert 0 < summary["steps"] < 500  # fewer steps than RK4 at 1 ms
     assert summary["converged"] is False  # 0.5 s is far too short to converge
     assert set(summary["true_parameters"]) == {"a_perp", "a_z", "a_d"}
 

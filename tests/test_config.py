@@ -232,16 +232,21 @@ CASES = [
         "simulation.duration",
         ("expected a number",),
     ),
-    Case("zero-dt", _set("simulation.dt", 0.0), "simulation.dt", ("must be > 0",)),
+    Case(
+        "zero-dt",
+        _both(_set("simulation.integrator", "rk4"), _set("simulation.dt", 0.0)),
+        "simulation.dt",
+        ("must be > 0",),
+    ),
     Case(
         "dt-with-adaptive",
-        _set("simulation.integrator", "adaptive"),
+        _set("simulation.dt", 1e-3),
         "simulation.dt",
         ("only used with integrator: rk4",),
     ),
     Case(
         "rtol-with-rk4",
-        _set("simulation.rtol", 1e-6),
+        _both(_set("simulation.integrator", "rk4"), _set("simulation.rtol", 1e-6)),
         "simulation.rtol",
         ("only used with integrator: adaptive",),
     ),
@@ -253,11 +258,7 @@ CASES = [
     ),
     Case(
         "unknown-adaptive-method",
-        _both(
-            _set("simulation.integrator", "adaptive"),
-            _delete("simulation.dt"),
-            _set("simulation.method", "rk45"),
-        ),
+        _set("simulation.method", "rk45"),
         "simulation.method",
         ("'rk45' is not one of: dopri5, bs23",),
     ),
@@ -428,7 +429,7 @@ def test_shipped_default_loads() -> None:
     assert exp.name == "paper_3r"
     assert exp.source == "<default paper_3r.yaml>"
     assert exp.duration == 30.0
-    assert exp.integrator.describe() == "rk4 (dt = 1 ms)"
+    assert exp.integrator.describe().startswith("adaptive dopri5")
     assert exp.record_dt == 0.01
     assert exp.window == 10.0
     np.testing.assert_allclose(exp.q0, [0.0, -math.pi / 4, math.pi / 2])

@@ -18,13 +18,15 @@ from vservo.integrators import make_integrator
 
 @pytest.fixture(scope="module")
 def rk4_result():
-    return load_experiment().run()
+    exp = load_experiment()
+    exp.integrator = make_integrator("rk4", dt=1e-3)
+    return exp.run()
 
 
 @pytest.fixture(scope="module")
 def adaptive_result():
-    exp = load_experiment()
-    exp.integrator = make_integrator("adaptive")
+    exp = load_experiment()  # the shipped default integrator
+    assert exp.integrator.describe().startswith("adaptive")
     return exp.run()
 
 
@@ -98,7 +100,7 @@ def test_printed_az_law_also_converges():
     def printed(d):
         d["kinematic_loop"]["params"]["az_law"] = "printed"
         d["simulation"]["integrator"] = "adaptive"
-        del d["simulation"]["dt"]
+        d["simulation"].pop("dt", None)
 
     _check_converged(_variant(printed))
 
@@ -108,7 +110,8 @@ def test_camera_below_diverges_early_with_a_reason():
 
     Measured: u̇ and τ grow without bound from ≈ 0.3 s while the Hadamard ratio of Ĵ* is
     still ≈ 0.03 (â⊥ leaves the consistent manifold), and the state turns non-finite at
-    0.3685 s with RK4 at 1 ms (0.419 s at 0.1 ms): the stop is reported, data kept.
+    0.3685 s with RK4 at 1 ms (0.419 s at 0.1 ms); the shipped adaptive integrator stops on
+    step-size underflow at 0.42 s, as the solution blows up: the stop is reported, data kept.
     """
 
     def below(d):
@@ -118,6 +121,6 @@ def test_camera_below_diverges_early_with_a_reason():
 
     r = _variant(below)
     assert r.stop_reason is not None
-    assert "singular" in r.stop_reason or "non-finite" in r.stop_reason
+    assert any(cause in r.stop_reason for cause in ("singular", "non-finite", "underflow"))
     assert 0.1 <= r.t[-1] <= 1.0
     assert np.all(np.isfinite(r["p_v"]))  # everything up to the stop is kept

@@ -23,7 +23,14 @@ def _run(params: dict, duration: float, integrator: str = "rk4") -> dict:
     return run_config(data).summary
 
 
-def test_damped_inverse_rescues_a_150_degree_prior():
+def test_damped_inverse_keeps_a_150_degree_prior_bounded_but_does_not_rescue_it():
+    """The plain law goes singular from 150°; damping keeps the run going, not converging.
+
+    An earlier version of this test claimed a rescue (0.7 px at 6 s with λ = [5, 5, 20] and
+    RK4 at 1 ms). That was integration error on a knife edge: 3 of 5 reruns with q0 and the
+    prior perturbed by 1e-6 stopped singular, and an accurate (adaptive) solve of the same ODE
+    gives 113 px. With the adaptive integrator the outcome below holds for every perturbation.
+    """
     params = _rotated_prior(150.0)
     # Without the safeguard Ĵ* collapses at t ≈ 0.22 s: the adaptive integrator's steps
     # collapse with it (it stops on "step size underflow", 0.1 µs, just before the singular
@@ -32,7 +39,8 @@ def test_damped_inverse_rescues_a_150_degree_prior():
     assert plain["stop_reason"] is not None
     assert "singular" in plain["stop_reason"] or "underflow" in plain["stop_reason"]
     assert 0.15 < plain["t_end"] < 0.3
-    damped = _run(dict(params, safeguard={"type": "damped", "lambda": [5.0, 5.0, 20.0]}), 6.0)
-    assert damped["stop_reason"] is None
+    damped_params = dict(params, safeguard={"type": "damped", "lambda": [20.0, 30.0, 50.0]})
+    damped = _run(damped_params, 6.0, "adaptive")
+    assert damped["stop_reason"] is None  # bounded through the singularity
     assert damped["min_jacobian_ratio"] < 1e-3  # Ĵ* did pass near singularity
-    assert damped["rms_exy_window"] < 1.5  # measured 0.69 px at 8 s, 0.38 px at 10 s
+    assert damped["rms_exy_window"] > 50.0  # ... and stays stuck there: measured 112.5 px

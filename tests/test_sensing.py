@@ -29,7 +29,7 @@ from vservo.sensing import (
 )
 
 BASE, _ = load_yaml(None)
-FAST = {"controller_rate": 4000.0, "dt": 2.5e-4}
+FAST = {"controller_rate": 4000.0, "integrator": "rk4", "dt": 2.5e-4}
 
 
 def experiment(duration, sensing=None, actuation=None, simulation=None, camera=None):

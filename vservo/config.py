@@ -224,11 +224,12 @@ def load_robot(sec: Section) -> Robot:
         raise sec.error(exc.key, str(exc)) from None
 
 
-def parse_camera(sec: Section) -> Camera:
+def parse_camera(sec: Section, target_position: np.ndarray | None = None) -> Camera:
     """``camera:`` → Camera.
 
     ``rotation`` is ``[[axis, degrees], ...]`` (composed left to right), a 3×3 matrix, or
-    ``{look_at: [x, y, z], up: [0, 0, 1]}`` (optical axis toward a point of the base frame).
+    ``{look_at: [x, y, z], up: [0, 0, 1]}`` (optical axis toward a point of the base frame;
+    ``look_at: target`` aims at ``target_position``, the target at ``q0``).
     """
     sec.check_keys(("focal", "position", "rotation"), ("principal_point", "image_bounds"))
     focal = sec.vector("focal", 2)
@@ -240,7 +241,13 @@ def parse_camera(sec: Section) -> Camera:
             rsec = Section.of(sec, rot, "rotation", sec.file)
             rsec.check_keys(("look_at",), ("up",))
             up = rsec.vector("up", 3, [0.0, 0.0, 1.0])
-            R = look_at_rotation(position, rsec.vector("look_at", 3), up)
+            if rsec.get("look_at") == "target":
+                if target_position is None:
+                    raise rsec.error("look_at", "'target' needs the robot's initial configuration")
+                point = np.asarray(target_position, float)
+            else:
+                point = rsec.vector("look_at", 3)
+            R = look_at_rotation(position, point, up)
         elif (
             isinstance(rot, list)
             and rot
@@ -272,11 +279,18 @@ def parse_target(sec: Section) -> SphereTarget:
     return SphereTarget(radius=sec.number("radius", positive=True))
 
 
-def parse_reference(sec: Section) -> SumOfSines:
-    """``reference:`` → SumOfSines (``offset`` and a list of ``terms``)."""
+def parse_reference(sec: Section, initial_features: np.ndarray | None = None) -> SumOfSines:
+    """``reference:`` → SumOfSines (``offset`` and a list of ``terms``).
+
+    ``offset: initial`` starts the reference at ``initial_features`` (the features measured at
+    t = 0): ``offset = s(0) − Σ_k amplitude_k sin(phase_k)``, so ``p_d(0) = s(0)``.
+    """
     sec.check_keys(("offset",), ("type", "terms"))
     sec.choice("type", ("sum_of_sines",), default="sum_of_sines")
-    offset = sec.vector("offset", 3)
+    at_start = sec.get("offset") == "initial"
+    if at_start and initial_features is None:
+        raise sec.error("offset", "'initial' needs the initial features of the experiment")
+    offset = np.zeros(3) if at_start else sec.vector("offset", 3)
     terms = sec.get("terms", []) or []
     if not isinstance(terms, list):
         raise sec.error("terms", "expected a list of {amplitude, omega, phase}")
@@ -287,8 +301,12 @@ def parse_reference(sec: Section) -> SumOfSines:
         rows["amplitude"].append(tsec.vector("amplitude", 3))
         rows["omega"].append(tsec.vector("omega", 3))
         rows["phase"].append(tsec.vector("phase", 3, default=np.zeros(3)))
+    arrays = [np.reshape(rows[k], (-1, 3)) for k in rows]
+    if at_start:
+        amplitude, _, phase = arrays
+        offset = np.asarray(initial_features, float) - (amplitude * np.sin(phase)).sum(axis=0)
     try:
-        return SumOfSines(offset, *(np.reshape(rows[k], (-1, 3)) for k in rows))
+        return SumOfSines(offset, *arrays)
     except ValueError as exc:
         raise ConfigError(f"{sec.file}: {sec.path}: {exc}") from None
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from vservo.camera import Camera, SphereTarget
+from vservo.camera import Camera, CameraError, SphereTarget
 from vservo.config import (
     ConfigError,
     Section,
@@ -31,8 +31,9 @@ from vservo.config import (
 from vservo.controllers.base import Controller, ParameterError
 from vservo.integrators import Integrator, make_integrator
 from vservo.metrics import DEFAULT_WINDOW
+from vservo.priors import resolve_loop_vectors
 from vservo.reference import SumOfSines
-from vservo.registry import RegistryError, make_controller
+from vservo.registry import RegistryError, make_controller, resolve
 from vservo.results import Result
 from vservo.robot import Robot
 from vservo.runner import CascadeRunner
@@ -117,9 +118,11 @@ class Experiment:
         return result
 
 
-def _controller(top: Section, key: str, loop: str) -> tuple[Controller, Section]:
+def _controller(
+    top: Section, key: str, loop: str, nominal: Robot, camera: Camera, target: SphereTarget
+) -> tuple[Controller, Section]:
     sec = top.section(key)
-    sec.check_keys(("type",), ("params",))
+    sec.check_keys(("type",), ("params", "prior", "basis"))
     name = sec.get("type")
     if not isinstance(name, str):
         raise sec.error("type", f"expected a controller name, got {name!r}")
@@ -127,11 +130,23 @@ def _controller(top: Section, key: str, loop: str) -> tuple[Controller, Section]
     if not isinstance(params, dict):
         raise sec.error("params", "expected a mapping of parameter names to values")
     try:
+        cls = resolve(loop, name)
+        params = resolve_loop_vectors(sec, loop, cls, params, nominal, camera, target)
         return make_controller(loop, name, params), sec
     except ParameterError as exc:
         raise ConfigError(f"{sec.where('params.' + exc.param)}: {exc.detail}") from None
     except RegistryError as exc:
         raise sec.error("type", str(exc)) from None
+
+
+def _initial_features(
+    top: Section, plant: Robot, q0: np.ndarray, camera: Camera, target: SphereTarget
+) -> np.ndarray | None:
+    """Features ``[x, y, a]`` at ``q0`` under the ideal law (7), or None if not in front."""
+    try:
+        return camera.features(plant.target_position(q0), target.beta_for(camera))
+    except CameraError:
+        return None
 
 
 def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
@@ -214,11 +229,13 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
         nominal = load_robot(nsec)
     else:
         nominal = plant
-    camera = parse_camera(top.section("camera"))
+    camera = parse_camera(top.section("camera"), plant.target_position(q0))
     target = parse_target(top.section("target"))
-    reference = parse_reference(top.section("reference"))
-    kinematic, ksec = _controller(top, "kinematic_loop", "kinematic")
-    dynamic, dsec = _controller(top, "dynamic_loop", "dynamic")
+    reference = parse_reference(
+        top.section("reference"), _initial_features(top, plant, q0, camera, target)
+    )
+    kinematic, ksec = _controller(top, "kinematic_loop", "kinematic", nominal, camera, target)
+    dynamic, dsec = _controller(top, "dynamic_loop", "dynamic", nominal, camera, target)
     duration, integrator, record_dt, window = _simulation(top)
     sensing, actuation, controller_rate, controller_integration = _realism(top, plant)
     name = data.get("name") or Path(source).stem.strip("<>")
