@@ -6,6 +6,7 @@ import copy
 import io
 import json
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -15,7 +16,9 @@ import numpy as np
 import pytest
 import yaml
 
+import vservo as vservo_pkg
 from vservo.cli import Progress
+from vservo.config import load_yaml
 from vservo.results import Result
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -337,3 +340,31 @@ def test_missing_viz_extra_is_reported_before_the_run(tmp_path, monkeypatch, cap
     assert code == 2
     assert "viz' extra" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()  # nothing was simulated
+
+
+def test_same_config_twice_gives_a_bit_identical_result(work: Path) -> None:
+    """Two processes, one config (the UR5 scene: base parameters, priors by meaning)."""
+    data, _ = load_yaml("ur5_camera_only.yaml")
+    data["simulation"]["duration"] = 0.5
+    config = work / "twice.yaml"
+    config.write_text(yaml.safe_dump(data, sort_keys=False))
+    outs = [work / "twice-a", work / "twice-b"]
+    for out in outs:
+        proc = vservo("run", str(config), "--quiet", "--out", str(out), cwd=work)
+        assert proc.returncode == 0, proc.stderr
+    a, b = ((out / "result.npz").read_bytes() for out in outs)
+    assert a == b
+    summaries = [strict_json((out / "summary.json").read_text()) for out in outs]
+    for s in summaries:
+        s.pop("wall_time")
+    assert summaries[0] == summaries[1]
+
+
+def test_summary_records_provenance(quiet_run) -> None:
+    _, out = quiet_run
+    prov = strict_json((out / "summary.json").read_text())["provenance"]
+    assert set(prov["versions"]) == {"vservo", "pin", "example-robot-data", "numpy", "scipy",
+                                     "python"}  # fmt: skip
+    assert prov["versions"]["vservo"] == vservo_pkg.__version__
+    assert prov["versions"]["python"] == platform.python_version()
+    assert prov["cpu"] and prov["cpu_count"] >= 1

@@ -7,16 +7,20 @@ Files in a result folder:
 * ``summary.json`` — metrics, stop reason, integrator statistics, wall time, true parameters
   and the experiment config (when run from one).
 
-Files are written to a temporary name and renamed, so a folder never holds a half-written
-result.
+Files are written to a unique temporary name and renamed, so a folder never holds a
+half-written file. The same config on the same machine gives a bit-identical ``result.npz``
+(the zip members carry no timestamps); ``summary.json`` differs in ``wall_time`` only.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -36,6 +40,26 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, float) and not np.isfinite(value):
         return None
     return value
+
+
+def _write_atomic(path: Path, write: Callable[[BinaryIO], Any]) -> None:
+    """Write ``path`` through a fresh temporary file in its folder, then rename it.
+
+    The temporary name is unique (``mkstemp``, created exclusively: a planted file or symlink
+    is never followed) and the data reach the disk before the rename, so readers see the old
+    file or the new one, never a mix; on any error the temporary file is removed.
+    """
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 class Result:
@@ -79,13 +103,9 @@ class Result:
         """Write ``result.npz`` and ``summary.json`` into ``folder`` (created if needed)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        tmp = folder / (RESULT_FILE + ".tmp")
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **self.signals)
-        os.replace(tmp, folder / RESULT_FILE)
-        tmp = folder / (SUMMARY_FILE + ".tmp")
-        tmp.write_text(json.dumps(_jsonable(self.summary), indent=2, allow_nan=False) + "\n")
-        os.replace(tmp, folder / SUMMARY_FILE)
+        text = json.dumps(_jsonable(self.summary), indent=2, allow_nan=False) + "\n"
+        _write_atomic(folder / RESULT_FILE, lambda fh: np.savez(fh, **self.signals))
+        _write_atomic(folder / SUMMARY_FILE, lambda fh: fh.write(text.encode()))
         return folder
 
     @classmethod

@@ -39,6 +39,7 @@ from vservo.controllers.base import (
 )
 from vservo.integrators import IntegrationStats, Integrator
 from vservo.metrics import DEFAULT_WINDOW, summarize
+from vservo.provenance import provenance
 from vservo.reference import SumOfSines
 from vservo.results import Result
 from vservo.robot import Robot
@@ -331,5 +332,6 @@ class CascadeRunner:
             rhs_evaluations=stats.evaluations,
             **facts,
             true_parameters=self.true_parameters(),
+            provenance=provenance(),
         )
         return Result(signals, summary)
