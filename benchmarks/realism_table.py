@@ -35,7 +35,9 @@ def run_case(args):
     warnings.simplefilter("ignore")
     data, _ = load_yaml(None)
     data = copy.deepcopy(data)
-    data["simulation"].update(duration=duration, dt=DT, controller_rate=CONTROLLER_RATE)
+    data["simulation"].update(
+        duration=duration, integrator="rk4", dt=DT, controller_rate=CONTROLLER_RATE
+    )
     data["sensing"] = sensing
     if calibrated:
         data["kinematic_loop"]["params"].update(CALIBRATED)

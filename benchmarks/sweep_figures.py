@@ -56,7 +56,6 @@ def sweep_config(runs: int, duration: float) -> dict:
             "simulation": {
                 "duration": duration,
                 "integrator": "adaptive",
-                "dt": None,
                 "metrics_window": duration / 2,
             }
         },

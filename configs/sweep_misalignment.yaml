@@ -18,7 +18,7 @@ description: >-
   kinematic loop alone.
 base: paper_3r.yaml
 overrides:
-  simulation: {duration: 20.0, metrics_window: 5.0}   # RK4 at 1 ms, as the paper
+  simulation: {duration: 20.0, metrics_window: 5.0, integrator: rk4, dt: 0.001}   # as the paper
 seed: 2024
 
 parameters:

@@ -13,7 +13,7 @@ description: >-
   misalignment and from a milder 30 deg one (120 runs).
 base: paper_3r.yaml
 overrides:
-  simulation: {duration: 20.0, metrics_window: 5.0}
+  simulation: {duration: 20.0, metrics_window: 5.0, integrator: rk4, dt: 0.001}
   sensing: {frame_rate: 1000.0, pixel_noise: 0.0}   # a 1 kHz camera (100 Hz destabilizes the
                                                     # nominal loop); noise set per run
 seed: 7

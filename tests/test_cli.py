@@ -368,3 +368,31 @@ def test_summary_records_provenance(quiet_run) -> None:
     assert prov["versions"]["vservo"] == vservo_pkg.__version__
     assert prov["versions"]["python"] == platform.python_version()
     assert prov["cpu"] and prov["cpu_count"] >= 1
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (("--dt", "0.002"), "--dt is the RK4 step; this run uses integrator 'adaptive'"),
+        (("--integrator", "rk4", "--dt", "0"), "--dt must be a positive number"),
+        (("--integrator", "adaptive", "--dt", "0.002"), "--dt is the RK4 step"),
+    ],
+)
+def test_integrator_flag_misuse_is_a_one_line_usage_error(work: Path, flags, message) -> None:
+    config = write_config(work, "flags.yaml", duration=0.2)
+    proc = vservo("run", str(config), "--quiet", "--out", str(work / "never"), *flags, cwd=work)
+    assert proc.returncode == 2
+    assert message in assert_one_error_line(proc)
+    assert not (work / "never").exists()
+
+
+def test_integrator_flags_are_recorded_in_the_saved_config(work: Path) -> None:
+    config = write_config(work, "rk4.yaml", duration=0.2)
+    out = work / "rk4-out"
+    proc = vservo("run", str(config), "--quiet", "--out", str(out), "--integrator", "rk4", cwd=work)
+    assert proc.returncode == 0, proc.stderr
+    summary = strict_json((out / "summary.json").read_text())
+    assert summary["integrator"] == "rk4 (dt = 1 ms)"
+    assert summary["config"]["simulation"]["integrator"] == "rk4"
+    assert summary["config"]["simulation"]["dt"] == 0.001
+    assert summary["steps"] == 200

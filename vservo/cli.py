@@ -23,9 +23,8 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-from vservo.config import ConfigError
-from vservo.experiment import load_experiment
-from vservo.integrators import make_integrator
+from vservo.config import ConfigError, load_yaml
+from vservo.experiment import experiment_from_dict
 from vservo.results import Result
 
 __all__ = ["main"]
@@ -111,13 +110,42 @@ def _out_dir(arg: str | None, name: str, force: bool) -> Path:
     return out
 
 
+def _simulation_overrides(data: dict, args: argparse.Namespace) -> None:
+    """``--integrator`` / ``--dt`` into ``data["simulation"]`` (the saved config records them).
+
+    ``--integrator rk4`` without ``--dt`` takes 1 ms; ``--dt`` alone sets the step of a config
+    that already uses RK4; anything else is a usage error (ConfigError: one line, exit 2).
+    """
+    if args.integrator is None and args.dt is None:
+        return
+    sim = data.get("simulation")
+    if sim is None:
+        sim = data["simulation"] = {}
+    if not isinstance(sim, dict):
+        raise ConfigError("simulation: expected a mapping (cannot apply --integrator/--dt)")
+    kind = args.integrator or sim.get("integrator", "rk4")
+    if args.dt is not None:
+        if kind != "rk4":
+            raise ConfigError(
+                f"--dt is the RK4 step; this run uses integrator {kind!r} (add --integrator rk4)"
+            )
+        if not (math.isfinite(args.dt) and args.dt > 0):
+            raise ConfigError(f"--dt must be a positive number of seconds, got {args.dt!r}")
+    if args.integrator is not None and args.integrator != sim.get("integrator", "rk4"):
+        for key in ("dt", "method", "rtol", "atol", "min_step"):  # the other integrator's keys
+            sim.pop(key, None)
+        sim["integrator"] = args.integrator
+    if kind == "rk4":
+        sim["dt"] = args.dt if args.dt is not None else sim.get("dt", 1e-3)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
-    exp = load_experiment(args.config)
+    data, label = load_yaml(args.config)
+    _simulation_overrides(data, args)
+    exp = experiment_from_dict(data, label)
     if (args.viz or args.html) and (missing := _viz_missing()):
         sys.stderr.write(f"vservo: error: {missing}\n")  # before the run, not after it
         return 2
-    if args.integrator is not None:
-        exp.integrator = make_integrator(args.integrator, **({"dt": args.dt} if args.dt else {}))
     out = _out_dir(args.out, exp.name, args.force)
     err = sys.stderr
     if not args.quiet:
@@ -334,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("rk4", "adaptive"),
         help="override simulation.integrator (with its defaults)",
     )
-    run.add_argument("--dt", type=float, help="RK4 step [s] with --integrator rk4")
+    run.add_argument("--dt", type=float, help="RK4 step [s] (default 1 ms with --integrator rk4)")
     _add_viz_arguments(run)
     run.set_defaults(func=_cmd_run)
     replay = sub.add_parser(

@@ -452,11 +452,18 @@ def _effect_prior_rotation(cfg: dict, value: float, options: dict, label: str) -
     params = _kin_params(cfg)
     params["a_perp0"] = np.asarray(a_perp, float).tolist()
     params["a_z0"] = np.asarray(a_z, float).tolist()
+    cfg["kinematic_loop"].pop("prior", None)  # replaced by the rotated true camera
 
 
 def _effect_prior_scale(keys: tuple[str, ...]) -> Callable[..., None]:
     def effect(cfg: dict, value: float, options: dict, label: str) -> None:
         params = _kin_params(cfg)
+        if "prior" in cfg.get("kinematic_loop", {}):
+            raise ConfigError(
+                "prior error effects scale raw kinematic_loop.params vectors; this config states "
+                "its prior by meaning: vary kinematic_loop.prior.focal_scale (or beta_scale) "
+                "with set: instead"
+            )
         for key in keys:
             if key not in params:
                 raise ConfigError(f"prior error: kinematic_loop.params has no {key}")
