@@ -6,8 +6,8 @@
 #
 # Each variant is a deep-merge override of the base (mappings merge, other values replace,
 # null deletes a key, {__replace__: true, ...} replaces a mapping whole; a changed loop `type`
-# drops the base's params of that loop). All variants run on the base's time grid (30 s,
-# recorded every 10 ms) with its integrator (RK4, 1 ms).
+# drops the base's params, prior and basis of that loop). All variants run on the base's time
+# grid (30 s, recorded every 10 ms) with its integrator (adaptive dopri5).
 name: compare_paper
 description: >-
   Paper scenario (3R arm, camera above, prior rotated by 120 deg): the indirect adaptive

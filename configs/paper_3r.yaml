@@ -1,4 +1,4 @@
-# The paper's Section 4 experiment, as reconstructed in shared/design/paper-scenario.md:
+# The paper's Section 4 experiment, as reconstructed in docs/paper-scenario.md:
 # a 3R arm (robots/paper_3r.urdf) watched by a fixed camera 1 m above the shoulder, looking
 # down; the controller starts with a camera prior rotated by 120 degrees.
 name: paper_3r
@@ -33,6 +33,9 @@ reference:                   # p_d(t) = offset + sum_k amplitude sin(omega t + p
 
 kinematic_loop:
   type: indirect_adaptive_ibvs
+  basis:                     # the paper's numbers below are in this basis (checked at load)
+    a_perp0: ["beta*fa*l2*cos(phi)", "beta*fa*l3*cos(phi)", "beta*fa*l2*sin(phi)", "beta*fa*l3*sin(phi)"]
+    a_z0: ["beta*l2", "beta*l3"]
   params:
     parameterization: {type: paper_3r, placement: above}   # 4 + 2 parameters
     a_perp0: [-5.67, -4.35, 9.82, 7.53]     # prior: phi_hat = 2 pi / 3
@@ -49,6 +52,8 @@ kinematic_loop:
 
 dynamic_loop:
   type: slotine_li
+  basis:                                    # the paper's 6 parameters (checked at load)
+    a_d0: [I_z1, "m2*lc2^2+I2+m3*l2^2", "m3*lc3^2+I3", "m3*l2*lc3", "g*(m2*lc2+m3*l2)", "g*m3*lc3"]
   params:
     regressor: paper_3r                     # the paper's 6 parameters
     a_d0: [0.166, 0.302, 0.011, 0.0114, 10.36, 0.4136]

@@ -45,6 +45,8 @@ kinematic_loop:
 
 dynamic_loop:
   type: slotine_li
+  basis:                                    # the paper's 6 parameters (checked at load)
+    a_d0: [I_z1, "m2*lc2^2+I2+m3*l2^2", "m3*lc3^2+I3", "m3*l2*lc3", "g*(m2*lc2+m3*l2)", "g*m3*lc3"]
   params:
     regressor: paper_3r                     # the paper's 6 parameters
     a_d0: [0.166, 0.302, 0.011, 0.0114, 10.36, 0.4136]

@@ -1,4 +1,4 @@
-# Unit-vector variable-structure IBVS (math.md section 5) on the paper's Section 4 scenario.
+# Unit-vector variable-structure IBVS (docs/math.md §5) on the paper's Section 4 scenario.
 # Known: the arm's kinematics and that the camera looks along the vertical; nominal camera
 # angle phi0 = 30 deg (true 0), f*alpha = 500 px (true 581.8), beta = 0.08 (true 0.1).
 # Adapted: nothing; robustness comes from the modulation rho = rho0 + rho1 |nu_xy|. It needs
@@ -50,6 +50,8 @@ kinematic_loop:
 
 dynamic_loop:
   type: slotine_li
+  basis:                                    # the paper's 6 parameters (checked at load)
+    a_d0: [I_z1, "m2*lc2^2+I2+m3*l2^2", "m3*lc3^2+I3", "m3*l2*lc3", "g*(m2*lc2+m3*l2)", "g*m3*lc3"]
   params:
     regressor: paper_3r                     # the paper's 6 parameters
     a_d0: [0.166, 0.302, 0.011, 0.0114, 10.36, 0.4136]

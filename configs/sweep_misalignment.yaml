@@ -2,7 +2,7 @@
 #
 #   vservo sweep sweep_misalignment.yaml --out runs/sweep_misalignment [--workers N]
 #
-# As in shared/design/paper-scenario.md "Sensitivity": the prior stays at phi_hat = 120 deg
+# As in docs/paper-scenario.md "Sensitivity": the prior stays at phi_hat = 120 deg
 # (the paper's a_perp0, and the same belief for direct MRAC and calibrated IBVS) and the TRUE
 # camera angle is phi = phi_hat - misalignment, with theta1(0) = -phi so that the image at
 # t = 0 is the paper's. Each kinematic loop runs in the full cascade (Slotine-Li) and alone

@@ -1,16 +1,17 @@
 # UR5: the indirect adaptive cascade on an example-robot-data arm.
 #
 # What is KNOWN: the arm's kinematics (URDF), so the camera-only parameterization applies
-# (math.md §2(i)): the controller adapts only the camera, a_perp = beta [fa_x R[0], fa_y R[1]]
+# (docs/math.md §2(i)): the controller adapts only the camera, a_perp = beta [fa_x R[0], fa_y R[1]]
 # (6 numbers) and a_z = beta R[2] (3 numbers).
 # What is ADAPTED: the camera (rotation, focal length, beta) through a_perp and a_z, and the
 # 36 base inertial parameters of the arm (Slotine-Li, regressor: base).
-# What is WRONG at t = 0: the prior camera is the true one rotated by 45 deg about the axis
-# (0.3, 1, 0.2) (through its optical centre) with a focal length 20 % too long; a_perp0 and
-# a_z0 are CameraOnly(robot).true_parameters(prior_camera, prior_beta) of that camera, with
-# prior_beta = 1/(r sqrt(pi) f_prior) (the sphere radius r is known, so beta fa and hence
-# |a_perp| are right, and the focal error shows as |a_z0| = beta / 1.2). The inertial prior
-# a_d0 is 1.25 x the true base parameters (every link 25 % too heavy).
+# What is WRONG at t = 0 (stated by meaning under `prior:`, so vservo computes the vectors in
+# this run's own parameterization and basis, the same on every machine): the prior camera is
+# the true one rotated by 45 deg about the world axis (0.3, 1, 0.2) through its optical centre,
+# with a focal length 20 % too long and beta = 1/(r sqrt(pi) f_prior) from the known sphere
+# radius r (so beta fa and hence |a_perp| are right, and the focal error shows as
+# |a_z0| = beta / 1.2). The inertial prior is 1.25 x the nominal (= true) base parameters: every
+# link 25 % too heavy.
 #
 # Eye-to-hand camera 1.43 m from the target, looking at the target's initial position
 # (rotation: look_at), so the target stays near the image centre over the whole reference;
@@ -20,7 +21,8 @@
 # (so it is the kinematic loop's adaptation that is slow, not the dynamic loop). K_k 5, K_o 8,
 # gamma_perp 3 and gamma_z 2e-5 (small because a_c ~ 221 px enters as a_c^3/2) give
 # RMS |e_xy| ~0.4 px and |e_a| ~0.1 px over the last 5 s of the 20 s run; the estimates converge
-# only partly (no persistent excitation). Checked by tests/test_arm_configs.py.
+# only partly (no persistent excitation). Checked by tests/test_arm_configs.py, and for margin
+# (the same verdict under 1e-6 perturbations of q0 and the priors) by tests/test_robustness.py.
 name: ur5_camera_only
 description: >-
   UR5, eye-to-hand camera: indirect adaptive IBVS (camera-only parameterization,

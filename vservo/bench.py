@@ -1,4 +1,4 @@
-"""Benchmarks: the figures of shared/design/performance.md (1: rhs cost, 2: wall time).
+"""Benchmarks: the figures of docs/performance.md (1: rhs cost, 2: wall time).
 
 Run with ``vservo bench`` (``--quick`` for fewer repetitions and no fine reference). Figures:
 

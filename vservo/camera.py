@@ -1,6 +1,6 @@
 """Fixed pinhole camera watching a spherical target: image features and their Jacobian.
 
-Model (paper Section 2.2, eq. 4-10; ``design/math.md`` §1). The camera is fixed in the robot's
+Model (paper Section 2.2, eq. 4-10; ``docs/math.md`` §1). The camera is fixed in the robot's
 base frame with rotation ``R`` (base → camera) and optical centre ``p_bc``::
 
     p_cam = R (p_b − p_bc),   z_c = p_cam[2] > 0

@@ -373,7 +373,9 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("result", help="result folder (with result.npz and summary.json)")
     _add_viz_arguments(replay)
     replay.set_defaults(func=_cmd_replay)
-    bench = sub.add_parser("bench", help="print the performance figures (performance.md 1-2)")
+    bench = sub.add_parser(
+        "bench", help="print the speed figures: rhs cost, wall time per integrator"
+    )
     bench.add_argument("--quick", action="store_true", help="fewer repetitions, no reference")
     bench.set_defaults(func=_cmd_bench)
     compare = sub.add_parser(

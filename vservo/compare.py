@@ -15,7 +15,8 @@ A comparison file (``configs/compare_paper.yaml`` is the annotated example)::
 Merging (:func:`deep_merge`): mappings merge key by key, any other value replaces the base's,
 ``null`` deletes a key, and a mapping with ``__replace__: true`` replaces the base's mapping
 whole. When a variant changes a loop's ``type`` (``kinematic_loop`` / ``dynamic_loop``), the
-base's ``params`` of that loop are dropped (they belong to the other controller).
+base's ``params``, ``prior`` and ``basis`` of that loop are dropped (they belong to the other
+controller).
 
 Every variant runs on the same time grid (``simulation.duration`` and ``record_dt`` of the base;
 a variant may change the integrator but not the grid) through the same runner. A variant whose
@@ -105,7 +106,8 @@ def _join(where: str, key: Any) -> str:
 
 
 def merge_variant(base: dict[str, Any], override: dict[str, Any], where: str = "") -> dict:
-    """:func:`deep_merge` plus the loop rule: a changed loop ``type`` drops the base's params."""
+    """:func:`deep_merge` plus the loop rule: a changed loop ``type`` drops the base's
+    ``params``, ``prior`` and ``basis`` of that loop (they belong to the other controller)."""
     if not isinstance(override, dict):
         raise ConfigError(f"{where or '<top>'}: expected a mapping of overrides, got {override!r}")
     base = copy.deepcopy(base)
@@ -118,7 +120,8 @@ def merge_variant(base: dict[str, Any], override: dict[str, Any], where: str = "
             and "type" in new
             and new["type"] != old.get("type")
         ):
-            old.pop("params", None)
+            for key in ("params", "prior", "basis"):
+                old.pop(key, None)
     return deep_merge(base, override, where)
 
 

@@ -1,6 +1,6 @@
 """Slotine-Li dynamic regressors: the arm's dynamics, linear in a parameter vector.
 
-The adaptive dynamic loop (math.md §4, eq. 19-22 of the paper) needs, for a reference
+The adaptive dynamic loop (docs/math.md §4, eq. 19-22 of the paper) needs, for a reference
 velocity ``v_r = q̇_r`` and acceleration ``a_r = q̈_r``,
 
     Y(q, v, v_r, a_r) a = M(q) a_r + C(q, v) v_r + g(q)
@@ -139,7 +139,7 @@ class FullInertial(DynamicRegressor):
     is symmetric, so polarization gives the Slotine-Li term exactly:
     ``h((v + v_r)/2) − h((v − v_r)/2) = ¼ [h(v + v_r) − h(v − v_r)] = C(q, v) v_r``.
     Evaluating the second term on a copy of the model with zero gravity also cancels the
-    duplicated ``g``, so two calls suffice (math.md's three-call form
+    duplicated ``g``, so two calls suffice (docs/math.md's three-call form
     ``Y(q, 0, a_r) + ¼ [Y(q, v + v_r, 0) − Y(q, v − v_r, 0)]`` is the same quantity):
 
         Y_SL = Y_g(q, (v + v_r)/2, a_r) − Y_0(q, (v − v_r)/2, 0)
@@ -336,7 +336,7 @@ def _paper_3r_geometry(
 
 
 class Paper3RDynamics(DynamicRegressor):
-    """The paper's closed-form 6-parameter dynamics of the thin-link 3R arm (math.md §4).
+    """The paper's closed-form 6-parameter dynamics of the thin-link 3R arm (docs/math.md §4).
 
     Joint 1 about the vertical, joints 2 and 3 about a horizontal axis, ``θ2`` the elevation of
     link 2, ``θ3`` relative; links 2 and 3 axisymmetric with their COM on the link axis

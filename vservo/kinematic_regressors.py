@@ -12,7 +12,7 @@ tensors ``B⊥(θ)`` (2×p×n) and ``B_z(θ)`` (q×n) with ``Y⊥(θ, ζ) = B⊥
 The controller then builds ``Ĵ*`` column by column from ``B⊥[:, :, j] @ â⊥`` and
 ``B_z[:, j] @ â_z`` (eq. 31).
 
-Three families (``design/math.md`` §2), chosen by what is uncertain:
+Three families (``docs/math.md`` §2), chosen by what is uncertain:
 
 * :class:`CameraOnly` — kinematics known, camera unknown; any arm (p = 6, q = 3).
 * :class:`CameraGeometry` — camera and link translations unknown; any revolute chain; the
@@ -143,7 +143,7 @@ def _check_same_joints(nominal: Robot, other: Robot) -> None:
 
 
 class CameraOnly(KinematicRegressor):
-    """Kinematics known, camera unknown — any arm (math.md §2(i)).
+    """Kinematics known, camera unknown — any arm (docs/math.md §2(i)).
 
     With ``w = J(q) ζ`` [m/s] (the target velocity under ζ)::
 
@@ -200,7 +200,7 @@ _SKEW = np.array(
 
 
 class CameraGeometry(KinematicRegressor):
-    """Camera and link translations unknown — any revolute chain (math.md §2(ii)).
+    """Camera and link translations unknown — any revolute chain (docs/math.md §2(ii)).
 
     For a revolute chain the target position is ``p = Σ_k R_par(k) t_k`` over the translation
     "slots" k: each joint's placement translation in its parent (``model.jointPlacements``)
@@ -410,7 +410,7 @@ class CameraGeometry(KinematicRegressor):
 
 
 class Paper3R(KinematicRegressor):
-    """The paper's 3R arm: 4 planar + 2 depth parameters, closed form (math.md §2(iii)).
+    """The paper's 3R arm: 4 planar + 2 depth parameters, closed form (docs/math.md §2(iii)).
 
     Joint 1 about ``z_b``, joints 2 and 3 horizontal (θ2 = elevation), base frame at the
     shoulder, lengths l2 (joint 2 → joint 3) and l3 (joint 3 → target). With ``c1 = cos θ1``,

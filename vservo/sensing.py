@@ -17,7 +17,7 @@ tracker would report at one camera frame:
        centre = O_c + diag(fα_x, fα_y) (X, Y) Z / (Z² − r²)           [px]
 
    (the cone of half-angle ``asin(r/d)`` around ``C`` cut by the image plane). Off axis the
-   area grows as ``d / Z`` ≈ 1/cos θ (6.6 % at x_c = 214 px, math.md §1); on axis it is law
+   area grows as ``d / Z`` ≈ 1/cos θ (6.6 % at x_c = 214 px, docs/math.md §1); on axis it is law
    (7) up to ``Z²/(Z² − r²)``. Or the **image pipeline** (``image_pipeline=True``): render
    that sphere into a binary image on the camera's pixel grid (``camera.image_bounds``, pixel
    centres at ``x_min + i + ½``; only the blob's bounding box is rasterized, with
@@ -36,7 +36,7 @@ held and delayed like the features, not noised), or ``"filtered"``: the digital 
 derivative of the *measured* area, ``w_{k+1} = w_k + T_c (a_m − w_k)/T_f``,
 ``ȧ̂ = (a_m − w_k)/T_f`` (a filter state of the controller computer, updated at the controller
 rate ``1/T_c``; needs ``T_c < 2 T_f``). ``"model"`` (ȧ_c from the controller's own estimate)
-is not offered: it needs a controller-specific hook (math.md §4).
+is not offered: it needs a controller-specific hook (docs/math.md §4).
 
 All random draws come from one ``numpy.random.Generator(PCG64(seed))`` created per run, five
 standard normals and one uniform per frame in a fixed order, so a run is repeatable and runs

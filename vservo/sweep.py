@@ -33,7 +33,7 @@ point × n_variants + variant``; its id is the zero-padded index. The run's own 
 Built-in effects (``effect:``; the value's unit is in the name's description):
 
 ``paper_camera_angle`` [deg]
-    paper-scenario.md "Sensitivity": the misalignment ``m = φ̂ − φ`` between the prior's
+    docs/paper-scenario.md "Sensitivity": the misalignment ``m = φ̂ − φ`` between the prior's
     camera angle (``atan2(â⊥3(0), â⊥1(0))``, or ``prior_angle:`` [deg]) and the true camera
     angle φ; sets the true ``camera.rotation = R_x(π) R_z(φ)`` and ``θ1(0) = θ1_base − (φ −
     φ_base)`` so the image at t = 0 is unchanged. The prior stays.

@@ -120,7 +120,7 @@ class ControllerContext:
 class KinematicInput(NamedTuple):
     """Inputs of a kinematic loop at time ``t``.
 
-    ``p_xy`` [px] and ``a`` [px] are the measured centroid and area, ``a_dot`` [px/s] the
+    ``p_xy`` [px] and ``a`` [px²] are the measured centroid and area, ``a_dot`` [px²/s] the
     measured area rate (Remark 4); ``p_d``, ``p_d_dot``, ``p_d_ddot`` the reference features
     and their first two derivatives; ``q`` [rad] and ``v`` [rad/s] the measured joints.
     No image velocity ``ṗ_xy`` is ever given.

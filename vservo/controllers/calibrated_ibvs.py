@@ -23,7 +23,7 @@ with the interaction matrix ``L`` evaluated at
 
 With the true camera and ``"current"`` the closed loop is ``ė_v = −K_k e_v`` (plus the dynamic
 loop's ``J* σ``). With a rotated belief ``R̂ = R R_z(δ)``-type error it is stable only while
-``cos δ > 0`` (math.md §5): the negative control for the adaptive schemes.
+``cos δ > 0`` (docs/math.md §5): the negative control for the adaptive schemes.
 
 **u̇ without image velocity.** ``u`` depends on ``(t, θ, p_xy, a_c)``. ``θ̇`` and ``ȧ_c`` are
 measured, the reference rates known, but ``ṗ_xy`` is not measured: the controller uses its own

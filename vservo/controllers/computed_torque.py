@@ -1,4 +1,4 @@
-"""Computed-torque dynamic loop with the nominal model (baseline; math.md §5).
+"""Computed-torque dynamic loop with the nominal model (baseline; docs/math.md §5).
 
 With the cascade reference ``θ̇_r = u``, ``θ̈_r = u̇`` and ``σ = θ̇ − u``:
 

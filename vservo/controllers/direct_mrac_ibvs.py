@@ -1,4 +1,4 @@
-"""Direct model-reference adaptive IBVS (Leite & Lizarralde family; math.md §5).
+"""Direct model-reference adaptive IBVS (Leite & Lizarralde family; docs/math.md §5).
 
 Known kinematics ``J(θ)``, a camera whose optical axis is the base ``±z`` axis with unknown
 angle φ, focal ``fα`` and depth constant β; nominal values φ0, ``fα̂``, ``β̂`` only set the

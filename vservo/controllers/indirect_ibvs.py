@@ -43,7 +43,7 @@ Options (all off by default; with them off the paper's law is computed exactly a
   the same formulas with ``M = ĴĴᵀ + Λ²``, ``Λ = diag(λ)`` — λ a scalar or one value per
   row ``[λ_x, λ_y, λ_a]`` in the rows' units (px/rad, px/rad, px²/rad) — and ``Ṁ = Ĵ̇Ĵᵀ + ĴĴ̇ᵀ``
   (Λ is constant). Then ``Ĵ*u = ν`` only approximately, but ``u`` stays bounded when Ĵ* loses
-  rank (math.md §6).
+  rank (docs/math.md §6).
 * **Hadamard-ratio projection** (``safeguard={type: hadamard, min_ratio: r}``): with
   ``ℓ(â) = log(|det F| / Π‖F_i‖)`` (``F = Ĵ*`` for n = 3, ``Ĵ*Ĵ*ᵀ`` for n > 3), when the
   ratio ``e^ℓ ≤ r`` and the update would lower it (``∇ℓᵀâ̇ < 0``), the update is projected
@@ -119,7 +119,7 @@ class IndirectAdaptiveIBVS(KinematicController):
         ``{type: damped, lambda: λ or [λ_x, λ_y, λ_a]}`` and/or
         ``{type: hadamard, min_ratio: r}`` (module docs).
     area_rate : {"measured", "model"}
-        Where ``ȧ_c`` comes from (math.md §4): the measured rate (Remark 4, default) or the
+        Where ``ȧ_c`` comes from (docs/math.md §4): the measured rate (Remark 4, default) or the
         controller's own estimate ``ȧ_c ≈ −2 a_c^{3/2} ĵ_z θ̇`` (eq. 8 with ``β J_z ≈ ĵ_z``),
         for a camera that gives no area rate. It enters only u̇ (via ν̇ and d/dt Ĵ*).
     """

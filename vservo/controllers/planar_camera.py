@@ -1,7 +1,7 @@
 """Shared structure of the kinematic loops built on a planar camera and known kinematics.
 
 Used by :class:`~vservo.controllers.direct_mrac_ibvs.DirectMRACIBVS` and
-:class:`~vservo.controllers.variable_structure_ibvs.VariableStructureIBVS` (math.md §5).
+:class:`~vservo.controllers.variable_structure_ibvs.VariableStructureIBVS` (docs/math.md §5).
 
 Assumption: the camera's optical axis is the base ``±z`` axis, ``R = R_x(π) R_z(φ)``
 (``placement="above"``, looking down) or ``R = R_z(φ)`` (``"below"``), with unknown angle φ,

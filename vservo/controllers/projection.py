@@ -1,4 +1,4 @@
-"""Parameter projection (paper eq. 34-36, corrected reading of math.md §3).
+"""Parameter projection (paper eq. 34-36, corrected reading of docs/math.md §3).
 
 The adaptation update ``g = â̇`` is projected onto the tangent plane of the sphere
 ``‖â‖ = const`` when it would push ``â`` out of the annulus ``a̲ ≤ ‖â‖ ≤ ā``:

@@ -1,4 +1,4 @@
-"""Variable-structure (sliding-mode) dynamic loop with a boundary layer (Remark 1, math.md §5).
+"""Variable-structure (sliding-mode) dynamic loop with a boundary layer (Remark 1, docs/math.md §5).
 
 With the cascade reference ``θ̇_r = u``, ``θ̈_r = u̇`` and ``σ = θ̇ − u``:
 

@@ -1,7 +1,7 @@
 """Slotine-Li adaptive dynamic loop (paper eq. 19-22 with the cascade choice 27).
 
 With the cascade reference ``θ̇_r = u`` and ``θ̈_r = u̇`` (eq. 27 with 20; θ_d and λ_d
-cancel out of the closed loop, math.md §4):
+cancel out of the closed loop, docs/math.md §4):
 
     σ = θ̇ − u
     τ = Y_d(θ, θ̇, u, u̇) â_d − K_D σ                                                (21)
@@ -41,7 +41,8 @@ class SlotineLiAdaptive(DynamicController):
         Initial dynamic parameter estimate ``â_d(0)`` (length of the regressor's parameters).
     regressor : str or dict
         ``"full"`` (10 standard inertial parameters per body), ``"base"`` (base parameters,
-        QR-reduced) or ``"paper_3r"`` (the paper's 6), or ``{type: ..., <options>}``.
+        by a fixed-order rank test) or ``"paper_3r"`` (the paper's 6), or
+        ``{type: ..., <options>}``.
     K_D : gain (n×n)
         Damping on σ [N·m·s/rad].
     gamma_d : gain (d×d)

@@ -1,4 +1,4 @@
-"""Unit-vector variable-structure IBVS (Cunha, Hsu, Costa & Lizarralde 2003 line; math.md §5).
+"""Unit-vector variable-structure IBVS (Cunha, Hsu, Costa & Lizarralde 2003 line; docs/math.md §5).
 
 Same plant structure as the direct MRAC loop (:mod:`vservo.controllers.planar_camera`):
 known kinematics, a camera looking along the base ``±z`` axis with unknown angle φ, focal and
