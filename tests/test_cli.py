@@ -396,3 +396,16 @@ def test_integrator_flags_are_recorded_in_the_saved_config(work: Path) -> None:
     assert summary["config"]["simulation"]["integrator"] == "rk4"
     assert summary["config"]["simulation"]["dt"] == 0.001
     assert summary["steps"] == 200
+
+
+def test_inspect_prints_the_start_and_exits_0(work: Path) -> None:
+    proc = vservo("inspect", "ur5_camera_only.yaml", cwd=work)
+    assert proc.returncode == 0, proc.stderr
+    assert "initial features: x = 0.00 px, y = 0.00 px" in proc.stdout
+    assert "shoulder_link.Izz" in proc.stdout  # the base parameters, by name
+
+
+def test_inspect_of_a_config_with_the_target_out_of_view_is_a_usage_error(work: Path) -> None:
+    config = write_config(work, "outside.yaml", image_bounds=[[-100.0, 100.0], [-100.0, 100.0]])
+    proc = vservo("inspect", str(config), cwd=work)
+    assert "camera: initial configuration: target outside the image" in assert_one_error_line(proc)

@@ -15,6 +15,7 @@ The public API, one concept per module:
   (:mod:`vservo.sweep`) and the Dask client they share (:mod:`vservo.cluster`).
 """
 
+from vservo.basis import BasisError, LinearBasis, independent_columns
 from vservo.camera import (
     Camera,
     CameraError,
@@ -65,10 +66,13 @@ from vservo.kinematic_regressors import (
     make_kinematic_regressor,
 )
 from vservo.metrics import run_metrics
+from vservo.overview import overview
+from vservo.provenance import provenance
 from vservo.reference import SumOfSines
 from vservo.registry import make_controller, register
 from vservo.results import Result
 from vservo.robot import Robot, RobotError, TargetKinematics, available_robots
+from vservo.robustness import perturbed, verdict
 from vservo.runner import CascadeRunner
 from vservo.sampled import SampledCascadeRunner
 from vservo.sensing import ActuationOptions, FeatureSensor, SensingOptions
@@ -78,6 +82,7 @@ __all__ = [
     "RK4",
     "ActuationOptions",
     "BaseParameters",
+    "BasisError",
     "CalibratedIBVS",
     "Camera",
     "CameraError",
@@ -102,6 +107,7 @@ __all__ = [
     "KinematicController",
     "KinematicInput",
     "KinematicRegressor",
+    "LinearBasis",
     "PDGravity",
     "Paper3R",
     "Paper3RDynamics",
@@ -127,6 +133,7 @@ __all__ = [
     "available_robots",
     "dask_client",
     "experiment_from_dict",
+    "independent_columns",
     "load_comparison",
     "load_experiment",
     "load_sweep",
@@ -135,10 +142,14 @@ __all__ = [
     "make_dynamic_regressor",
     "make_integrator",
     "make_kinematic_regressor",
+    "overview",
+    "perturbed",
+    "provenance",
     "register",
     "rotation_from_sequence",
     "run_comparison",
     "run_metrics",
     "run_sweep",
+    "verdict",
 ]
 __version__ = "0.1.0"

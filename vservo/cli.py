@@ -5,6 +5,7 @@
     vservo replay RESULT_DIR [--html OUT.html] [--viz] [--fps F]
     vservo bench [--quick]
     vservo list [controllers|parameterizations|robots|configs] [--json]
+    vservo inspect [CONFIG]
     vservo compare CONFIG [--out DIR] [--workers N | --scheduler ADDRESS] [--force] [--no-plot]
                    [--quiet]
     vservo sweep CONFIG [--out DIR] [--workers N | --scheduler ADDRESS] [--force] [--retry-failed]
@@ -249,6 +250,14 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from vservo.overview import overview
+
+    data, label = load_yaml(args.config)
+    sys.stdout.write(overview(experiment_from_dict(data, label)))
+    return 0
+
+
 VIZ_INSTALL = 'pip install "vservo[viz]"  (or: pip install "meshcat>=0.3.2")'
 
 
@@ -430,6 +439,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     listing.add_argument("--json", action="store_true", help="machine-readable output")
     listing.set_defaults(func=_cmd_list)
+    inspect = sub.add_parser(
+        "inspect",
+        help="what an experiment starts from: features, priors vs truth, Ĵ*(0), masses",
+        description="Report an experiment at t = 0 without running it: the initial features and "
+        "whether the target is in view, the reference's start, each estimated vector's prior and "
+        "true values with the names of the run's own basis, the Hadamard ratio of Ĵ*(0), and "
+        "the nominal mass-matrix diagonal.",
+    )
+    inspect.add_argument("config", nargs="?", help="experiment YAML (default: the paper's)")
+    inspect.set_defaults(func=_cmd_inspect)
     return parser
 
 

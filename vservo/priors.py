@@ -168,7 +168,7 @@ def _check_basis(sec: Section, params: dict, names: dict[str, list[str]]) -> Non
         if not isinstance(given, list) or not all(isinstance(n, str) for n in given):
             raise bsec.error(key, "expected the list of parameter names of the vector")
         if key not in params:
-            raise bsec.error(key, f"names a basis for {key}, which params does not give")
+            continue  # a missing vector is reported by the controller's own check
         if list(given) != list(names[key]):
             diff = next(
                 (i for i, (a, b) in enumerate(zip(given, names[key], strict=False)) if a != b),
