@@ -69,3 +69,20 @@ def test_unknown_section_is_a_usage_error():
     proc = vservo("list", "widgets")
     assert proc.returncode == 2
     assert "invalid choice" in proc.stderr
+
+
+def test_a_reader_that_stops_early_gets_no_traceback() -> None:
+    """``vservo list | head -1``: the pipe closes while vservo still writes."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(sys.executable).parent / "vservo"
+    proc = subprocess.Popen(
+        [str(script), "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0
+    )
+    proc.stdout.close()  # gone before vservo writes (its imports take ~0.5 s), like `head -0`
+    stderr = proc.stderr.read().decode()
+    proc.wait(timeout=60)
+    assert "Traceback" not in stderr and "BrokenPipe" not in stderr, stderr
+    assert proc.returncode == 0

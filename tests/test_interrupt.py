@@ -31,9 +31,11 @@ def vservo_script() -> str:
 
 
 @pytest.mark.parametrize("sampled", [False, True], ids=["ideal", "sampled"])
-def test_sigint_saves_a_partial_result(tmp_path: Path, sampled: bool) -> None:
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_saves_a_partial_result(tmp_path: Path, sampled: bool, signum) -> None:
+    """Ctrl-C, and SIGTERM as ``timeout``, SLURM and ``docker stop`` send it."""
     data = copy.deepcopy(BASE)
-    data["simulation"]["duration"] = 60.0
+    data["simulation"]["duration"] = 300.0
     if sampled:
         data["sensing"] = {"frame_rate": 250.0, "pixel_noise": 0.2}
         data["simulation"]["controller_rate"] = 1000.0
@@ -54,7 +56,7 @@ def test_sigint_saves_a_partial_result(tmp_path: Path, sampled: bool) -> None:
             if not line or "t = " in line:
                 break
         time.sleep(1.0)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         stdout, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -63,5 +65,5 @@ def test_sigint_saves_a_partial_result(tmp_path: Path, sampled: bool) -> None:
     assert "Traceback" not in stderr, stderr
     result = Result.load(out)
     assert result.stop_reason == "interrupted"
-    assert 0.0 < result.t[-1] < 60.0
+    assert 0.0 < result.t[-1] < 300.0
     assert "interrupted" in stdout

@@ -17,6 +17,7 @@ is the only code a config file can name.
 from __future__ import annotations
 
 import difflib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -63,6 +64,73 @@ class ConfigError(ValueError):
     """An experiment file is invalid; the message says where and what is valid."""
 
 
+MAX_CONFIG_BYTES = 1 << 20
+"""Largest config file read (1 MiB): experiment files are a few KB."""
+
+MAX_EXPANDED_NODES = 100_000
+"""Largest config after expanding YAML aliases (nodes): a guard against "billion laughs"."""
+
+_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
+
+
+class _Loader(yaml.SafeLoader):
+    """``yaml.safe_load`` that also reads ``1e9`` / ``1.0e9`` as numbers (YAML 1.2 floats:
+    YAML 1.1 wants a dot and a signed exponent) and bounds alias expansion."""
+
+    def compose_document(self):
+        node = super().compose_document()
+        _check_expansion(node)
+        return node
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+
+def _check_expansion(root: yaml.Node) -> None:
+    """Refuse a document whose alias-expanded size exceeds MAX_EXPANDED_NODES."""
+    sizes: dict[int, int] = {}
+    order, stack = [], [root]
+    while stack:  # iterative post-order: deep nesting must not overflow the stack here
+        node = stack.pop()
+        if id(node) in sizes:
+            continue
+        sizes[id(node)] = -1
+        order.append(node)
+        if isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+        elif isinstance(node, yaml.MappingNode):
+            stack.extend(n for pair in node.value for n in pair)
+    for node in reversed(order):
+        if isinstance(node, yaml.SequenceNode):
+            children = node.value
+        elif isinstance(node, yaml.MappingNode):
+            children = [n for pair in node.value for n in pair]
+        else:
+            children = []
+        size = 1 + sum(max(sizes[id(c)], 1) for c in children)
+        if size > MAX_EXPANDED_NODES:
+            raise ConfigError(
+                f"the document expands to more than {MAX_EXPANDED_NODES:,} nodes through YAML "
+                "aliases (anchors reused inside each other); refused"
+            )
+        sizes[id(node)] = size
+
+
+def _read_text(p: Path) -> str:
+    """A config file's text: at most MAX_CONFIG_BYTES, UTF-8 (ConfigError otherwise)."""
+    try:
+        with open(p, "rb") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"{p}: larger than {MAX_CONFIG_BYTES >> 20} MiB: not a config file")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text (byte {exc.start}): not a config file") from None
+
+
 def load_yaml(path: str | Path | None) -> tuple[dict[str, Any], str]:
     """Read an experiment file (``None``: the shipped default). Returns (data, label)."""
     if path is None:
@@ -78,26 +146,42 @@ def load_yaml(path: str | Path | None) -> tuple[dict[str, Any], str]:
             if p.parent == Path(".") and candidate.is_file():
                 text, label = candidate.read_text(), f"<shipped {p.name}>"
                 return _parse_text(text, label), label
+            if p.is_dir():
+                raise ConfigError(f"{path}: is a folder, not a config file")
+            close = difflib.get_close_matches(p.name, shipped, n=1)
+            hint = f" Did you mean {close[0]!r}?" if close and p.parent == Path(".") else ""
             raise ConfigError(
-                f"{path}: no such file (shipped configs usable by name: {', '.join(shipped)})"
+                f"{path}: no such file.{hint} (shipped configs usable by name: "
+                f"{', '.join(shipped)})"
             )
-        text, label = p.read_text(), str(p)
+        text, label = _read_text(p), str(p)
     return _parse_text(text, label), label
 
 
 def _parse_text(text: str, label: str) -> dict[str, Any]:
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ConfigError(f"{label}: invalid YAML{where}: {problem}") from None
+    except ConfigError as exc:
+        raise ConfigError(f"{label}: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{label}: nested too deeply to be a config file") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        raise ConfigError(f"{label}: invalid value: {_short(str(exc))}") from None
     if data is None:
         raise ConfigError(f"{label}: the file is empty")
     if not isinstance(data, dict):
         raise ConfigError(f"{label}: the top level must be a mapping of sections")
     return data
+
+
+def _short(text: str, limit: int = 200) -> str:
+    """``text`` cut to ``limit`` characters (an error message never echoes a huge value)."""
+    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 @dataclass
@@ -119,7 +203,7 @@ class Section:
         return f"{self.file}: {self.path + '.' if self.path else ''}{key}"
 
     def error(self, key: str, message: str) -> ConfigError:
-        return ConfigError(f"{self.where(key)}: {message}")
+        return ConfigError(f"{self.where(_short(str(key), 80))}: {_short(message, 300)}")
 
     def check_keys(self, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> None:
         valid = required + optional
