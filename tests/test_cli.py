@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import hashlib
 import io
 import json
 import os
@@ -113,6 +114,8 @@ def test_quiet_run_exits_0_and_saves_a_loadable_result(quiet_run) -> None:
         assert name in result, name
         assert np.all(np.isfinite(result[name])), name
     summary = strict_json((out / "summary.json").read_text())
+    digest = hashlib.sha256((out / "result.npz").read_bytes()).hexdigest()
+    assert summary.pop("result_sha256") == digest  # the pair belongs together
     assert summary == result.summary
     assert summary["name"] == "paper_3r"
     assert summary["duration"] == 0.5

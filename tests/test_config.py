@@ -419,7 +419,7 @@ def test_nonexistent_config_path(tmp_path: Path) -> None:
 def test_config_path_is_a_folder(tmp_path: Path) -> None:
     message = load_error(tmp_path)
     assert str(tmp_path) in message
-    assert "no such file" in message
+    assert "is a folder, not a config file" in message
 
 
 # ------------------------------------------------------------------ good files

@@ -92,6 +92,7 @@ def test_non_finite_python_floats_become_null(tmp_path: Path) -> None:
     Result({"t": np.zeros(2)}, summary).save(tmp_path)
     text = (tmp_path / SUMMARY_FILE).read_text()
     data = strict_json(text)  # standard JSON: no NaN / Infinity literals
+    data.pop("result_sha256")
     assert data == {
         "rms_exy_window": None,
         "peak": None,
@@ -112,6 +113,7 @@ def test_non_finite_numpy_values_become_null(tmp_path: Path) -> None:
     }
     Result({"t": np.zeros(1)}, summary).save(tmp_path)
     data = strict_json((tmp_path / SUMMARY_FILE).read_text())
+    data.pop("result_sha256")  # the checksum of result.npz, tested below
     assert data == {"np_nan": None, "np_inf": None, "array": [1.0, None, None]}
 
 
@@ -202,3 +204,61 @@ def test_result_needs_time_signal() -> None:
 
 def test_repr_of_empty_result() -> None:
     assert "0 samples to t = 0 s" in repr(Result({"t": np.zeros(0)}, {}))
+
+
+def test_a_summary_of_another_result_is_refused(tmp_path: Path) -> None:
+    a, b = tmp_path / "a", tmp_path / "b"
+    make_result().save(a)
+    other = make_result()
+    other.signals["t"] = other.signals["t"] + 1.0
+    other.save(b)
+    (a / SUMMARY_FILE).write_bytes((b / SUMMARY_FILE).read_bytes())  # a mixed folder
+    with pytest.raises(ValueError, match=r"belongs to another result\.npz"):
+        Result.load(a)
+
+
+def test_a_failed_save_keeps_the_previous_result_whole(tmp_path: Path, monkeypatch) -> None:
+    """Written to a temporary file and renamed: a crash mid-write leaves the old files."""
+    first = make_result()
+    first.save(tmp_path)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    import vservo.results as results
+
+    real = results.os.fsync
+
+    def full_disk(fd):
+        real(fd)
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(results.os, "fsync", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        make_result().save(tmp_path)
+    monkeypatch.undo()
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    Result.load(tmp_path)  # still a consistent pair
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [(b"not a zip", "not a vservo result"), (b"PK\x03\x04garbage", "not a vservo result")],
+)
+def test_a_corrupt_result_file_is_a_clear_error(tmp_path: Path, content, message) -> None:
+    (tmp_path / RESULT_FILE).write_bytes(content)
+    with pytest.raises(ValueError, match=message):
+        Result.load(tmp_path)
+
+
+def test_an_archive_that_would_expand_beyond_the_bound_is_refused(tmp_path: Path) -> None:
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / RESULT_FILE, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("t.npy", b"\0" * (64 << 20))  # 64 MiB of zeros compress to ~64 KiB
+    import vservo.results as results
+
+    old = results.MAX_LOAD_BYTES
+    results.MAX_LOAD_BYTES = 32 << 20
+    try:
+        with pytest.raises(ValueError, match="refused"):
+            Result.load(tmp_path)
+    finally:
+        results.MAX_LOAD_BYTES = old

@@ -29,6 +29,7 @@ from typing import TextIO
 
 from vservo.config import ConfigError, load_yaml
 from vservo.experiment import experiment_from_dict
+from vservo.output import claim_folder
 from vservo.results import Result
 
 __all__ = ["main"]
@@ -105,15 +106,6 @@ def _print_table(rows: list[tuple[str, str]], stream: TextIO) -> None:
         stream.write(f"  {label:<{width}}  {value}\n")
 
 
-def _out_dir(arg: str | None, name: str, force: bool) -> Path:
-    if arg is None:
-        return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    out = Path(arg)
-    if out.exists() and any(out.iterdir()) and not force:
-        raise ConfigError(f"--out {out}: folder exists and is not empty (use --force)")
-    return out
-
-
 def _simulation_overrides(data: dict, args: argparse.Namespace) -> None:
     """``--integrator`` / ``--dt`` into ``data["simulation"]`` (the saved config records them).
 
@@ -150,7 +142,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if (args.viz or args.html) and (missing := _viz_missing()):
         sys.stderr.write(f"vservo: error: {missing}\n")  # before the run, not after it
         return 2
-    out = _out_dir(args.out, exp.name, args.force)
+    with claim_folder(args.out, exp.name, args.force) as out:
+        return _run_into(args, exp, out)
+
+
+def _run_into(args: argparse.Namespace, exp, out: Path) -> int:
     err = sys.stderr
     if not args.quiet:
         err.write(f"vservo: {exp.name} — {exp.duration:g} s with {exp.integrator.describe()}\n")
@@ -183,6 +179,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive(text: str) -> float:
+    """A finite number > 0 (argparse reports anything else: one line, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
+    return value
+
+
 def _worker_count(text: str) -> int:
     """``--workers``: a whole number >= 0 (argparse reports anything else, exit 2)."""
     try:
@@ -198,11 +205,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from vservo.compare import load_comparison, print_table, run_comparison
 
     comp = load_comparison(args.config)
-    out = _out_dir(args.out, comp.name, args.force)
     log = None if args.quiet else (lambda line: sys.stderr.write(f"vservo compare: {line}\n"))
-    outcomes = run_comparison(
-        comp, out, plot=not args.no_plot, log=log, workers=args.workers, scheduler=args.scheduler
-    )
+    with claim_folder(args.out, comp.name, args.force) as out:
+        outcomes = run_comparison(
+            comp,
+            out,
+            plot=not args.no_plot,
+            log=log,
+            workers=args.workers,
+            scheduler=args.scheduler,
+        )
     if not args.quiet:
         sys.stdout.write(f"{comp.name}: {len(outcomes)} variants, results in {out}/\n")
         print_table(outcomes, sys.stdout)
@@ -320,7 +332,10 @@ def _add_viz_arguments(parser: argparse.ArgumentParser) -> None:
         "--html", metavar="OUT.html", help="write a self-contained HTML replay (opens offline)"
     )
     viz.add_argument(
-        "--speed", type=float, default=1.0, help="--viz playback speed x real time (default 1)"
+        "--speed",
+        type=_positive,
+        default=1.0,
+        help="--viz playback speed x real time (default 1)",
     )
     viz.add_argument(
         "--fps", type=float, default=30.0, help="replay frame rate (default 30 frames/s)"
@@ -344,7 +359,10 @@ def _add_viz_arguments(parser: argparse.ArgumentParser) -> None:
 def _cmd_replay(args: argparse.Namespace) -> int:
     if not (args.viz or args.html):
         raise ConfigError("replay: give --viz and/or --html OUT.html")
-    result = Result.load(args.result)
+    try:
+        result = Result.load(args.result)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     if not result.summary.get("config"):
         raise ConfigError(
             f"{args.result}: the result has no experiment config in summary.json; "

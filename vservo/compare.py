@@ -35,7 +35,6 @@ import copy
 import csv
 import json
 import math
-import re
 import time
 import traceback
 from collections.abc import Callable
@@ -48,6 +47,7 @@ import numpy as np
 from vservo.config import ConfigError, Section, load_yaml
 from vservo.experiment import Experiment, experiment_from_dict
 from vservo.metrics import run_metrics
+from vservo.output import safe_name
 from vservo.results import Result, _jsonable
 
 __all__ = [
@@ -139,9 +139,8 @@ def resolve_base(base: Any, relative_to: str | Path | None) -> tuple[dict[str, A
 
 
 def slug(name: str) -> str:
-    """A file-system-safe version of a variant name."""
-    s = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_")
-    return s or "variant"
+    """A file-system-safe version of a variant name (never ``.``, ``..`` or hidden)."""
+    return safe_name(name, default="variant")
 
 
 @dataclass

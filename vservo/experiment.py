@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +29,7 @@ from vservo.config import (
     parse_sensing,
     parse_target,
 )
-from vservo.controllers.base import Controller, ParameterError
+from vservo.controllers.base import Controller, ParameterError, StopSimulation
 from vservo.integrators import Integrator, make_integrator
 from vservo.metrics import DEFAULT_WINDOW
 from vservo.priors import resolve_loop_vectors
@@ -185,6 +186,12 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
             h_min=sec.number("min_step", default=1e-7, positive=True),
         )
     record_dt = sec.number("record_dt", default=0.01, positive=True)
+    if record_dt > duration:
+        raise sec.error(
+            "record_dt",
+            f"{record_dt:g} s is longer than the duration {duration:g} s: nothing "
+            "would be recorded after t = 0",
+        )
     window = sec.number("metrics_window", default=DEFAULT_WINDOW, positive=True)
     return duration, integrator, record_dt, window
 
@@ -263,7 +270,7 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
         controller_integration=controller_integration,
     )
     try:  # configure once now, so parameter errors surface before any run
-        exp.runner()
+        runner = exp.runner()
     except ParameterError as exc:
         loop_sec = ksec if exc.loop == "kinematic" else dsec
         raise ConfigError(f"{loop_sec.where('params.' + exc.param)}: {exc.detail}") from None
@@ -275,7 +282,30 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
                 f"{source}: camera: {exc} (check camera.position, camera.rotation, robot.q0)"
             ) from None
         raise ConfigError(f"{source}: {exc}") from None
+    _check_recording_size(exp, runner, top)
     return exp
+
+
+MAX_RECORD_BYTES = 2 << 30
+"""Largest recording a run may allocate (2 GiB): ``duration / record_dt`` samples of every
+signal, 8 bytes per number."""
+
+
+def _check_recording_size(exp: Experiment, runner: CascadeRunner, top: Section) -> None:
+    """Refuse, before anything runs, a recording larger than :data:`MAX_RECORD_BYTES`."""
+    try:
+        signals = runner.signals(0.0, runner.initial_state())
+    except StopSimulation:
+        return  # the run stops at t = 0 and records one sample
+    per_sample = 8 * sum(np.size(v) for v in signals.values())
+    samples = math.floor(exp.duration / exp.record_dt + 1e-9) + 1
+    need = samples * per_sample
+    if need > MAX_RECORD_BYTES:
+        raise top.section("simulation", default={}).error(
+            "record_dt",
+            f"recording {samples:,} samples × {per_sample} B = {need / 2**30:,.1f} GiB exceeds "
+            f"the {MAX_RECORD_BYTES >> 30} GiB bound: raise record_dt or shorten the duration",
+        )
 
 
 def load_experiment(path: str | Path | None = None) -> Experiment:

@@ -15,9 +15,12 @@ half-written file. The same config on the same machine gives a bit-identical ``r
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import io
 import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -62,6 +65,31 @@ def _write_atomic(path: Path, write: Callable[[BinaryIO], Any]) -> None:
         raise
 
 
+MAX_LOAD_BYTES = 4 << 30
+"""Largest total size of the arrays :meth:`Result.load` accepts (4 GiB)."""
+
+
+def _load_arrays(path: Path, data: bytes) -> dict[str, np.ndarray]:
+    """The arrays of a ``result.npz``, refusing archives that are corrupt or too large."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            total = sum(info.file_size for info in archive.infolist())
+            if total > MAX_LOAD_BYTES:
+                raise ValueError(
+                    f"{path}: its arrays would take {total / 2**30:.1f} GiB "
+                    f"(more than {MAX_LOAD_BYTES >> 30} GiB): refused"
+                )
+        with np.load(io.BytesIO(data), allow_pickle=False) as arrays:
+            signals = {name: arrays[name] for name in arrays.files}
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, KeyError) as exc:
+        if isinstance(exc, ValueError) and "refused" in str(exc):
+            raise
+        raise ValueError(f"{path}: not a vservo result ({type(exc).__name__}: {exc})") from None
+    if "t" not in signals:
+        raise ValueError(f"{path}: not a vservo result (no time signal 't')")
+    return signals
+
+
 class Result:
     """Named time series and a summary of one run.
 
@@ -100,26 +128,56 @@ class Result:
         return name in self.signals
 
     def save(self, folder: str | Path) -> Path:
-        """Write ``result.npz`` and ``summary.json`` into ``folder`` (created if needed)."""
+        """Write ``result.npz``, then ``summary.json`` into ``folder`` (created if needed).
+
+        The summary records the SHA-256 of the ``result.npz`` it belongs to
+        (``result_sha256``), so :meth:`load` can refuse a pair mixed from two runs (a summary
+        replaced while its result was not, e.g. on a full disk).
+        """
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(_jsonable(self.summary), indent=2, allow_nan=False) + "\n"
-        _write_atomic(folder / RESULT_FILE, lambda fh: np.savez(fh, **self.signals))
+        buffer = io.BytesIO()
+        np.savez(buffer, **self.signals)
+        data = buffer.getvalue()
+        summary = dict(self.summary, result_sha256=hashlib.sha256(data).hexdigest())
+        text = json.dumps(_jsonable(summary), indent=2, allow_nan=False) + "\n"
+        _write_atomic(folder / RESULT_FILE, lambda fh: fh.write(data))
         _write_atomic(folder / SUMMARY_FILE, lambda fh: fh.write(text.encode()))
         return folder
 
     @classmethod
     def load(cls, folder: str | Path) -> Result:
-        """Read a result folder written by :meth:`save`."""
+        """Read a result folder written by :meth:`save`.
+
+        Raises
+        ------
+        FileNotFoundError
+            No ``result.npz`` in ``folder``.
+        ValueError
+            A file that is not a vservo result (corrupt, or its arrays would take more than
+            :data:`MAX_LOAD_BYTES` to load), or a ``summary.json`` of another ``result.npz``.
+        """
         folder = Path(folder)
         npz = folder / RESULT_FILE
         if not npz.is_file():
             raise FileNotFoundError(f"{folder}: no {RESULT_FILE} (not a vservo result folder)")
-        with np.load(npz) as data:
-            signals = {name: data[name] for name in data.files}
+        data = npz.read_bytes()
         summary_path = folder / SUMMARY_FILE
-        summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-        return cls(signals, summary)
+        summary: dict[str, Any] = {}
+        if summary_path.is_file():
+            try:
+                summary = json.loads(summary_path.read_text(encoding="utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise ValueError(f"{summary_path}: not a vservo summary ({exc})") from None
+            if not isinstance(summary, dict):
+                raise ValueError(f"{summary_path}: not a vservo summary (not a mapping)")
+            expected = summary.pop("result_sha256", None)  # a fact of the files, not the run
+            if expected is not None and expected != hashlib.sha256(data).hexdigest():
+                raise ValueError(
+                    f"{folder}: {SUMMARY_FILE} belongs to another {RESULT_FILE} (checksum "
+                    "differs): the folder mixes two runs"
+                )
+        return cls(_load_arrays(npz, data), summary)
 
     def __repr__(self) -> str:
         end = float(self.t[-1]) if len(self.t) else 0.0
