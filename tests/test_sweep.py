@@ -284,3 +284,118 @@ def test_a_folder_that_holds_no_sweep_is_never_touched(tmp_path: Path) -> None:
         with pytest.raises(ConfigError, match="holds no sweep"):
             run_sweep(sw, tmp_path, workers=0, force=force)
     assert (tmp_path / "precious.txt").read_text() == "keep me"
+
+
+# ------------------------------------------------------------------ nothing lost, no one in
+def test_seeds_follow_the_documented_seed_sequence() -> None:
+    """Run seeds are SeedSequence(seed, spawn_key=(point,)) (or (sample,) with common_draws)."""
+    for common in (False, True):
+        sw = load_sweep(sweep_data(samples=3, common_draws=common), "<t>")
+        for task in sw.tasks():
+            key = task["sample"] if common else task["point"]
+            ss = np.random.SeedSequence(11, spawn_key=(key,))
+            assert task["seed"] == int(ss.generate_state(1, np.uint32)[0]), (common, task)
+
+
+def test_force_starts_over_but_keeps_a_users_other_files(tmp_path: Path) -> None:
+    sw = load_sweep(sweep_data(), "<t>")
+    out = tmp_path / "out"
+    run_sweep(sw, out, workers=0, plot=False, max_runs=2)
+    (out / "my-notes.txt").write_text("keep me")
+    (out / "analysis").mkdir()
+    (out / "analysis" / "fig.py").write_text("print(1)")
+    again = run_sweep(sw, out, workers=0, plot=False, force=True)
+    assert (again.skipped, again.ran) == (0, sw.n_runs())
+    assert (out / "my-notes.txt").read_text() == "keep me"
+    assert (out / "analysis" / "fig.py").is_file()
+
+
+def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path: Path) -> None:
+    from vservo.output import lock_folder
+
+    sw = load_sweep(sweep_data(), "<t>")
+    out = tmp_path / "out"
+    out.mkdir()
+    with lock_folder(out):  # as another live process would hold it
+        with pytest.raises(ConfigError, match="is writing into this folder"):
+            run_sweep(sw, out, workers=0, plot=False)
+    assert not (out / "index.jsonl").exists()
+
+
+def test_corrupt_index_lines_and_run_files_are_redone_not_fatal(tmp_path: Path) -> None:
+    sw = load_sweep(sweep_data(samples=3), "<t>")  # 12 runs
+    out = tmp_path / "out"
+    run_sweep(sw, out, workers=0, plot=False)
+    lines = (out / "index.jsonl").read_bytes().splitlines(keepends=True)
+    # keep runs 0-3; damage the rest: a number, an empty object, non-UTF-8 bytes
+    (out / "index.jsonl").write_bytes(b"".join(lines[:4]) + b'42\n{}\n\xff\xfe{"run\n')
+    for run_id in ("000004", "000005"):
+        (out / "runs" / f"{run_id}.json").write_bytes(b"\x00\x01binary\xff")
+    (out / "runs" / "000006.json").write_text('{"run_id": "000099"}')  # not this run's file
+    resumed = run_sweep(sw, out, workers=0, plot=False)
+    assert resumed.skipped + resumed.ran == sw.n_runs()
+    assert resumed.skipped == 4 + 5  # 0-3 indexed; 7-11 recovered from their intact run files
+    assert resumed.ran == 3  # the damaged runs 4, 5, 6 were redone
+    assert sorted(read_index(out / "index.jsonl")) == [f"{i:06d}" for i in range(sw.n_runs())]
+
+
+def test_retry_failed_redoes_only_failed_runs(tmp_path: Path) -> None:
+    data = sweep_data()
+    data["variants"]["broken"] = {"kinematic_loop": {"params": {"K_k": -1.0}}}  # always fails
+    sw = load_sweep(data, "<t>")
+    out = tmp_path / "out"
+    first = run_sweep(sw, out, workers=0, plot=False)
+    n_failed = first.failed
+    assert n_failed == sw.n_points()  # every run of the broken variant
+    assert run_sweep(sw, out, workers=0, plot=False).ran == 0
+    retried = run_sweep(sw, out, workers=0, plot=False, retry_failed=True)
+    assert (retried.ran, retried.failed) == (n_failed, n_failed)
+    assert retried.skipped == sw.n_runs() - n_failed
+
+
+@pytest.mark.parametrize(
+    ("grid", "match"),
+    [
+        ({"start": 0.0, "stop": 1.0, "step": "small"}, "expected a finite number"),
+        ({"start": 0.0, "stop": 1.0, "num": 2.5}, "whole number"),
+        ({"start": 1.0, "stop": 0.0, "step": 0.1}, "stop must be >= start"),
+        ({"start": 0.0, "stop": 360.0, "step": 1e-9}, "runs; the bound is"),
+    ],
+)
+def test_bad_or_huge_grids_are_refused_in_one_line_and_fast(grid, match) -> None:
+    data = sweep_data()
+    data["parameters"]["misalignment"] = {"grid": grid, "set": "robot.q0[0]"}
+    start = time.monotonic()
+    with pytest.raises(ConfigError, match=match):
+        load_sweep(data, "<t>")
+    assert time.monotonic() - start < 1.0
+
+
+def test_ctrl_c_stops_a_sequential_sweep_and_resume_redoes_the_interrupted_run(
+    tmp_path: Path,
+) -> None:
+    cfg = tmp_path / "sweep.yaml"
+    cfg.write_text(yaml.safe_dump(sweep_data(duration=2.0, samples=2)))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "vservo.cli", "sweep", str(cfg), "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--workers", "0", "--no-plot"], stderr=subprocess.PIPE, text=True
+    )
+    index_path = out / "index.jsonl"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if index_path.is_file() and len(index_path.read_text().splitlines()) >= 1:
+            break
+        time.sleep(0.01)
+    time.sleep(0.05)  # inside the next run
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "rerun the same command to resume" in stderr
+    assert "Traceback" not in stderr
+    rows = read_index(index_path)
+    assert all(r["message"] != "interrupted" for r in rows.values())
+    assert 1 <= len(rows) < 8
+    resumed = run_sweep(load_sweep(cfg), out, workers=0, plot=False)
+    assert resumed.skipped + resumed.ran == 8
+    assert sorted(read_index(index_path)) == [f"{i:06d}" for i in range(8)]

@@ -29,7 +29,7 @@ from typing import TextIO
 
 from vservo.config import ConfigError, load_yaml
 from vservo.experiment import experiment_from_dict
-from vservo.output import claim_folder
+from vservo.output import claim_folder, safe_name
 from vservo.results import Result
 
 __all__ = ["main"]
@@ -207,14 +207,18 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     comp = load_comparison(args.config)
     log = None if args.quiet else (lambda line: sys.stderr.write(f"vservo compare: {line}\n"))
     with claim_folder(args.out, comp.name, args.force) as out:
-        outcomes = run_comparison(
-            comp,
-            out,
-            plot=not args.no_plot,
-            log=log,
-            workers=args.workers,
-            scheduler=args.scheduler,
-        )
+        try:
+            outcomes = run_comparison(
+                comp,
+                out,
+                plot=not args.no_plot,
+                log=log,
+                workers=args.workers,
+                scheduler=args.scheduler,
+            )
+        except KeyboardInterrupt:
+            sys.stderr.write(f"\nvservo compare: interrupted; finished variants are in {out}/\n")
+            return 130
     if not args.quiet:
         sys.stdout.write(f"{comp.name}: {len(outcomes)} variants, results in {out}/\n")
         print_table(outcomes, sys.stdout)
@@ -226,7 +230,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from vservo.sweep import load_sweep, print_summary, run_sweep
 
     sweep = load_sweep(args.config)
-    out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
+    out = Path(args.out) if args.out else Path("runs") / f"sweep-{safe_name(sweep.name)}"
     if not args.quiet:
         where = args.scheduler or (
             "this process (no Dask)"

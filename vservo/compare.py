@@ -246,6 +246,8 @@ def run_variant(comp: Comparison, name: str, folder: Path | None) -> VariantOutc
     except Exception as exc:  # a controller raising mid-run
         metrics = {"wall_time": time.perf_counter() - start, "success": False}
         return VariantOutcome(name, "failed", _message(exc), metrics)
+    if result.stop_reason == "interrupted":  # Ctrl-C / SIGTERM: stop the comparison here
+        raise KeyboardInterrupt
     metrics = run_metrics(result)
     if folder is not None:
         result.save(folder)

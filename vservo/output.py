@@ -26,7 +26,7 @@ from pathlib import Path
 
 from vservo.config import ConfigError
 
-__all__ = ["LOCK_FILE", "claim_folder", "safe_name"]
+__all__ = ["LOCK_FILE", "claim_folder", "lock_folder", "safe_name"]
 
 LOCK_FILE = ".vservo.lock"
 
@@ -113,10 +113,17 @@ def claim_folder(out: str | Path | None, name: str, force: bool = False) -> Iter
         except OSError as exc:
             reason = "a parent is a file" if exc.errno == errno.ENOTDIR else exc.strerror
             raise ConfigError(f"--out {folder}: cannot create the folder: {reason}") from None
-    lock = _lock(folder)
-    try:
+    with lock_folder(folder):
         if not force and any(p.name != LOCK_FILE for p in folder.iterdir()):
             raise ConfigError(f"--out {folder}: folder exists and is not empty (use --force)")
+        yield folder
+
+
+@contextlib.contextmanager
+def lock_folder(folder: Path) -> Iterator[Path]:
+    """Hold ``folder``'s exclusive lock file for the ``with`` block (module docs)."""
+    lock = _lock(folder)
+    try:
         yield folder
     finally:
         with contextlib.suppress(OSError):

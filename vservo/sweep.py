@@ -93,6 +93,7 @@ import numpy as np
 from vservo.cluster import dask_client
 from vservo.compare import _message, _top, merge_variant, resolve_base
 from vservo.config import ConfigError
+from vservo.output import LOCK_FILE, lock_folder
 from vservo.results import _jsonable
 
 __all__ = [
@@ -109,6 +110,8 @@ __all__ = [
 ]
 
 SOURCES_GRID = ("values", "grid")
+MAX_SWEEP_RUNS = 1_000_000
+"""Largest sweep accepted (runs), so a mistyped grid step is refused, not enumerated."""
 SOURCES_RANDOM = ("uniform", "normal", "loguniform", "integers")
 TARGETS = ("effect", "set", "scale", "add")
 EFFECTS = (
@@ -146,6 +149,15 @@ class Parameter:
     @property
     def is_grid(self) -> bool:
         return self.source in SOURCES_GRID
+
+    def grid_count(self) -> int:
+        """Number of grid values, without building them."""
+        if self.source == "values":
+            return len(self.spec)
+        g = self.spec
+        if "num" in g:
+            return int(g["num"])
+        return math.floor((float(g["stop"]) - float(g["start"])) / float(g["step"]) + 1e-9) + 1
 
     def grid_values(self) -> list[Any]:
         if self.source == "values":
@@ -210,8 +222,16 @@ def _parameter(name: str, raw: Any, label: str) -> Parameter:
             raise ConfigError(
                 f"{where}.grid: expected {{start, stop, step}} or {{start, stop, num}}"
             )
-        if "step" in spec and not float(spec["step"]) > 0:
+        for key, value in spec.items():
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (number and math.isfinite(value)):
+                raise ConfigError(f"{where}.grid.{key}: expected a finite number, got {value!r}")
+        if "step" in spec and not spec["step"] > 0:
             raise ConfigError(f"{where}.grid.step: must be > 0")
+        if "num" in spec and not (isinstance(spec["num"], int) and spec["num"] >= 1):
+            raise ConfigError(f"{where}.grid.num: must be a whole number >= 1")
+        if spec["stop"] < spec["start"]:
+            raise ConfigError(f"{where}.grid: stop must be >= start")
     else:
         if not (isinstance(spec, list) and len(spec) == 2):
             raise ConfigError(f"{where}.{source}: expected [a, b]")
@@ -247,7 +267,7 @@ class Sweep:
     def n_points(self) -> int:
         n = self.samples
         for p in self.grid_parameters:
-            n *= len(p.grid_values())
+            n *= p.grid_count()
         return n
 
     def n_runs(self) -> int:
@@ -332,6 +352,12 @@ def load_sweep(path: str | Path | dict[str, Any], label: str | None = None) -> S
     common = data.get("common_draws", False)
     if not isinstance(common, bool):
         raise top.error("common_draws", f"expected true or false, got {common!r}")
+    n_runs = samples * len(variants) * math.prod(p.grid_count() for p in parameters if p.is_grid)
+    if n_runs > MAX_SWEEP_RUNS:
+        raise ConfigError(
+            f"{label}: the sweep has {n_runs:,} runs; the bound is {MAX_SWEEP_RUNS:,} (a coarser "
+            "grid or fewer samples)"
+        )
     return Sweep(
         name=str(data.get("name") or Path(label).stem.strip("<>")),
         source=label,
@@ -535,6 +561,8 @@ def run_task(bundle: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
     try:
         exp = build_run(bundle, task)
         result = exp.run()
+        if result.stop_reason == "interrupted":  # Ctrl-C / SIGTERM in this process: stop the
+            raise KeyboardInterrupt  # sweep; the run is not recorded, so a resume redoes it
         record["metrics"] = run_metrics(result)
         record["status"] = "ok" if result.stop_reason is None else "stopped"
         record["message"] = result.stop_reason
@@ -573,20 +601,25 @@ def index_row(record: dict[str, Any]) -> dict[str, Any]:
 
 
 def read_index(path: Path) -> dict[str, dict[str, Any]]:
-    """Rows of ``index.jsonl`` by run id (a torn last line from a crash is ignored)."""
+    """Rows of ``index.jsonl`` by run id.
+
+    A line that is not a run's row — torn by a crash, not UTF-8, not JSON, or JSON of another
+    shape (``42``, ``{}``) — is ignored: that run counts as not done and is redone.
+    """
     rows: dict[str, dict[str, Any]] = {}
     if not path.is_file():
         return rows
-    with open(path) as fh:
+    with open(path, encoding="utf-8", errors="replace") as fh:
         for line in fh:
             line = line.strip()
             if not line:
                 continue
             try:
                 row = json.loads(line)
-            except json.JSONDecodeError:
+            except (json.JSONDecodeError, RecursionError):
                 continue
-            rows[row["run_id"]] = row
+            if isinstance(row, dict) and isinstance(row.get("run_id"), str) and "status" in row:
+                rows[row["run_id"]] = row
     return rows
 
 
@@ -647,15 +680,20 @@ def _prepare_out(sweep: Sweep, out: Path, force: bool) -> None:
     meta_path = out / "sweep.json"
     h = sweep.config_hash()
     if meta_path.is_file():
-        old = json.loads(meta_path.read_text()).get("config_hash")
+        try:
+            old = json.loads(meta_path.read_text(encoding="utf-8")).get("config_hash")
+        except (UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+            raise ConfigError(
+                f"{meta_path}: not a sweep description (corrupt); use --force to start over"
+            ) from None
         if force:
-            shutil.rmtree(out)  # only ever a folder that holds a sweep
+            _remove_sweep_files(out)  # what a sweep wrote, never a user's other files
         elif old != h:
             raise ConfigError(
                 f"{out}: holds a sweep of a different config (hash {old}, this one {h}); "
                 "use --force to start over or another --out"
             )
-    elif out.exists() and any(out.iterdir()):
+    elif out.exists() and any(p.name != LOCK_FILE for p in out.iterdir()):
         raise ConfigError(
             f"--out {out}: folder exists, is not empty and holds no sweep (sweep.json); "
             "choose another folder"
@@ -672,14 +710,47 @@ def _prepare_out(sweep: Sweep, out: Path, force: bool) -> None:
         _atomic_write(meta_path, json.dumps(_jsonable(meta), indent=1) + "\n")
 
 
+SWEEP_FILES = (
+    "sweep.json",
+    "index.jsonl",
+    "index.csv",
+    "summary.md",
+    "summary.json",
+    "success_region.png",
+    "rms_exy_box.png",
+    "rms_exy_hist.png",
+)
+SWEEP_FOLDERS = ("runs", "results")
+
+
+def _remove_sweep_files(out: Path) -> None:
+    """Delete what a sweep writes into ``out`` (``--force``); other files stay."""
+    for name in SWEEP_FOLDERS:
+        if (out / name).is_dir():
+            shutil.rmtree(out / name)
+    for name in SWEEP_FILES:
+        (out / name).unlink(missing_ok=True)
+
+
+def _read_record(path: Path) -> dict[str, Any] | None:
+    """A run file's record, or None when it is not one (torn, binary, edited...)."""
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        return None
+    if not (isinstance(record, dict) and isinstance(record.get("run_id"), str)):
+        return None
+    return record if record["run_id"] == path.stem else None
+
+
 def _recover(out: Path, index: dict[str, dict[str, Any]], fh) -> int:
-    """Index run files written before a crash but not yet indexed."""
+    """Index run files written before a crash but not yet indexed (unreadable ones are
+    deleted: their runs are redone)."""
     n = 0
     for path in sorted((out / "runs").glob("*.json")):
         if path.stem not in index:
-            try:
-                record = json.loads(path.read_text())
-            except json.JSONDecodeError:
+            record = _read_record(path)
+            if record is None:
                 path.unlink()
                 continue
             row = index_row(record)
@@ -719,6 +790,29 @@ def run_sweep(
         Stop after this many new runs (for tests and benchmarks).
     """
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
+    with lock_folder(out):
+        return _run_locked(
+            sweep, out, workers, scheduler, force, retry_failed, progress, plot, max_runs
+        )
+
+
+def _run_locked(
+    sweep: Sweep,
+    out: Path,
+    workers: int | None,
+    scheduler: str | None,
+    force: bool,
+    retry_failed: bool,
+    progress: TextIO | None,
+    plot: bool,
+    max_runs: int | None,
+) -> SweepReport:
     _prepare_out(sweep, out, force)
     start = time.perf_counter()
     index_path = out / "index.jsonl"
