@@ -26,7 +26,8 @@ def test_local_client_has_the_workers_asked_for_without_the_profiler() -> None:
 
 def test_client_on_an_existing_scheduler_leaves_the_cluster_running() -> None:
     with local_cluster(1) as cluster:
-        with dask_client(scheduler=cluster.scheduler_address) as client:
+        address, security = cluster.scheduler_address, cluster.security
+        with dask_client(scheduler=address, security=security) as client:
             assert client.submit(pow, 2, 10).result() == 1024
         assert client.status == "closed"
         assert cluster.status.name == "running"
@@ -37,3 +38,29 @@ def test_no_local_workers_is_an_error() -> None:
     with pytest.raises(ValueError, match="needs workers >= 1, got 0"):
         with dask_client(workers=0):
             pass
+
+
+def test_a_local_cluster_admits_no_client_without_its_credentials() -> None:
+    """Another local user (here: other credentials, or none) cannot submit code."""
+    import socket
+    from urllib.parse import urlparse
+
+    from distributed import Client
+    from distributed.security import Security
+
+    with local_cluster(1) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tls://127.0.0.1:")
+        with pytest.raises((OSError, TimeoutError)):
+            Client(address, security=Security.temporary(), timeout=3)  # a stranger's identity
+        host, port = urlparse(address).hostname, urlparse(address).port
+        with socket.create_connection((host, port), timeout=3) as raw:  # no TLS at all
+            raw.sendall(b"\x00" * 64)
+            raw.settimeout(3)
+            try:
+                reply = raw.recv(64)
+            except (ConnectionResetError, TimeoutError):
+                reply = b""
+        assert reply == b"" or reply[:1] == b"\x15"  # dropped, or a TLS alert: no Dask reply
+        with Client(cluster, security=cluster.security) as client:  # the owner still can
+            assert client.submit(pow, 3, 3).result() == 27

@@ -188,7 +188,9 @@ def test_same_metrics_with_one_and_two_workers_and_worker_failures(
     sw = load_sweep(data, "<t>")
     one = run_sweep(sw, tmp_path / "one", workers=1, plot=False)  # a LocalCluster of its own
     with local_cluster(2) as cluster:  # an "existing cluster", reached through --scheduler
-        two = run_sweep(sw, tmp_path / "two", scheduler=cluster.scheduler_address)
+        two = run_sweep(
+            sw, tmp_path / "two", scheduler=cluster.scheduler_address, security=cluster.security
+        )
     assert one.workers == 1 and two.workers == 2
     assert one.ran == two.ran == sw.n_runs() == 6
     a, b = records(tmp_path / "one"), records(tmp_path / "two")

@@ -4,6 +4,14 @@
 a lab's cluster, an HPC job's scheduler) or on a fresh local cluster (:func:`local_cluster`)
 that lives as long as the ``with`` block. Workers need vservo installed and must reach any
 folder they write results into.
+
+**Who can use a local cluster.** A Dask scheduler runs whatever code a connected client
+submits, so a plain TCP scheduler on 127.0.0.1 is open to every user of the machine. A local
+cluster therefore speaks TLS with credentials made for it alone
+(``distributed.Security.temporary()``: a fresh CA and key pair held in this process's memory,
+mutual authentication required) and has no dashboard; a client without those credentials —
+another user, another process — cannot connect. ``--scheduler ADDRESS`` trusts whatever that
+scheduler lets connect: securing it is the cluster's owner's job (Dask's TLS configuration).
 """
 
 from __future__ import annotations
@@ -19,7 +27,8 @@ __all__ = ["dask_client", "local_cluster"]
 def local_cluster(n_workers: int) -> Any:
     """A Dask ``LocalCluster`` of ``n_workers`` single-threaded worker processes.
 
-    No dashboard, and no statistical profiler: Dask samples every worker's stack each
+    On 127.0.0.1, TLS with temporary credentials (module docs), no dashboard, and no
+    statistical profiler: Dask samples every worker's stack each
     10 ms for the dashboard's profile page, which measured 4-7 % of each run's wall time.
     """
     import logging
@@ -30,6 +39,8 @@ def local_cluster(n_workers: int) -> Any:
 
     warnings.filterwarnings("ignore", message="Port .* is already in use")
     # the nannies copy the configuration at construction and hand it to their workers
+    from distributed.security import Security
+
     with dask.config.set({"distributed.worker.profile.enabled": False}):
         return LocalCluster(
             n_workers=n_workers,
@@ -37,11 +48,16 @@ def local_cluster(n_workers: int) -> Any:
             processes=True,
             dashboard_address=None,
             silence_logs=logging.ERROR,
+            protocol="tls",
+            security=Security.temporary(),
+            host="127.0.0.1",
         )
 
 
 @contextmanager
-def dask_client(workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
+def dask_client(
+    workers: int | None = None, scheduler: str | None = None, security: Any = None
+) -> Iterator[Any]:
     """A ``distributed.Client``, closed (with its local cluster) when the block ends.
 
     Parameters
@@ -49,7 +65,9 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     workers : int, optional
         Local worker processes; default one per core. Ignored with ``scheduler``.
     scheduler : str, optional
-        Address of an existing scheduler (``tcp://host:8786``).
+        Address of an existing scheduler (``tcp://host:8786``, ``tls://...``).
+    security : distributed.Security, optional
+        Credentials for ``scheduler`` (default: Dask's configuration).
     """
     from distributed import Client
 
@@ -57,13 +75,32 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         raise ValueError(f"a local Dask cluster needs workers >= 1, got {workers}")
     cluster = None
     if scheduler is not None:
-        client = Client(scheduler)
+        client = Client(scheduler, security=security)
     else:
         cluster = local_cluster(workers or os.cpu_count() or 1)
-        client = Client(cluster)
+        client = Client(cluster, security=cluster.security)
     try:
         yield client
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        with _quiet_teardown():
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+@contextmanager
+def _quiet_teardown() -> Iterator[None]:
+    """Closing a cluster races heartbeats against closed streams, and distributed logs the
+    resulting ``CommClosedError`` tracebacks at ERROR level: noise after a run that
+    succeeded. Silence distributed's loggers while closing."""
+    import logging
+
+    loggers = [logging.getLogger(name) for name in ("distributed", "tornado")]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels, strict=True):
+            logger.setLevel(level)

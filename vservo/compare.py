@@ -274,6 +274,7 @@ def run_comparison(
     log: Callable[[str], None] | None = None,
     workers: int | None = 1,
     scheduler: str | None = None,
+    security: Any = None,
 ) -> list[VariantOutcome]:
     """Run every variant into ``out`` and write the table, CSV, JSON and overlay plot.
 
@@ -285,6 +286,8 @@ def run_comparison(
         Dask cluster; each variant's wall time then includes sharing the machine.
     scheduler : str, optional
         Address of an existing Dask scheduler; workers must reach ``out``.
+    security : distributed.Security, optional
+        Credentials for ``scheduler`` (default: Dask's configuration).
 
     Returns the outcomes in the order of the file's variants.
     """
@@ -307,7 +310,7 @@ def run_comparison(
                 log(f"[{i}/{len(names)}] {name} ...")
             finished(run_variant(comp, name, out / "runs" / slug(name)))
     else:
-        _run_on_dask(comp, names, out.resolve(), workers, scheduler, finished, log)
+        _run_on_dask(comp, names, out.resolve(), (workers, scheduler, security), finished, log)
     outcomes = [done[name] for name in names]
     write_tables(comp, outcomes, out)
     if plot:
@@ -319,8 +322,7 @@ def _run_on_dask(
     comp: Comparison,
     names: list[str],
     out: Path,
-    workers: int | None,
-    scheduler: str | None,
+    cluster: tuple[int | None, str | None, Any],
     finished: Callable[[VariantOutcome], None],
     log: Callable[[str], None] | None,
 ) -> None:
@@ -328,7 +330,7 @@ def _run_on_dask(
 
     from vservo.cluster import dask_client
 
-    with dask_client(workers, scheduler) as client:
+    with dask_client(*cluster) as client:
         if log:
             n = len(client.scheduler_info()["workers"])
             log(f"{len(names)} variants on {n} Dask worker(s)")

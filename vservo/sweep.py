@@ -772,6 +772,7 @@ def run_sweep(
     progress: TextIO | None = None,
     plot: bool = True,
     max_runs: int | None = None,
+    security: Any = None,
 ) -> SweepReport:
     """Run (or resume) a sweep into ``out``.
 
@@ -788,6 +789,8 @@ def run_sweep(
         Also redo runs whose status is ``failed`` (default: finished runs are never redone).
     max_runs : int, optional
         Stop after this many new runs (for tests and benchmarks).
+    security : distributed.Security, optional
+        Credentials for ``scheduler`` (default: Dask's configuration).
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -798,15 +801,21 @@ def run_sweep(
         raise ConfigError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
     with lock_folder(out):
         return _run_locked(
-            sweep, out, workers, scheduler, force, retry_failed, progress, plot, max_runs
+            sweep,
+            out,
+            (workers, scheduler, security),
+            force,
+            retry_failed,
+            progress,
+            plot,
+            max_runs,
         )
 
 
 def _run_locked(
     sweep: Sweep,
     out: Path,
-    workers: int | None,
-    scheduler: str | None,
+    cluster: tuple[int | None, str | None, Any],
     force: bool,
     retry_failed: bool,
     progress: TextIO | None,
@@ -852,11 +861,11 @@ def _run_locked(
         bar.update(record)
 
     with open(index_path, "a") as fh:
-        if workers == 0 and scheduler is None:
+        if cluster[0] == 0 and cluster[1] is None:
             for task in pending:
                 store(run_task(bundle, task), fh)
         else:
-            n_workers = _run_dask(bundle, pending, workers, scheduler, lambda r: store(r, fh))
+            n_workers = _run_dask(bundle, pending, cluster, lambda r: store(r, fh))
     summary = summarize_sweep(sweep, out, plot=plot)
     return SweepReport(
         out=out,
@@ -873,13 +882,12 @@ def _run_locked(
 def _run_dask(
     bundle: dict[str, Any],
     pending: Iterator[dict[str, Any]],
-    workers: int | None,
-    scheduler: str | None,
+    cluster: tuple[int | None, str | None, Any],
     store: Callable[[dict[str, Any]], None],
 ) -> int:
     from distributed import as_completed
 
-    with dask_client(workers, scheduler) as client:
+    with dask_client(*cluster) as client:
         n_workers = len(client.scheduler_info()["workers"]) or 1
         bundle_future = client.scatter(bundle, broadcast=True)
         token = os.urandom(4).hex()
