@@ -15,6 +15,7 @@ import pytest
 
 from vservo.camera import Camera
 from vservo.config import ConfigError, load_yaml
+from vservo.controllers import ComputedTorque, StateBlock
 from vservo.experiment import experiment_from_dict, load_experiment
 from vservo.runner import CascadeRunner
 from vservo.sampled import SampledCascadeRunner
@@ -354,3 +355,40 @@ def test_sensing_and_actuation_keys_parse():
     assert isinstance(runner, SampledCascadeRunner) and runner.sampled
     assert runner.frame_rate == 60.0
     np.testing.assert_array_equal(runner._coulomb, [0.02, 0.02, 0.02])
+
+
+class _Probe(ComputedTorque):
+    """Computed torque plus two probe states with a known solution (not used for τ):
+    ξ̇₁ = λ ξ₁ (ξ₁ = e^{λt}) and ξ̇₂ = cos(ω t) (ξ₂ = sin(ω t)/ω)."""
+
+    LAMBDA, OMEGA = -5.0, 20.0
+
+    def state_blocks(self):
+        return [StateBlock("probe", np.array([1.0, 0.0]))]
+
+    def compute(self, t, x, inp):
+        tau, _, diag = super().compute(t, np.zeros(0), inp)
+        return tau, np.array([self.LAMBDA * x[0], np.cos(self.OMEGA * t)]), diag
+
+
+@pytest.mark.parametrize(("integration", "bound"), [("rk4", 2e-6), ("euler", None)])
+def test_controller_side_integration_has_its_order(integration, bound):
+    """The controller integrates its own states with the scheme it names: RK4 stays within
+    its O(h⁴) error of the exact solution at 100 Hz (a wrong stage breaks that by orders of
+    magnitude); Euler is only first order, which the same check sees."""
+    data = copy.deepcopy(BASE)
+    data["kinematic_loop"]["params"]["a_perp0"] = [15.127216, 15.127216, 0.0, 0.0]
+    data["simulation"].update(
+        duration=1.0, controller_rate=100.0, controller_integration=integration
+    )
+    exp = experiment_from_dict(data, "<probe>")
+    exp.dynamic = _Probe(K_v=10.0)
+    r = exp.run()
+    assert r.stop_reason is None
+    t, probe = r.t, r["probe"]
+    exact = np.column_stack([np.exp(_Probe.LAMBDA * t), np.sin(_Probe.OMEGA * t) / _Probe.OMEGA])
+    error = np.abs(probe - exact).max()
+    if bound is None:
+        assert error > 1e-3  # first order: ≈ λ²h t e^{λt} / 2 ≈ 5e-2
+    else:
+        assert error < bound, error
