@@ -53,14 +53,15 @@ def sweep_data(duration: float = 0.3, **extra) -> dict:
     return data
 
 
-def records(out: Path) -> dict[str, dict]:
+def records(out: Path, keep_host: bool = False) -> dict[str, dict]:
     """Run files without the timings and host (which legitimately differ)."""
     recs = {}
     for path in sorted((out / "runs").glob("*.json")):
         r = json.loads(path.read_text())
-        r.pop("host")
-        r["metrics"].pop("wall_time")
-        r["metrics"].pop("cpu_time")
+        if not keep_host:
+            r.pop("host", None)
+        r["metrics"].pop("wall_time", None)
+        r["metrics"].pop("cpu_time", None)
         recs[r["run_id"]] = r
     return recs
 
@@ -349,6 +350,8 @@ def test_retry_failed_redoes_only_failed_runs(tmp_path: Path) -> None:
     first = run_sweep(sw, out, workers=0, plot=False)
     n_failed = first.failed
     assert n_failed == sw.n_points()  # every run of the broken variant
+    broken = [r for r in records(out, keep_host=True).values() if r["variant"] == "broken"]
+    assert broken and all("host" not in r for r in broken)  # refused on the coordinator
     assert run_sweep(sw, out, workers=0, plot=False).ran == 0
     retried = run_sweep(sw, out, workers=0, plot=False, retry_failed=True)
     assert (retried.ran, retried.failed) == (n_failed, n_failed)

@@ -851,8 +851,18 @@ def _run_locked(
     pending = (t for t in sweep.tasks() if t["run_id"] not in done_ids)
     if max_runs is not None:
         pending = itertools.islice(pending, max_runs)
+    invalid = _invalid_variants(sweep, bundle)
     bar = SweepProgress(total, skipped, progress)
     n_workers = 0
+
+    def dispatch(fh) -> Iterator[dict[str, Any]]:
+        """The tasks to run; those of a variant the coordinator found invalid are recorded
+        as failed here, never sent to a worker."""
+        for task in pending:
+            if task["variant"] in invalid:
+                store(_failure(task, invalid[task["variant"]]), fh)
+            else:
+                yield task
 
     def store(record: dict[str, Any], fh) -> None:
         _atomic_write(out / "runs" / f"{record['run_id']}.json", json.dumps(record) + "\n")
@@ -862,10 +872,10 @@ def _run_locked(
 
     with open(index_path, "a") as fh:
         if cluster[0] == 0 and cluster[1] is None:
-            for task in pending:
+            for task in dispatch(fh):
                 store(run_task(bundle, task), fh)
         else:
-            n_workers = _run_dask(bundle, pending, cluster, lambda r: store(r, fh))
+            n_workers = _run_dask(bundle, dispatch(fh), cluster, lambda r: store(r, fh))
     summary = summarize_sweep(sweep, out, plot=plot)
     return SweepReport(
         out=out,
@@ -877,6 +887,34 @@ def _run_locked(
         workers=n_workers,
         summary=summary,
     )
+
+
+def _failure(task: dict[str, Any], message: str) -> dict[str, Any]:
+    """The record of a task that failed without a result."""
+    keys = ("index", "run_id", "variant", "point", "sample", "seed", "params")
+    return _jsonable(
+        {
+            **{k: task[k] for k in keys},
+            "status": "failed",
+            "message": message,
+            "metrics": {"success": False},
+        }
+    )
+
+
+def _invalid_variants(sweep: Sweep, bundle: dict[str, Any]) -> dict[str, str]:
+    """Variants whose config (before any swept parameter acts) is invalid, validated here on
+    the coordinator before anything reaches a worker, with their error messages. (A config
+    naming ``type: package.module:Class`` imports that module here too.)"""
+    from vservo.experiment import experiment_from_dict
+
+    invalid = {}
+    for name, cfg in sweep.variants.items():
+        try:
+            experiment_from_dict(copy.deepcopy(cfg), bundle["base_label"])
+        except Exception as exc:  # recorded as the variant's failure, like run_task does
+            invalid[name] = _message(exc)
+    return invalid
 
 
 def _run_dask(
@@ -912,16 +950,7 @@ def _run_dask(
             try:
                 record = fut.result()
             except Exception as exc:  # the worker died (killed, out of memory, ...)
-                record = _jsonable(
-                    {
-                        **{k: task[k] for k in ("index", "run_id", "variant", "point", "sample")},
-                        "seed": task["seed"],
-                        "params": task["params"],
-                        "status": "failed",
-                        "message": f"worker lost: {_message(exc)}",
-                        "metrics": {"success": False},
-                    }
-                )
+                record = _failure(task, f"worker lost: {_message(exc)}")
             fut.release()
             store(record)
             submit()
