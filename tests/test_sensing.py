@@ -392,3 +392,15 @@ def test_controller_side_integration_has_its_order(integration, bound):
         assert error > 1e-3  # first order: ≈ λ²h t e^{λt} / 2 ≈ 5e-2
     else:
         assert error < bound, error
+
+
+def test_a_frame_too_large_to_render_stops_the_run_with_a_reason():
+    data = copy.deepcopy(BASE)
+    data["camera"]["image_bounds"] = [[-5.0e4, 5.0e4], [-5.0e4, 5.0e4]]
+    data["camera"]["focal"] = [5.0e4, 5.0e4]  # the sphere's image: ≈ 1700 px across
+    data["target"] = {"radius": 0.0097}
+    data["reference"]["offset"] = [18385.0, 0.0, 730000.0]
+    data["sensing"] = {"frame_rate": 100.0, "image_pipeline": {"supersample": 16}}
+    data["simulation"].update(duration=0.05, controller_rate=100.0)
+    r = experiment_from_dict(data, "<big frame>").run()  # refused before allocating ≈ 2 GiB
+    assert r.stop_reason is not None and "samples to render" in r.stop_reason

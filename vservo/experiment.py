@@ -219,6 +219,14 @@ def _realism(
 def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experiment:
     """Validate a config mapping and build the experiment (see :mod:`vservo.config`)."""
     top = Section(data, "", source)
+    if "base" in data and "variants" in data:
+        kind, command = (
+            ("a sweep", "sweep") if "parameters" in data else ("a comparison", "compare")
+        )
+        raise ConfigError(
+            f"{source}: this is {kind} file (base + variants), not an experiment: use "
+            f"`vservo {command} {Path(source.strip('<>').split()[-1]).name}`"
+        )
     top.check_keys(TOP_KEYS, OPTIONAL_TOP)
     plant, q0, v0 = parse_robot(top.section("robot"))
     if "nominal_robot" in data:

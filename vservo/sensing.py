@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 
 from vservo.camera import Camera, CameraError
+from vservo.controllers.base import StopSimulation
 
 __all__ = [
     "AREA_RATES",
@@ -348,6 +349,10 @@ def exact_sphere_features(
     return np.array((fx * X * g + ox, fy * Y * g + oy, area)), a_dot
 
 
+MAX_RENDER_SAMPLES = 20_000_000
+"""Largest rasterization of one frame (samples; ≈ 40 B each in temporaries)."""
+
+
 def render_sphere(
     camera: Camera, p_b: np.ndarray, radius: float, supersample: int = 1
 ) -> tuple[np.ndarray, float, float] | None:
@@ -380,6 +385,13 @@ def render_sphere(
     if i1 <= i0 or j1 <= j0:
         return None
     s = supersample
+    samples = (i1 - i0) * (j1 - j0) * s * s
+    if samples > MAX_RENDER_SAMPLES:
+        raise StopSimulation(
+            f"the target's image would need {samples:,} samples to render (more than "
+            f"{MAX_RENDER_SAMPLES:,}: ≈ {samples * 40 / 2**30:.1f} GiB); lower "
+            "image_pipeline.supersample or the image_bounds"
+        )
     offsets = (np.arange(s) + 0.5) / s  # sample positions inside a pixel
     xs = x_min + (np.arange(i0, i1)[:, None] + offsets[None, :]).ravel()
     ys = y_min + (np.arange(j0, j1)[:, None] + offsets[None, :]).ravel()

@@ -1,0 +1,2 @@
+base: paper_3r.yaml
+variants: {a: {}}
