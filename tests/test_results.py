@@ -262,3 +262,40 @@ def test_an_archive_that_would_expand_beyond_the_bound_is_refused(tmp_path: Path
             Result.load(tmp_path)
     finally:
         results.MAX_LOAD_BYTES = old
+
+
+def test_concurrent_saves_never_crash_and_readers_never_see_a_torn_file(tmp_path: Path) -> None:
+    """Three processes save 30 results each into one folder while this one reads it."""
+    import subprocess
+    import sys
+    import time
+
+    folder = tmp_path / "shared"
+    Result({"t": np.zeros(1)}, {}).save(folder)
+    writer = (
+        "import sys, numpy as np\n"
+        "from vservo.results import Result\n"
+        "k = int(sys.argv[2])\n"
+        "for i in range(30):\n"
+        "    t = np.arange(2000.0) + 1e4 * k + i\n"
+        "    Result({'t': t, 'x': np.sin(t)}, {'writer': k, 'i': i}).save(sys.argv[1])\n"
+    )
+    procs = [
+        subprocess.Popen([sys.executable, "-c", writer, str(folder), str(k)]) for k in range(3)
+    ]
+    reads, mixed = 0, 0
+    while any(p.poll() is None for p in procs):
+        try:
+            result = Result.load(folder)
+        except ValueError as exc:
+            assert "mixes two runs" in str(exc)  # detected, never silently accepted
+            mixed += 1
+            continue
+        reads += 1
+        if "writer" in result.summary:  # the pair belongs together
+            k, i = result.summary["writer"], result.summary["i"]
+            np.testing.assert_array_equal(result.t, np.arange(2000.0) + 1e4 * k + i)
+        time.sleep(0.001)
+    assert [p.wait(timeout=60) for p in procs] == [0, 0, 0]
+    assert reads > 0
+    assert not list(folder.glob("*.tmp"))
