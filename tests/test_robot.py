@@ -295,3 +295,85 @@ def test_user_urdf_with_package_meshes_and_missing_frame(tmp_path):
     assert info.value.key == "target_frame"
     with pytest.raises(RobotError, match="is not a folder"):
         Robot.load(str(urdf), "tip", package_dirs=[str(tmp_path / "nope")])
+
+
+CHAIN = """<robot name="chain">
+  <link name="base"/>
+  <link name="l1"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l2"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l3"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="tip"/>
+  <joint name="spin" type="continuous"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/></joint>
+  <joint name="slide" type="prismatic"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.2 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+  <joint name="bend" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.2 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="10" velocity="1"/></joint>
+  <joint name="tip_joint" type="fixed"><parent link="l3"/><child link="tip"/>
+    <origin xyz="0.3 0 0.05"/></joint>
+</robot>
+"""
+
+
+@pytest.mark.parametrize(("locked", "value"), [("spin", 0.7), ("slide", 0.15), ("bend", -1.1)])
+def test_a_locked_joint_sits_where_lock_configuration_puts_it(tmp_path, locked, value):
+    """For every joint type (continuous: written as cos, sin), FK of the reduced model equals
+    FK of the full model with that joint at the given position."""
+    import pinocchio as pin
+
+    urdf = tmp_path / "chain.urdf"
+    urdf.write_text(CHAIN)
+    full_model = pin.buildModelFromUrdf(str(urdf))
+    lock = {"spin": 0.4, locked: value}  # the continuous joint is always locked (nq != nv)
+    reduced = Robot.load(str(urdf), "tip", locked_joints=list(lock), lock_configuration=lock)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        q_red = rng.uniform(-1.0, 1.0, reduced.n)
+        q_full, k = pin.neutral(full_model), 0
+        for jid in range(1, full_model.njoints):
+            joint, name = full_model.joints[jid], full_model.names[jid]
+            if name in lock:
+                x = lock[name]
+            else:
+                x, k = q_red[k], k + 1
+            if joint.nq == 2:
+                q_full[joint.idx_q : joint.idx_q + 2] = [np.cos(x), np.sin(x)]
+            else:
+                q_full[joint.idx_q] = x
+        data = full_model.createData()
+        pin.framesForwardKinematics(full_model, data, q_full)
+        expected = data.oMf[full_model.getFrameId("tip")].translation
+        np.testing.assert_allclose(reduced.target_position(q_red), expected, atol=1e-12)
+
+
+def test_a_continuous_joint_must_be_locked_with_an_angle(tmp_path):
+    urdf = tmp_path / "chain.urdf"
+    urdf.write_text(CHAIN)
+    with pytest.raises(RobotError, match=r"lock_configuration\.spin .* needs a number"):
+        Robot.load(str(urdf), "tip", locked_joints=["spin"], lock_configuration={"spin": "x"})
+
+
+def test_a_target_frame_name_shared_by_two_frames_is_refused(tmp_path):
+    revolute = CHAIN.replace(
+        'type="continuous"><parent link="base"/><child link="l1"/>',
+        'type="revolute"><parent link="base"/><child link="l1"/>'
+        '<limit lower="-3" upper="3" effort="10" velocity="1"/>',
+    )
+    twice = revolute.replace('<link name="tip"/>', '<link name="tip"/>\n  <link name="l3b"/>')
+    twice = twice.replace(  # a joint named like a link: two frames called "l3"
+        "</robot>",
+        '  <joint name="l3" type="fixed"><parent link="l3"/><child link="l3b"/></joint>\n</robot>',
+    )
+    urdf = tmp_path / "twice.urdf"
+    urdf.write_text(twice)
+    with pytest.raises(RobotError, match=r"2 frames are named 'l3'") as info:
+        Robot.load(str(urdf), "l3")
+    assert info.value.key == "target_frame"
+    with pytest.raises(RobotError, match="Pinocchio cannot lock spin") as info:
+        Robot.load(str(urdf), "tip", locked_joints=["spin"])
+    assert info.value.key == "locked_joints"

@@ -106,3 +106,15 @@ def test_nominal_robot_must_match_the_plant_size():
             exp.q0,
             nominal=Robot.load("ur5"),
         )
+
+
+def test_torques_beyond_the_urdf_effort_limits_are_flagged():
+    from vservo import load_experiment
+
+    exp = load_experiment("panda_camera_only.yaml")
+    runner = exp.runner()
+    flagged = runner._over_effort([100.0, 0.0, 0.0, 87.0, 13.0, 0.0, -0.0])
+    assert flagged == {"panda_joint1": [100.0, 87.0], "panda_joint5": [13.0, 12.0]}
+    exp.duration = 0.05
+    summary = exp.run().summary
+    assert summary["over_effort_limit"] == {}  # the shipped scene stays within them

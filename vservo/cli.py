@@ -77,15 +77,20 @@ def summary_rows(result: Result) -> list[tuple[str, str]]:
     """Human-readable (label, value) rows of a result's summary."""
     s = result.summary
     w = s.get("window", 10.0)
+    span = f"last {w:g} s"
+    if s.get("stop_reason"):  # the metrics describe what ran, not the planned run
+        span = f"last {w:g} s of the partial run (to t = {s.get('t_end', 0.0):.3f} s)"
     rows = [
-        (f"RMS |e_xy| over last {w:g} s", f"{s['rms_exy_window']:.3f} px"),
-        (f"RMS |e_a|  over last {w:g} s", f"{s['rms_ea_window']:.3f} px"),
+        (f"RMS |e_xy| over {span}", f"{s['rms_exy_window']:.3f} px"),
+        (f"RMS |e_a|  over {span}", f"{s['rms_ea_window']:.3f} px²"),
     ]
     if "rms_eo_window" in s:
-        rows.append((f"RMS |e_o|  over last {w:g} s", f"{s['rms_eo_window']:.3f} px"))
-    rows += [("peak |e_xy|", f"{s['peak_exy']:.2f} px"), ("peak |e_a|", f"{s['peak_ea']:.2f} px")]
+        rows.append((f"RMS |e_o|  over {span}", f"{s['rms_eo_window']:.3f} px"))
+    rows += [("peak |e_xy|", f"{s['peak_exy']:.2f} px"), ("peak |e_a|", f"{s['peak_ea']:.2f} px²")]
     if "peak_tau" in s:
         rows.append(("peak |tau| per joint", ", ".join(f"{v:.2f}" for v in s["peak_tau"]) + " N m"))
+    for joint, (peak, limit) in (s.get("over_effort_limit") or {}).items():
+        rows.append((f"over the URDF effort limit: {joint}", f"{peak:.1f} N m > {limit:g} N m"))
     if "min_jacobian_ratio" in s:
         rows.append(("min Hadamard ratio of J*_hat", f"{s['min_jacobian_ratio']:.3g}"))
     rows += [

@@ -39,6 +39,34 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 TARGET_FRAME = "vservo_target"
 
 
+def _locked_q(source: str, name: str, joint: pin.JointModel, value) -> np.ndarray:
+    """The configuration entries of a locked joint from its ``lock_configuration`` value.
+
+    One number is the joint position: the angle [rad] of a revolute joint, written as
+    ``(cos θ, sin θ)`` for a continuous one (nq = 2, nv = 1), or the offset [m] of a prismatic
+    one. Other joints (spherical, free...) take their ``nq`` configuration numbers as a list.
+    """
+    try:
+        values = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        values = np.array([np.nan])
+    if values.size == 1 and joint.nv == 1 and joint.nq == 2:
+        angle = float(values[0])
+        values = np.array([np.cos(angle), np.sin(angle)])
+    if values.shape != (joint.nq,) or not np.all(np.isfinite(values)):
+        want = (
+            "a number"
+            if joint.nq == 1 or (joint.nq == 2 and joint.nv == 1)
+            else (f"{joint.nq} numbers (its configuration)")
+        )
+        raise RobotError(
+            f"robot {source!r}: lock_configuration.{name} ({joint.shortname()}) needs {want}, "
+            f"got {value!r}",
+            key="lock_configuration",
+        )
+    return values
+
+
 class RobotError(ValueError):
     """A robot cannot be loaded or used as asked; the message says why and what is valid.
 
@@ -191,6 +219,17 @@ class Robot:
                     "continuous/spherical/free joints are not supported: make it a revolute "
                     "joint with limits or lock it (locked_joints)."
                 )
+        named = [f for f in model.frames if f.name == target_frame]
+        if len(named) > 1:
+            choices = "; ".join(
+                f"{f.type.name.lower()} frame on joint {model.names[f.parentJoint]!r}"
+                for f in named
+            )
+            raise RobotError(
+                f"robot {self.source!r}: {len(named)} frames are named {target_frame!r} "
+                f"({choices}); name a unique frame (vservo cannot tell which carries the target)",
+                key="target_frame",
+            )
         if not model.existFrame(target_frame):
             frames = [f.name for f in model.frames if f.name != "universe"]
             raise RobotError(
@@ -333,7 +372,10 @@ class Robot:
             jid = model.getJointId(name)
             ids.append(jid)
             if name in configuration:
-                q_ref[model.joints[jid].idx_q] = float(configuration[name])
+                joint = model.joints[jid]
+                q_ref[joint.idx_q : joint.idx_q + joint.nq] = _locked_q(
+                    source, name, joint, configuration[name]
+                )
         unknown = set(configuration) - set(names)
         if unknown:
             raise RobotError(
@@ -341,12 +383,18 @@ class Robot:
                 f"{', '.join(sorted(unknown))}",
                 key="lock_configuration",
             )
-        if visual is not None and collision is not None:
-            model, (visual, collision) = pin.buildReducedModel(
-                model, [visual, collision], ids, q_ref
-            )
-            return model, visual, collision
-        return pin.buildReducedModel(model, ids, q_ref), None, None
+        try:
+            if visual is not None and collision is not None:
+                model, (visual, collision) = pin.buildReducedModel(
+                    model, [visual, collision], ids, q_ref
+                )
+                return model, visual, collision
+            return pin.buildReducedModel(model, ids, q_ref), None, None
+        except ValueError as exc:  # e.g. two frames of one name: Pinocchio cannot reduce
+            raise RobotError(
+                f"robot {source!r}: Pinocchio cannot lock {', '.join(names)}: {exc}",
+                key="locked_joints",
+            ) from None
 
     # ------------------------------------------------------------------ kinematics
     def new_data(self) -> pin.Data:

@@ -334,4 +334,16 @@ class CascadeRunner:
             true_parameters=self.true_parameters(),
             provenance=provenance(),
         )
+        if "peak_tau" in summary:
+            summary["over_effort_limit"] = self._over_effort(summary["peak_tau"])
         return Result(signals, summary)
+
+    def _over_effort(self, peak_tau: list[float]) -> dict[str, list[float]]:
+        """Joints whose peak |τ| exceeded the plant URDF's effort limit: name → [peak, limit]
+        [N·m]. Reported whether or not saturation is modelled (``actuation.torque_limit``)."""
+        limits = np.asarray(self.plant.model.effortLimit, float)
+        return {
+            name: [float(peak), float(limit)]
+            for name, peak, limit in zip(self.plant.joint_names, peak_tau, limits, strict=True)
+            if limit > 0 and np.isfinite(limit) and peak > limit
+        }
