@@ -412,3 +412,8 @@ def test_inspect_of_a_config_with_the_target_out_of_view_is_a_usage_error(work: 
     config = write_config(work, "outside.yaml", image_bounds=[[-100.0, 100.0], [-100.0, 100.0]])
     proc = vservo("inspect", str(config), cwd=work)
     assert "camera: initial configuration: target outside the image" in assert_one_error_line(proc)
+
+
+def test_version(work: Path) -> None:
+    proc = vservo("--version", cwd=work)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"vservo {vservo_pkg.__version__}"

@@ -404,3 +404,12 @@ def test_ctrl_c_stops_a_sequential_sweep_and_resume_redoes_the_interrupted_run(
     resumed = run_sweep(load_sweep(cfg), out, workers=0, plot=False)
     assert resumed.skipped + resumed.ran == 8
     assert sorted(read_index(index_path)) == [f"{i:06d}" for i in range(8)]
+
+
+def test_an_unknown_parameter_key_is_named_with_a_suggestion() -> None:
+    data = sweep_data()
+    data["parameters"]["misalignment"] = {"valeus": [1.0, 2.0], "set": "robot.q0[0]"}
+    with pytest.raises(
+        ConfigError, match=r"parameters\.misalignment\.valeus: unknown key\. Did you mean 'values'"
+    ):
+        load_sweep(data, "<t>")

@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 from typing import TextIO
 
+from vservo import __version__
 from vservo.config import ConfigError, load_yaml
 from vservo.experiment import experiment_from_dict
 from vservo.output import claim_folder, safe_name
@@ -384,6 +385,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="vservo",
         description="Adaptive visual servoing of robot arms: run experiments from YAML.",
+    )
+    parser.add_argument(
+        "--version", action="version", version=f"vservo {__version__}", help="print the version"
     )
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser(

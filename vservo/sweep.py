@@ -75,6 +75,7 @@ from __future__ import annotations
 import copy
 import csv
 import dataclasses
+import difflib
 import hashlib
 import itertools
 import json
@@ -185,6 +186,12 @@ def _parameter(name: str, raw: Any, label: str) -> Parameter:
     where = f"{label}: parameters.{name}"
     if not isinstance(raw, dict):
         raise ConfigError(f"{where}: expected a mapping with a source and a target")
+    known = (*SOURCES_GRID, *SOURCES_RANDOM, *TARGETS, "variants", "prior_angle", "axis")
+    for key in raw:
+        if key not in known:
+            close = difflib.get_close_matches(str(key), known, n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise ConfigError(f"{where}.{key}: unknown key.{hint} Valid keys: {', '.join(known)}")
     sources = [k for k in (*SOURCES_GRID, *SOURCES_RANDOM) if k in raw]
     targets = [k for k in TARGETS if k in raw]
     if len(sources) != 1:
