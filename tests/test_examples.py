@@ -53,3 +53,14 @@ def test_custom_controller_runs_from_the_cli_by_module_reference(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out").is_dir()
+
+
+def test_script_scene_example_builds_a_scene_from_the_public_helpers():
+    proc = _run([sys.executable, str(EXAMPLES / "script_scene.py")])
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "initial features: [0.0, 0.0, 220.68]" in out  # the camera looks at the target
+    assert "stopped early: no" in out
+    exy = float(re.search(r"RMS \|e_xy\| over the last 2 s: ([\d.]+) px", out).group(1))
+    ea = float(re.search(r"RMS \|e_a\|  over the last 2 s: ([\d.]+) px", out).group(1))
+    assert exy <= 1.0 and ea <= 0.5  # t ∈ [10, 12] s

@@ -6,6 +6,7 @@
     vservo bench [--quick]
     vservo list [controllers|parameterizations|robots|configs] [--json]
     vservo inspect [CONFIG]
+    vservo init ROBOT [--out FILE] [--target-frame F] [--force]
     vservo compare CONFIG [--out DIR] [--workers N | --scheduler ADDRESS] [--force] [--no-plot]
                    [--quiet]
     vservo sweep CONFIG [--out DIR] [--workers N | --scheduler ADDRESS] [--force] [--retry-failed]
@@ -275,6 +276,32 @@ def _cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_init(args: argparse.Namespace) -> int:
+    from vservo.robot import RobotError
+    from vservo.starter import starter_config
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise ConfigError(f"--out {out}: exists (use --force to overwrite)")
+    written = args.robot
+    if args.robot.lower().endswith(".urdf"):
+        written = os.path.relpath(Path(args.robot).resolve(), out.resolve().parent)
+    try:
+        text = starter_config(args.robot, args.target_frame, written)
+    except RobotError as exc:
+        raise ConfigError(str(exc)) from None
+    try:
+        out.write_text(text)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot write: {exc.strerror}") from None
+    sys.stdout.write(
+        f"wrote {out}: a starter experiment for {args.robot}\n"
+        f"  vservo inspect {out}    # what it starts from\n"
+        f"  vservo run {out} --plot # run it (≈ 20 s simulated)\n"
+    )
+    return 0
+
+
 def _cmd_inspect(args: argparse.Namespace) -> int:
     from vservo.overview import overview
 
@@ -483,6 +510,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     inspect.add_argument("config", nargs="?", help="experiment YAML (default: the paper's)")
     inspect.set_defaults(func=_cmd_inspect)
+    init = sub.add_parser(
+        "init",
+        help="write a working starter experiment for an arm (a name or a URDF)",
+        description="Write a commented starter experiment for a fixed-base arm: a dexterous "
+        "q0, a camera that sees the target, a reference starting at the first image, priors "
+        "by meaning and per-joint gains from the arm's mass matrix. Robots: `vservo list "
+        "robots` or a URDF path.",
+    )
+    init.add_argument("robot", help="example-robot-data name, shipped robot or URDF path")
+    init.add_argument("--out", default="experiment.yaml", help="YAML to write")
+    init.add_argument("--target-frame", help="frame carrying the sphere (default: the last)")
+    init.add_argument("--force", action="store_true", help="overwrite --out")
+    init.set_defaults(func=_cmd_init)
     return parser
 
 
