@@ -30,6 +30,7 @@ FIGURES = [
     "fig2_errors.png",
     "fig3_kinematic_estimates.png",
     "fig4_torques.png",
+    "fig5_jacobian_health.png",
 ]
 
 

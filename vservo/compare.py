@@ -355,7 +355,7 @@ def _run_on_dask(
 TABLE_COLUMNS: list[tuple[str, str, str]] = [
     # (metric key, header, format)
     ("rms_exy_window", "RMS ‖e_xy‖ win [px]", ".3g"),
-    ("rms_ea_window", "RMS |e_a| win [px]", ".3g"),
+    ("rms_ea_window", "RMS |e_a| win [px²]", ".3g"),
     ("max_exy", "max ‖e_xy‖ [px]", ".3g"),
     ("settling_time", "settle [s]", ".3g"),
     ("itae_exy", "ITAE ‖e_xy‖", ".3g"),
@@ -467,7 +467,7 @@ def plot_overlay(outcomes: list[VariantOutcome], path: Path, title: str = "") ->
             for ax in axes:
                 ax.axvline(t[-1], color=line.get_color(), ls=":", lw=0.8)
     axes[0].set_ylabel("‖e_xy‖ [px]")
-    axes[1].set_ylabel("|e_a| [px]")
+    axes[1].set_ylabel("|e_a| [px²]")
     axes[2].set_ylabel("‖τ‖ [N m]")
     axes[2].set_xlabel("t [s]")
     axes[2].legend(fontsize=7, ncol=2, loc="upper right")
@@ -493,7 +493,7 @@ def print_table(outcomes: list[VariantOutcome], stream: TextIO) -> None:
         stream.write(
             f"  {o.name:<{width}}  success={_fmt(m.get('success'), '')}  "
             f"rms|e_xy|={_fmt(m.get('rms_exy_window'), '.3g')} px  "
-            f"rms|e_a|={_fmt(m.get('rms_ea_window'), '.3g')} px  "
+            f"rms|e_a|={_fmt(m.get('rms_ea_window'), '.3g')} px²  "
             f"wall={_fmt(m.get('wall_time'), '.1f')} s"
             + (f"  stopped: {o.message}" if o.message else "")
             + "\n"

@@ -6,7 +6,7 @@ included when the kinematic loop reports it. "Window" metrics are RMS values ove
 ``window`` seconds (default 10 s); "peak" metrics are maxima over the whole run.
 
 A run **converged** when it reached its final time (no stop reason) and its window RMS errors
-are at most :data:`CONVERGED_EXY` px (centroid) and :data:`CONVERGED_EA` px (area).
+are at most :data:`CONVERGED_EXY` px (centroid) and :data:`CONVERGED_EA` px² (area).
 
 :func:`run_metrics` is the larger set used by ``vservo compare`` and ``vservo sweep`` (RMS/max
 over the window and overall, ITAE, settling time, per-joint torque, control energy, chattering,
@@ -84,9 +84,9 @@ def summarize(
 #                                           and eo (‖e_o‖, when the kinematic loop reports it);
 # ``rms_<e>_window`` / ``max_<e>_window``    over the last ``window`` seconds of the record
 #                                           (t ≥ t_end − window; t_end = last sample);
-# ``itae_exy``, ``itae_ea``                  ITAE ∫ t ‖e_xy‖ dt and ∫ t |e_a| dt [px·s²];
+# ``itae_exy``, ``itae_ea``                  ITAE ∫ t ‖e_xy‖ dt [px·s²] and ∫ t |e_a| dt [px²·s²];
 # ``settling_time``                         the last sample time with ‖e_xy‖ > SETTLE_EXY px or
-#                                           |e_a| > SETTLE_EA px (0 when never; NaN when the
+#                                           |e_a| > SETTLE_EA px² (0 when never; NaN when the
 #                                           last sample still violates or the run stopped early);
 # ``peak_tau_j<k>``, ``rms_tau_j<k>``         peak |τ_k| and RMS τ_k per joint k = 1..n;
 # ``control_energy``                        ∫ ‖τ‖² dt [N²·m²·s];

@@ -334,6 +334,7 @@ class CascadeRunner:
             true_parameters=self.true_parameters(),
             provenance=provenance(),
         )
+        summary["effort_limits"] = np.asarray(self.plant.model.effortLimit, float).tolist()
         if "peak_tau" in summary:
             summary["over_effort_limit"] = self._over_effort(summary["peak_tau"])
         return Result(signals, summary)

@@ -1122,7 +1122,7 @@ def _summary_markdown(summary: dict[str, Any]) -> str:
         lines += [
             "",
             f"Success region: maximal intervals of `{x}` (grid values) where every run converged "
-            "(reached the final time with window RMS ‖e_xy‖ ≤ 1 px and |e_a| ≤ 0.5 px); "
+            "(reached the final time with window RMS ‖e_xy‖ ≤ 1 px and |e_a| ≤ 0.5 px²); "
             "ran-to-the-end: where no run stopped early (bounded, possibly not converged).",
         ]
     if summary.get("points"):
