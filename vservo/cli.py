@@ -98,6 +98,7 @@ def summary_rows(result: Result) -> list[tuple[str, str]]:
     rows += [
         ("converged", "yes" if s["converged"] else "no"),
         ("stopped early", s["stop_reason"] or "no"),
+        *((("likely cause", s["stop_hint"]),) if s.get("stop_hint") else ()),
         (
             "integrator",
             f"{s['integrator']}: {s['steps']} steps, {s['rhs_evaluations']} rhs evaluations",
@@ -154,13 +155,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_into(args: argparse.Namespace, exp, out: Path) -> int:
+    from vservo.stability import rk4_hint
+
     err = sys.stderr
+    hint = rk4_hint(exp)
+    if hint:
+        err.write(f"vservo: warning: {hint}\n")
     if not args.quiet:
         err.write(f"vservo: {exp.name} — {exp.duration:g} s with {exp.integrator.describe()}\n")
     progress = None if args.quiet else Progress(err, exp.name)
     result = exp.run(progress)
     if progress is not None:
         progress.close()
+    if result.stop_reason and hint:
+        result.summary["stop_hint"] = hint
     result.save(out)
     figures = []
     if args.plot:
