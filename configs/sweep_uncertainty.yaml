@@ -29,6 +29,7 @@ parameters:
   pixel_noise:                     # [px], standard deviation of the centroid noise
     values: [0.0, 0.5, 2.0]
     set: sensing.pixel_noise
+    unit: px
   focal_error:                     # prior fα off by up to +-30 %
     uniform: [-0.3, 0.3]
     effect: prior_focal_error

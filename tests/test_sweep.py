@@ -413,3 +413,15 @@ def test_an_unknown_parameter_key_is_named_with_a_suggestion() -> None:
         ConfigError, match=r"parameters\.misalignment\.valeus: unknown key\. Did you mean 'values'"
     ):
         load_sweep(data, "<t>")
+
+
+def test_parameters_carry_their_units_for_the_plots() -> None:
+    sw = load_sweep(sweep_data(), "<t>")
+    assert {p.name: p.unit for p in sw.parameters} == {
+        "misalignment": "deg",
+        "focal_error": "relative",
+    }
+    data = sweep_data()
+    data["parameters"]["focal_error"]["unit"] = 3
+    with pytest.raises(ConfigError, match="unit: expected text"):
+        load_sweep(data, "<t>")

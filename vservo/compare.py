@@ -455,27 +455,34 @@ def plot_overlay(outcomes: list[VariantOutcome], path: Path, title: str = "") ->
     ]
     if not runs:
         return None
-    fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
-    for name, folder in runs:
+    fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True)
+    colors = plt.get_cmap("tab20").colors if len(runs) > 10 else plt.get_cmap("tab10").colors
+    styles = ("-", "--", "-.", ":")
+    for k, (name, folder) in enumerate(runs):
         r = Result.load(folder)
         t = r.t
-        (line,) = axes[0].semilogy(t, np.maximum(np.linalg.norm(r["e_xy"], axis=1), 1e-6), lw=1)
-        axes[1].semilogy(t, np.maximum(np.abs(r["e_a"]), 1e-6), lw=1, color=line.get_color())
+        style = {"color": colors[k % len(colors)], "ls": styles[(k // 10) % 4], "lw": 1.1}
+        axes[0].semilogy(t, np.maximum(np.linalg.norm(r["e_xy"], axis=1), 1e-6), **style)
+        axes[1].semilogy(t, np.maximum(np.abs(r["e_a"]), 1e-6), **style)
         tau = np.maximum(np.linalg.norm(r["tau"], axis=1), 1e-6)
-        axes[2].semilogy(t, tau, lw=1, color=line.get_color(), label=name)
+        axes[2].semilogy(t, tau, label=name, **style)
         if r.stop_reason:
             for ax in axes:
-                ax.axvline(t[-1], color=line.get_color(), ls=":", lw=0.8)
+                ax.plot(t[-1], ax.get_lines()[-1].get_ydata()[-1], "x", color=style["color"])
     axes[0].set_ylabel("‖e_xy‖ [px]")
     axes[1].set_ylabel("|e_a| [px²]")
     axes[2].set_ylabel("‖τ‖ [N m]")
     axes[2].set_xlabel("t [s]")
-    axes[2].legend(fontsize=7, ncol=2, loc="upper right")
+    rows = math.ceil(len(runs) / 3)
+    fig.legend(  # below the axes, never over the data
+        *axes[2].get_legend_handles_labels(), loc="lower center", ncol=3, fontsize=8,
+        frameon=False,
+    )  # fmt: skip
     for ax in axes:
         ax.grid(alpha=0.3, which="both")
     if title:
-        axes[0].set_title(f"{title}  (dotted: run stopped early)")
-    fig.tight_layout()
+        axes[0].set_title(f"{title}  (x: run stopped early)")
+    fig.tight_layout(rect=(0, 0.025 * rows + 0.01, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

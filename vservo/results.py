@@ -65,8 +65,9 @@ def _write_atomic(path: Path, write: Callable[[BinaryIO], Any]) -> None:
         raise
 
 
-MAX_LOAD_BYTES = 4 << 30
-"""Largest total size of the arrays :meth:`Result.load` accepts (4 GiB)."""
+MAX_LOAD_BYTES = 2 << 30
+"""Largest total size of the arrays :meth:`Result.load` accepts (2 GiB: what a run may record,
+:data:`vservo.experiment.MAX_RECORD_BYTES`)."""
 
 
 def _load_arrays(path: Path, data: bytes) -> dict[str, np.ndarray]:

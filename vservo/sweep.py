@@ -51,7 +51,8 @@ Built-in effects (``effect:``; the value's unit is in the name's description):
 
 Generic targets: ``set: PATH`` (the value replaces the config entry), ``scale: PATH`` (the
 entry, a number or list, is multiplied), ``add: PATH`` (added); ``PATH`` is dotted with
-``[i]`` list indices, e.g. ``robot.q0[0]``. A parameter with ``variants: [names]`` changes
+``[i]`` list indices, e.g. ``robot.q0[0]``. ``unit: px`` names a parameter's unit for plots
+(built-in effects have theirs: deg, relative, ×). A parameter with ``variants: [names]`` changes
 only those variants (its value is still drawn and recorded for every run).
 
 Output folder: ``sweep.json`` (the config and its hash), ``runs/<run_id>.json`` (one file per
@@ -111,6 +112,14 @@ __all__ = [
 ]
 
 SOURCES_GRID = ("values", "grid")
+EFFECT_UNITS = {
+    "paper_camera_angle": "deg",
+    "prior_rotation": "deg",
+    "prior_focal_error": "relative",
+    "prior_beta_error": "relative",
+    "mass_scale": "×",
+}
+"""The unit of each built-in effect's value (a ``unit:`` key names any other one)."""
 MAX_SWEEP_RUNS = 1_000_000
 """Largest sweep accepted (runs), so a mistyped grid step is refused, not enumerated."""
 SOURCES_RANDOM = ("uniform", "normal", "loguniform", "integers")
@@ -146,6 +155,7 @@ class Parameter:
     arg: str  # effect name or config path
     options: dict[str, Any]
     only: list[str] | None = None  # the variants it applies to (None: all)
+    unit: str | None = None  # for plots and tables
 
     @property
     def is_grid(self) -> bool:
@@ -186,7 +196,7 @@ def _parameter(name: str, raw: Any, label: str) -> Parameter:
     where = f"{label}: parameters.{name}"
     if not isinstance(raw, dict):
         raise ConfigError(f"{where}: expected a mapping with a source and a target")
-    known = (*SOURCES_GRID, *SOURCES_RANDOM, *TARGETS, "variants", "prior_angle", "axis")
+    known = (*SOURCES_GRID, *SOURCES_RANDOM, *TARGETS, "variants", "unit", "prior_angle", "axis")
     for key in raw:
         if key not in known:
             close = difflib.get_close_matches(str(key), known, n=1)
@@ -205,7 +215,10 @@ def _parameter(name: str, raw: Any, label: str) -> Parameter:
     only = raw.get("variants")
     if only is not None and not (isinstance(only, list) and all(isinstance(v, str) for v in only)):
         raise ConfigError(f"{where}.variants: expected a list of variant names")
-    options = {k: v for k, v in raw.items() if k not in (source, target, "variants")}
+    options = {k: v for k, v in raw.items() if k not in (source, target, "variants", "unit")}
+    unit = raw.get("unit", EFFECT_UNITS.get(arg) if target == "effect" else None)
+    if unit is not None and not isinstance(unit, str):
+        raise ConfigError(f"{where}.unit: expected text such as deg or px, got {unit!r}")
     allowed = {"paper_camera_angle": ("prior_angle",), "prior_rotation": ("axis",)}
     if target == "effect":
         if arg not in EFFECTS:
@@ -248,7 +261,7 @@ def _parameter(name: str, raw: Any, label: str) -> Parameter:
             raise ConfigError(f"{where}.loguniform: needs 0 < lo <= hi")
         if source == "normal" and spec[1] < 0:
             raise ConfigError(f"{where}.normal: the standard deviation must be >= 0")
-    return Parameter(name, source, spec, target, arg, options, only)
+    return Parameter(name, source, spec, target, arg, options, only, unit)
 
 
 @dataclass
@@ -1187,7 +1200,7 @@ def plot_sweep(sweep: Sweep, rows: list[dict[str, Any]], out: Path) -> list[Path
             ax.scatter(xs, [j] * len(xs), c=colors, s=120, marker="s", edgecolors="k", lw=0.3)
         ax.set_yticks(range(len(names)), names, fontsize=8)
         ax.invert_yaxis()  # the file's first variant on top
-        ax.set_xlabel(x)
+        ax.set_xlabel(f"{x} [{grid[0].unit}]" if grid[0].unit else x)
         ax.set_title(
             "green: converged, yellow: ran to the end without converging, "
             "red: stopped early (diverged / singular), grey: error",
