@@ -74,3 +74,15 @@ def test_init_writes_a_config_that_loads_from_any_folder(tmp_path: Path):
         check=False,
     )  # fmt: skip
     assert again.returncode == 2 and "exists (use --force" in again.stderr
+
+
+def test_arm_status_tells_usable_arms_from_the_others():
+    from vservo.starter import arm_status
+
+    assert arm_status("ur5") == (True, "6 joints")
+    ok, detail = arm_status("panda")
+    assert ok and "locking panda_finger_joint1, panda_finger_joint2" in detail
+    ok, detail = arm_status("kinova")
+    assert not ok and "is continuous" in detail
+    ok, detail = arm_status("double_pendulum")
+    assert not ok and "at least 3" in detail

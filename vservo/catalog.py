@@ -166,7 +166,7 @@ def format_catalog(
         for group, names in data["robots"].items():
             lines = textwrap.wrap(", ".join(names), 92)
             w(f"  {group}:\n" + "".join(f"    {line}\n" for line in lines))
-        w("\n")
+        w("  (vservo list robots --check loads each and marks those vservo can servo)\n\n")
     if "configs" in sections:
         w("shipped configs (vservo run|compare|sweep <name>)\n")
         for cfg in data["configs"]:

@@ -280,7 +280,30 @@ def _cmd_list(args: argparse.Namespace) -> int:
     from vservo.catalog import SECTIONS, catalog, format_catalog
 
     sections = SECTIONS if args.what in (None, "all") else (args.what,)
+    if args.check:
+        return _check_robots()
     format_catalog(catalog(), sys.stdout, sections, as_json=args.json)
+    return 0
+
+
+def _check_robots() -> int:
+    """``vservo list robots --check``: load every robot and say which are usable arms."""
+    from vservo.robot import available_robots
+    from vservo.starter import arm_status
+
+    names = [n for group in available_robots().values() for n in group]
+    sys.stderr.write(f"vservo: loading {len(names)} robots (1-2 min)...\n")
+    usable = 0
+    for name in names:
+        ok, detail = arm_status(name)
+        usable += ok
+        detail = detail if len(detail) <= 90 else detail[:87] + "..."
+        sys.stdout.write(f"  {'usable' if ok else '   –  '} {name:<28} {detail}\n")
+        sys.stdout.flush()
+    sys.stdout.write(
+        f"{usable} of {len(names)} can be servoed as fixed-base chains (a free-flyer root "
+        "locked where there is one): vservo init NAME writes a starter\n"
+    )
     return 0
 
 
@@ -507,6 +530,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="one section only (default: all)",
     )
     listing.add_argument("--json", action="store_true", help="machine-readable output")
+    listing.add_argument(
+        "--check",
+        action="store_true",
+        help="load every robot and mark the usable arms (fixed base or lockable to one)",
+    )
     listing.set_defaults(func=_cmd_list)
     inspect = sub.add_parser(
         "inspect",

@@ -328,7 +328,12 @@ class Robot:
         if source in erd_names:
             import example_robot_data as erd
 
-            wrapper = erd.load(source)
+            try:
+                wrapper = erd.load(source)
+            except Exception as exc:  # the loaders raise anything (ImportError for SDF models)
+                raise RobotError(
+                    f"example-robot-data cannot load {source!r}: {type(exc).__name__}: {exc}"
+                ) from None
             return wrapper.model, wrapper.visual_model, wrapper.collision_model
         choices = sorted(shipped) + erd_names
         raise RobotError(

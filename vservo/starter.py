@@ -33,7 +33,7 @@ import pinocchio as pin
 
 from vservo.robot import Robot, RobotError
 
-__all__ = ["starter_config"]
+__all__ = ["arm_status", "starter_config"]
 
 CAMERA_DISTANCE = 1.43  # m: with fα = 600 px and r = 2 cm, a ≈ 220 px² (the UR5 scene)
 GRIPPER_WORDS = ("finger", "gripper", "jaw")
@@ -54,6 +54,25 @@ def _joints_to_lock(source: str, package_dirs: list[str]) -> list[str]:
                 "needs revolute joints with limits on the arm (edit the URDF)",
             )
     return locked
+
+
+def arm_status(source: str) -> tuple[bool, str]:
+    """Whether ``source`` is an arm vservo can servo, and how: ``(usable, detail)``.
+
+    Usable: after locking a free-flyer root and gripper joints (as :func:`starter_config`
+    does), a model with at least 3 joints, all with ``nq == nv``, that Pinocchio can reduce.
+    """
+    try:
+        locked = _joints_to_lock(source, [])
+        robot = Robot.load(source, locked_joints=locked)
+    except (RobotError, ValueError, RuntimeError) as exc:
+        return False, str(exc).split(": ", 1)[-1][:120]
+    if robot.n < 3:
+        return False, f"{robot.n} movable joint(s): three image features need at least 3"
+    detail = f"{robot.n} joints"
+    if locked:
+        detail += f", locking {', '.join(locked)}"
+    return True, detail
 
 
 def _dexterous_q0(robot: Robot, samples: int = 400, seed: int = 0) -> np.ndarray:
