@@ -13,6 +13,7 @@ from vservo.controllers import (
     StateBlock,
     VelocityReference,
 )
+from vservo.controllers.base import rate_along_known_rates
 from vservo.controllers.gains import as_spd_matrix
 from vservo.robot import Robot
 from vservo.testing import check_controller
@@ -28,7 +29,7 @@ PAPER_KIN = dict(
     bounds_z=[0.03, 0.13],
 )
 PAPER_DYN = dict(regressor="paper_3r", a_d0=[0.166, 0.302, 0.011, 0.0114, 10.36, 0.4136])
-ALL_CHECKS = [
+DYNAMIC_CHECKS = [
     "loop",
     "init_stores_params",
     "params_roundtrip",
@@ -40,6 +41,7 @@ ALL_CHECKS = [
     "yaml_roundtrip",
     "true_state",
 ]
+ALL_CHECKS = [*DYNAMIC_CHECKS[:8], "u_dot", *DYNAMIC_CHECKS[8:]]  # kinematic loops
 
 
 class GoodKinematic(KinematicController):
@@ -168,7 +170,7 @@ class TimeDependentState(GoodDynamic):
 
 def test_builtins_pass():
     assert check_controller(IndirectAdaptiveIBVS, params=PAPER_KIN) == ALL_CHECKS
-    assert check_controller(SlotineLiAdaptive, params=PAPER_DYN) == ALL_CHECKS
+    assert check_controller(SlotineLiAdaptive, params=PAPER_DYN) == DYNAMIC_CHECKS
 
 
 def test_instances_and_user_classes_pass_and_are_not_modified():
@@ -176,7 +178,7 @@ def test_instances_and_user_classes_pass_and_are_not_modified():
     assert check_controller(ctrl) == ALL_CHECKS
     assert not hasattr(ctrl, "regressor_")  # the checker works on a clone
     assert check_controller(GoodKinematic, params={"k": 2.0}) == ALL_CHECKS
-    assert check_controller(GoodDynamic(K_D=[1.0, 2.0, 3.0])) == ALL_CHECKS
+    assert check_controller(GoodDynamic(K_D=[1.0, 2.0, 3.0])) == DYNAMIC_CHECKS
 
 
 def test_other_robot():
@@ -224,3 +226,40 @@ def test_missing_required_params_is_a_clear_error():
 def test_unknown_param_override_is_rejected():
     with pytest.raises(ValueError, match="unknown parameter"):
         check_controller(GoodKinematic(), params={"gain": 1.0})
+
+
+class HalfRate(IndirectAdaptiveIBVS):
+    """The likeliest plugin bug: a hand-derived u̇ that is wrong (here by a factor 2)."""
+
+    def compute(self, t, x, inp):
+        (u, u_dot), x_dot, diag = super().compute(t, x, inp)
+        return VelocityReference(u, 0.5 * u_dot), x_dot, diag
+
+
+def test_a_wrong_u_dot_is_caught():
+    with pytest.raises(AssertionError, match=r"check_controller\[u_dot\]: HalfRate"):
+        check_controller(HalfRate, params=PAPER_KIN)
+
+
+class ByDifference(GoodKinematic):
+    """A plugin with no closed-form u̇: u = −k (q − q_a) with q_a driven by the area filter."""
+
+    def _u(self, t, x, inp):
+        return -self.k_ * (inp.q - 1e-3 * x[0]) + np.sin(t) * inp.p_d[0] * 1e-3
+
+    def compute(self, t, x, inp):
+        x_dot = np.array([(inp.a - x[0]) / self.tau])
+        u_dot = rate_along_known_rates(self._u, t, x, inp, x_dot)
+        return VelocityReference(self._u(t, x, inp), u_dot), x_dot, {}
+
+
+def test_u_dot_by_difference_passes_the_check():
+    assert check_controller(ByDifference, params={"k": 2.0}) == ALL_CHECKS
+
+
+def test_a_loop_that_declares_an_approximate_u_dot_skips_that_check():
+    from vservo.controllers import CalibratedIBVS
+
+    belief = dict(focal=[581.816, 581.816], rotation=[["x", 180.0]], beta=0.1,
+                  position=[0.0, 0.0, 1.0])  # fmt: skip
+    assert "u_dot" not in check_controller(CalibratedIBVS, params=belief)

@@ -48,6 +48,7 @@ from vservo.controllers import (
     VelocityReference,
     VelocityServo,
     VSRelayAdaptive,
+    rate_along_known_rates,
 )
 from vservo.dynamic_regressors import (
     BaseParameters,
@@ -145,6 +146,7 @@ __all__ = [
     "overview",
     "perturbed",
     "provenance",
+    "rate_along_known_rates",
     "register",
     "rotation_from_sequence",
     "run_comparison",

@@ -32,6 +32,11 @@ whose message starts with ``check_controller[<check>]``):
     that do not clash with recorded signals.
 ``finite``
     Those outputs are finite.
+``u_dot`` (kinematic loops with ``u_dot_exact``)
+    The returned ``u̇`` equals the rate of ``u`` along the rates known without image velocity
+    (:func:`~vservo.controllers.base.rate_along_known_rates`: t, θ̇, the controller's ẋ, ȧ_c,
+    the reference derivatives) to a relative 1e-5 — a hand-derived ``u̇`` is the likeliest
+    plugin bug.
 ``purity``
     ``compute`` does not modify its inputs (they are passed read-only), gives bit-identical
     outputs for the same arguments, whatever was evaluated in between, and the same outputs as a
@@ -64,6 +69,7 @@ from vservo.controllers.base import (
     KinematicController,
     KinematicInput,
     StateBlock,
+    rate_along_known_rates,
 )
 from vservo.robot import Robot
 from vservo.runner import RESERVED
@@ -376,6 +382,34 @@ def _check_outputs(ctrl: Controller, out, x: np.ndarray, n: int) -> None:
             raise _fail("finite", f"{name}: diagnostic {key!r} is not finite: {arr}")
 
 
+U_DOT_RTOL = 1e-5
+"""Agreement required between a kinematic loop's ``u̇`` and the directional difference."""
+
+
+def _check_u_dot(ctrl: KinematicController, samples, outputs) -> None:
+    """``u̇`` returned by ``compute`` equals the rate of ``u`` along the known rates."""
+
+    def u_of(t, x, inp):
+        return ctrl.compute(t, x, inp)[0].u
+
+    for (t, x, inp), (ref, x_dot, _) in zip(samples, outputs, strict=True):
+        x_dot = np.asarray(x_dot, float)
+        expected = rate_along_known_rates(u_of, t, x, inp, x_dot)
+        h = 1e-6
+        if not np.allclose(ref.u_dot, expected, rtol=U_DOT_RTOL, atol=U_DOT_RTOL * (
+            1.0 + np.abs(expected).max())):  # fmt: skip
+            worst = float(np.abs(np.asarray(ref.u_dot) - expected).max())
+            raise _fail(
+                "u_dot",
+                f"{type(ctrl).__name__}.compute() returns u_dot = {np.round(ref.u_dot, 6)} "
+                f"but u changes at {np.round(expected, 6)} along the known rates (max "
+                f"difference {worst:.3g}; central difference h = {h:g} s). A hand-derived "
+                "u_dot is wrong, or u depends on the measured centroid directly (then set "
+                "u_dot_exact = False); vservo.controllers.rate_along_known_rates gives a "
+                "u_dot by difference",
+            )
+
+
 def check_controller(
     controller_or_class,
     robot: Robot | None = None,
@@ -481,6 +515,10 @@ def check_controller(
                 "same (t, x, inputs): compute depends on call history",
             )
     passed.append("purity")
+
+    if kinematic and cls.u_dot_exact:
+        _check_u_dot(ctrl, samples, first_outputs)
+        passed.append("u_dot")
 
     # YAML round trip of the parameters
     params_now = ctrl.get_params()

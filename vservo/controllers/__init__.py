@@ -12,6 +12,7 @@ from vservo.controllers.base import (
     StateBlock,
     StopSimulation,
     VelocityReference,
+    rate_along_known_rates,
 )
 from vservo.controllers.calibrated_ibvs import CalibratedIBVS
 from vservo.controllers.computed_torque import ComputedTorque
@@ -46,4 +47,5 @@ __all__ = [
     "VariableStructureIBVS",
     "VelocityReference",
     "VelocityServo",
+    "rate_along_known_rates",
 ]

@@ -43,6 +43,7 @@ __all__ = [
     "StateBlock",
     "StopSimulation",
     "VelocityReference",
+    "rate_along_known_rates",
 ]
 
 
@@ -218,15 +219,56 @@ class Controller(ABC):
         return f"{type(self).__name__}({params})"
 
 
+def rate_along_known_rates(
+    u_of: Any, t: float, x: np.ndarray, inp: KinematicInput, x_dot: np.ndarray, h: float = 1e-6
+) -> np.ndarray:
+    """``u̇`` by a central difference of ``u`` along the rates known without image velocity.
+
+    ``[u(s + h ṡ) − u(s − h ṡ)] / 2h`` with ``s = (t, q, x, a, p_d, ṗ_d)`` moving along
+    ``ṡ = (1, θ̇, ẋ, ȧ_c, ṗ_d, p̈_d)``; the measured centroid is held (its rate is the image
+    velocity, which a kinematic loop never gets). Exact to O(h²) for a ``u`` that depends on
+    the centroid only through the controller's own state (an observer, a filter).
+
+    Parameters
+    ----------
+    u_of : callable
+        ``u_of(t, x, inp) -> u`` (n,), the control law without its rate (so a controller's
+        ``compute`` can call this for its own ``u̇``).
+    t, x, inp
+        As for :meth:`KinematicController.compute`.
+    x_dot : (len(x),) ndarray
+        The controller's state derivative at ``(t, x, inp)``.
+    h : float
+        Step [s] of the difference.
+    """
+    us = []
+    for sign in (1.0, -1.0):
+        e = sign * h
+        shifted = inp._replace(
+            q=inp.q + e * inp.v,
+            a=inp.a + e * inp.a_dot,
+            p_d=inp.p_d + e * inp.p_d_dot + 0.5 * e * e * inp.p_d_ddot,
+            p_d_dot=inp.p_d_dot + e * inp.p_d_ddot,
+        )
+        us.append(np.asarray(u_of(t + e, x + e * x_dot, shifted), float))
+    return (us[0] - us[1]) / (2.0 * h)
+
+
 class KinematicController(Controller):
     """Kinematic loop: features and joints → joint-velocity reference ``(u, u̇)``.
 
     Subclasses implement :meth:`compute`. ``u̇`` must be computed without image velocity:
     from the controller's own state rates, the measured ``θ̇`` and ``ȧ_c`` and the reference
-    derivatives (closed form, or a directional difference along those known rates).
+    derivatives — in closed form, or with :func:`rate_along_known_rates` (a directional
+    difference along those rates) for a plugin that has no closed form.
+    ``vservo.testing.check_controller`` checks the ``u̇`` a controller returns against that
+    difference; a loop whose ``u`` depends on the measured centroid directly (not through its
+    own state) can only approximate ``u̇`` and declares ``u_dot_exact = False``.
     """
 
     loop = "kinematic"
+    u_dot_exact: ClassVar[bool] = True
+    """``u̇`` is the exact rate of ``u`` along the known rates (checked by check_controller)."""
 
     @abstractmethod
     def compute(

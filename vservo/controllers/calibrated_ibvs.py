@@ -100,6 +100,11 @@ class CalibratedIBVS(KinematicController):
         Stop the run when the Hadamard ratio of ``L`` (of ``LLᵀ`` for n > 3) drops below this.
     """
 
+    u_dot_exact = False
+    """u depends on the measured centroid (the interaction matrix at the current features):
+    its u̇ uses the modelled image velocity Ĵ* θ̇ of the believed camera, exact only when the
+    belief is the true camera."""
+
     def __init__(
         self,
         focal,
