@@ -400,7 +400,7 @@ def test_ctrl_c_stops_a_sequential_sweep_and_resume_redoes_the_interrupted_run(
     assert "Traceback" not in stderr
     rows = read_index(index_path)
     assert all(r["message"] != "interrupted" for r in rows.values())
-    assert 1 <= len(rows) < 8
+    assert 0 < len(rows) < 8
     resumed = run_sweep(load_sweep(cfg), out, workers=0, plot=False)
     assert resumed.skipped + resumed.ran == 8
     assert sorted(read_index(index_path)) == [f"{i:06d}" for i in range(8)]

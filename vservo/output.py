@@ -26,7 +26,14 @@ from pathlib import Path
 
 from vservo.config import ConfigError
 
-__all__ = ["LOCK_FILE", "claim_folder", "lock_folder", "safe_name"]
+__all__ = [
+    "LOCK_FILE",
+    "claim_folder",
+    "lock_folder",
+    "make_folder",
+    "process_alive",
+    "safe_name",
+]
 
 LOCK_FILE = ".vservo.lock"
 
@@ -41,7 +48,8 @@ def safe_name(name: str, default: str = "run") -> str:
     return cleaned or default
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (someone else's live process counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -61,7 +69,7 @@ def _lock(folder: Path) -> Path:
                 pid = int(lock.read_text().split()[0])
             except (OSError, ValueError, IndexError):
                 pid = -1
-            if pid > 0 and not _alive(pid):
+            if pid > 0 and not process_alive(pid):
                 with contextlib.suppress(FileNotFoundError):
                     lock.unlink()  # left by a killed process
                 continue
@@ -76,6 +84,20 @@ def _lock(folder: Path) -> Path:
             fh.write(f"{os.getpid()}\n")
         return lock
     raise ConfigError(f"--out {folder}: cannot take the lock {lock}")
+
+
+def make_folder(out: str | Path) -> Path:
+    """``--out`` as a folder, created if needed (ConfigError when a file is in the way or it
+    cannot be created)."""
+    folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError(f"--out {folder}: exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        reason = "a parent is a file" if exc.errno == errno.ENOTDIR else exc.strerror
+        raise ConfigError(f"--out {folder}: cannot create the folder: {reason}") from None
+    return folder
 
 
 @contextlib.contextmanager
@@ -105,14 +127,7 @@ def claim_folder(out: str | Path | None, name: str, force: bool = False) -> Iter
         if folder is None:
             raise ConfigError(f"cannot find a free folder name next to {stem}")
     else:
-        folder = Path(out)
-        if folder.exists() and not folder.is_dir():
-            raise ConfigError(f"--out {folder}: exists and is not a folder")
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            reason = "a parent is a file" if exc.errno == errno.ENOTDIR else exc.strerror
-            raise ConfigError(f"--out {folder}: cannot create the folder: {reason}") from None
+        folder = make_folder(out)
     with lock_folder(folder):
         if not force and any(p.name != LOCK_FILE for p in folder.iterdir()):
             raise ConfigError(f"--out {folder}: folder exists and is not empty (use --force)")

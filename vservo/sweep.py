@@ -95,7 +95,7 @@ import numpy as np
 from vservo.cluster import dask_client
 from vservo.compare import _message, _top, merge_variant, resolve_base
 from vservo.config import ConfigError
-from vservo.output import LOCK_FILE, lock_folder
+from vservo.output import LOCK_FILE, lock_folder, make_folder
 from vservo.results import _jsonable
 
 __all__ = [
@@ -812,13 +812,7 @@ def run_sweep(
     security : distributed.Security, optional
         Credentials for ``scheduler`` (default: Dask's configuration).
     """
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
+    out = make_folder(out)
     with lock_folder(out):
         return _run_locked(
             sweep,

@@ -12,15 +12,7 @@ import argparse
 import os
 import sys
 
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+from vservo.output import process_alive
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.parent:
 
         def check_parent() -> None:
-            if not _alive(args.parent) or os.getppid() != args.parent:
+            if not process_alive(args.parent) or os.getppid() != args.parent:
                 tornado.ioloop.IOLoop.current().stop()
 
         tornado.ioloop.PeriodicCallback(check_parent, 500).start()
