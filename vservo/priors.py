@@ -65,23 +65,29 @@ def _default(cls: type[Controller], name: str) -> Any:
     return None if parameter.default is inspect.Parameter.empty else parameter.default
 
 
-def _rotation(sec: Section, value: Any) -> np.ndarray:
-    """``rotate:`` → Q: ``{axis: [x, y, z], angle: deg}`` or ``[[axis, deg], ...]``."""
+def _rotation(sec: Section, value: Any) -> tuple[np.ndarray, str]:
+    """``rotate:`` → (Q, frame): ``{axis: [x, y, z], angle: deg, frame: ...}`` or
+    ``[[axis, deg], ...]`` with the prior section's ``frame`` (default ``camera``)."""
+    frames = ("camera", "world")
     if isinstance(value, dict):
         rsec = Section.of(sec, value, "rotate", sec.file)
         rsec.check_keys(("axis", "angle"), ("frame",))
+        if "frame" in sec.data:
+            raise sec.error("frame", "give the frame inside rotate: {axis, angle, frame}")
         axis = rsec.vector("axis", 3)
         norm = float(np.linalg.norm(axis))
         if norm == 0.0:
             raise rsec.error("axis", "must not be zero")
-        return pin.AngleAxis(math.radians(rsec.number("angle")), axis / norm).matrix()
+        Q = pin.AngleAxis(math.radians(rsec.number("angle")), axis / norm).matrix()
+        return Q, rsec.choice("frame", frames, default="camera")
     if isinstance(value, list) and all(
         isinstance(r, list) and len(r) == 2 and isinstance(r[0], str) for r in value
     ):
         try:
-            return rotation_from_sequence([(a, float(d)) for a, d in value], degrees=True)
+            Q = rotation_from_sequence([(a, float(d)) for a, d in value], degrees=True)
         except (TypeError, ValueError) as exc:
             raise sec.error("rotate", str(exc)) from None
+        return Q, sec.choice("frame", frames, default="camera")
     raise sec.error(
         "rotate",
         f"expected {{axis: [x, y, z], angle: degrees}} or [[axis, degrees], ...], got {value!r}",
@@ -100,12 +106,7 @@ def prior_camera(sec: Section, camera: Camera, target: SphereTarget) -> tuple[Ca
     else:
         R = camera.rotation
         if "rotate" in sec.data:
-            Q = _rotation(sec, sec.get("rotate"))
-            frame = sec.choice("frame", ("camera", "world"), default="camera")
-            if isinstance(sec.get("rotate"), dict) and "frame" in sec.get("rotate"):
-                frame = Section.of(sec, sec.get("rotate"), "rotate", sec.file).choice(
-                    "frame", ("camera", "world")
-                )
+            Q, frame = _rotation(sec, sec.get("rotate"))
             R = Q.T @ R if frame == "camera" else R @ Q.T
         elif "frame" in sec.data:
             raise sec.error("frame", "only used with rotate")
