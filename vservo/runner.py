@@ -144,10 +144,14 @@ class CascadeRunner:
 
     def _check_diagnostic_names(self) -> None:
         """Diagnostic names clashing with signals or across loops: an error now, not mid-run."""
-        try:
+        x0 = self.initial_state()
+        q, v = x0[self._sq], x0[self._sv]
+        try:  # the loops alone, at t = 0 (a subclass's measurement may not be set up yet)
             with np.errstate(all="ignore"):
-                *_, kdiag, ddiag = CascadeRunner._evaluate(self, 0.0, self.initial_state())[1]
-        except StopSimulation:
+                kin = self.plant.target_kinematics(q, v, self._data)
+                p_v, a_dot = self.camera.measure(kin.p, kin.p_dot, self.beta)
+                *_, kdiag, ddiag = self._loops(0.0, q, v, p_v, a_dot, x0[self._sk], x0[self._sd])
+        except (StopSimulation, CameraError):
             return  # e.g. a singular initial estimate: run() reports it at t = 0
         used = set(RESERVED) | set(self.state_slices)
         for diag in (kdiag, ddiag):
@@ -186,27 +190,55 @@ class CascadeRunner:
         )
 
     # ------------------------------------------------------------------ evaluation
-    def _evaluate(self, t: float, x: np.ndarray):
+    def _features(self, p: np.ndarray, p_dot: np.ndarray) -> tuple[np.ndarray, float]:
+        """Features ``[x, y, a]`` and area rate of the target at ``p`` (law 7 here; the
+        realistic runner may use the exact projection)."""
+        return self.camera.measure(p, p_dot, self.beta)
+
+    def _actuate(self, tau: np.ndarray) -> np.ndarray:
+        """The torque the plant receives for a command (here: the command itself)."""
+        return tau
+
+    def _plant_accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``q̈`` of the plant under ``tau`` (ABA; the realistic runner adds friction)."""
+        return self.plant.forward_dynamics(q, v, tau, self._data)
+
+    def _loops(self, t, q, v, p_v, a_dot, xk, xd):
+        """The cascade's one evaluation, shared by every runner and mode: the reference, the
+        kinematic loop on the features, the dynamic loop on its reference.
+
+        Returns ``(ref, tau_cmd, xk_dot, xd_dot, p_d, kdiag, ddiag)``.
+        """
+        p_d, p_d_dot, p_d_ddot = self.reference(t)
+        kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), a_dot, p_d, p_d_dot, p_d_ddot)
+        ref, xk_dot, kdiag = self.kinematic.compute(t, xk, kin_in)
+        tau, xd_dot, ddiag = self.dynamic.compute(t, xd, DynamicInput(q, v, ref.u, ref.u_dot))
+        return ref, tau, xk_dot, xd_dot, p_d, kdiag, ddiag
+
+    def _evaluate_full(self, t: float, x: np.ndarray):
+        """``(ẋ, (kin, p_v, p_d, ref, τ applied, kdiag, ddiag), τ commanded)`` at ``(t, x)``."""
         q, v = x[self._sq], x[self._sv]
         kin = self.plant.target_kinematics(q, v, self._data)
         try:
-            p_v, a_dot = self.camera.measure(kin.p, kin.p_dot, self.beta)
+            p_v, a_dot = self._features(kin.p, kin.p_dot)
         except CameraError as exc:
             if not np.all(np.isfinite(x)):
                 raise StopSimulation(f"non-finite state at t = {t:.4f} s") from None
             raise StopSimulation(f"{exc} at t = {t:.4f} s") from None
-        p_d, p_d_dot, p_d_ddot = self.reference(t)
-        kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), a_dot, p_d, p_d_dot, p_d_ddot)
-        ref, xk_dot, kdiag = self.kinematic.compute(t, x[self._sk], kin_in)
-        tau, xd_dot, ddiag = self.dynamic.compute(
-            t, x[self._sd], DynamicInput(q, v, ref.u, ref.u_dot)
+        ref, tau_cmd, xk_dot, xd_dot, p_d, kdiag, ddiag = self._loops(
+            t, q, v, p_v, a_dot, x[self._sk], x[self._sd]
         )
+        tau = self._actuate(tau_cmd)
         x_dot = np.empty(self.state_size)
         x_dot[self._sq] = v
-        x_dot[self._sv] = self.plant.forward_dynamics(q, v, tau, self._data)
+        x_dot[self._sv] = self._plant_accel(q, v, tau)
         x_dot[self._sk] = xk_dot
         x_dot[self._sd] = xd_dot
-        return x_dot, (kin, p_v, p_d, ref, tau, kdiag, ddiag)
+        return x_dot, (kin, p_v, p_d, ref, tau, kdiag, ddiag), tau_cmd
+
+    def _evaluate(self, t: float, x: np.ndarray):
+        x_dot, parts, _ = self._evaluate_full(t, x)
+        return x_dot, parts
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         """Closed-loop derivative ``ẋ = f(t, x)`` (the integrators' hot path)."""

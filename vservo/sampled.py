@@ -66,9 +66,7 @@ import numpy as np
 from vservo.camera import Camera, CameraError, SphereTarget
 from vservo.controllers.base import (
     DynamicController,
-    DynamicInput,
     KinematicController,
-    KinematicInput,
     StopSimulation,
 )
 from vservo.integrators import IntegrationStats, Integrator
@@ -200,32 +198,12 @@ class SampledCascadeRunner(CascadeRunner):
         return out
 
     # ------------------------------------------------------------------ continuous mode
-    def _evaluate_full(self, t: float, x: np.ndarray):
-        q, v = x[self._sq], x[self._sv]
-        kin = self.plant.target_kinematics(q, v, self._data)
-        try:
-            p_v, a_dot = self._true_features(kin.p, kin.p_dot)
-        except CameraError as exc:
-            if not np.all(np.isfinite(x)):
-                raise StopSimulation(f"non-finite state at t = {t:.4f} s") from None
-            raise StopSimulation(f"{exc} at t = {t:.4f} s") from None
-        p_d, p_d_dot, p_d_ddot = self.reference(t)
-        kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), a_dot, p_d, p_d_dot, p_d_ddot)
-        ref, xk_dot, kdiag = self.kinematic.compute(t, x[self._sk], kin_in)
-        tau_cmd, xd_dot, ddiag = self.dynamic.compute(
-            t, x[self._sd], DynamicInput(q, v, ref.u, ref.u_dot)
-        )
-        tau = self._saturate(tau_cmd)
-        x_dot = np.empty(self.state_size)
-        x_dot[self._sq] = v
-        x_dot[self._sv] = self._plant_accel(q, v, tau)
-        x_dot[self._sk] = xk_dot
-        x_dot[self._sd] = xd_dot
-        return x_dot, (kin, p_v, p_d, ref, tau, kdiag, ddiag), tau_cmd
+    # The runner's one evaluation (CascadeRunner._evaluate_full) with this runner's
+    # features (law 7 or the exact projection), saturation and friction.
+    _actuate = _saturate
 
-    def _evaluate(self, t: float, x: np.ndarray):
-        x_dot, parts, _ = self._evaluate_full(t, x)
-        return x_dot, parts
+    def _features(self, p, p_dot):
+        return self._true_features(p, p_dot)
 
     def signals(self, t: float, x: np.ndarray) -> dict[str, Any]:
         out = super().signals(t, x)
@@ -266,15 +244,12 @@ class SampledCascadeRunner(CascadeRunner):
         return result
 
     def _controller_step(self, t, xc, q, v, meas_p, a_dot_m):
-        """Evaluate both loops at a sample: (u, u̇, τ_cmd, ẋ_c, kdiag, ddiag)."""
-        p_d, p_d_dot, p_d_ddot = self.reference(t)
+        """Evaluate both loops at a sample (the runner's one evaluation, on the measurement
+        the controller holds): (u, u̇, τ_cmd, ẋ_c, kdiag, ddiag)."""
         nk = self._sk.stop - self._sk.start
-        xk, xd = xc[:nk], xc[nk:]
-        kin_in = KinematicInput(
-            q, v, meas_p[:2], float(meas_p[2]), float(a_dot_m), p_d, p_d_dot, p_d_ddot
+        ref, tau, xk_dot, xd_dot, _, kdiag, ddiag = self._loops(
+            t, q, v, meas_p, float(a_dot_m), xc[:nk], xc[nk:]
         )
-        ref, xk_dot, kdiag = self.kinematic.compute(t, xk, kin_in)
-        tau, xd_dot, ddiag = self.dynamic.compute(t, xd, DynamicInput(q, v, ref.u, ref.u_dot))
         xc_dot = np.concatenate([np.asarray(xk_dot, float), np.asarray(xd_dot, float)])
         return ref, np.asarray(tau, float), xc_dot, kdiag, ddiag
 
