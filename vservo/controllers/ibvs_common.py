@@ -61,9 +61,7 @@ def believed_camera(focal, principal_point, rotation, position) -> Camera:
     try:
         return Camera(focal_v, pp, R, pos)
     except CameraError as exc:
-        msg = str(exc)
-        param = "rotation" if "rotation" in msg else "focal" if "focal" in msg else "position"
-        raise ParameterError(param, msg) from exc
+        raise ParameterError(exc.key or "rotation", str(exc)) from exc
 
 
 def believed_beta(beta, radius, camera: Camera) -> float:

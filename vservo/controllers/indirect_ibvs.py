@@ -185,8 +185,7 @@ class IndirectAdaptiveIBVS(KinematicController):
         K_k = as_spd_matrix(self.K_k, 3, "K_k")
         if np.any(K_k[:2, 2] != 0.0):
             raise ParameterError("K_k", "must be block-diagonal (centroid 2x2 block, area scalar)")
-        self.K_k_ = K_k
-        self.K_kxy_ = K_k[:2, :2].copy()
+        self.K_k_ = K_k  # the gain as a matrix (the Lyapunov terms use it)
         self.K_o_ = as_spd_matrix(self.K_o, 2, "K_o")
         self.gamma_perp_ = as_spd_matrix(self.gamma_perp, p, "gamma_perp")
         self.gamma_z_ = as_spd_matrix(self.gamma_z, q, "gamma_z")

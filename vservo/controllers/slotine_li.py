@@ -19,15 +19,14 @@ from typing import Any
 
 import numpy as np
 
+from vservo.controllers._dynamic import build_regressor
 from vservo.controllers.base import (
     ControllerContext,
     DynamicController,
     DynamicInput,
-    ParameterError,
     StateBlock,
 )
 from vservo.controllers.gains import as_spd_matrix, as_vector
-from vservo.dynamic_regressors import DynamicRegressor, make_dynamic_regressor
 
 __all__ = ["SlotineLiAdaptive"]
 
@@ -56,13 +55,7 @@ class SlotineLiAdaptive(DynamicController):
         self.gamma_d = gamma_d
 
     def configure(self, ctx: ControllerContext) -> None:
-        if isinstance(self.regressor, DynamicRegressor):
-            self.regressor_ = self.regressor
-        else:
-            try:
-                self.regressor_ = make_dynamic_regressor(self.regressor, ctx.robot)
-            except ValueError as exc:
-                raise ParameterError("regressor", str(exc)) from exc
+        self.regressor_ = build_regressor(self.regressor, ctx)
         d = self.regressor_.n_params
         self.a_d0_ = as_vector(self.a_d0, d, "a_d0")
         self.K_D_ = as_spd_matrix(self.K_D, ctx.n, "K_D")
