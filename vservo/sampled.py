@@ -1,9 +1,11 @@
 """The realistic cascade runner: sampled-data (dual-rate) control, camera timing, actuation.
 
-:class:`SampledCascadeRunner` is a separate code path from the ideal
-:class:`~vservo.runner.CascadeRunner` (whose hot path it leaves untouched); the experiment
-builds it only when a ``sensing:``, ``actuation:`` or ``simulation.controller_rate`` option
-is on (:mod:`vservo.sensing` documents the options). It runs in one of two modes.
+:class:`SampledCascadeRunner` extends the ideal :class:`~vservo.runner.CascadeRunner`: both
+use the runner's one evaluation of the cascade (``CascadeRunner._loops``), and this runner
+supplies the measurement (law 7 or the exact projection), the actuation (saturation) and the
+plant (friction) through the runner's hooks. The experiment builds it only when a
+``sensing:``, ``actuation:`` or ``simulation.controller_rate`` option is on
+(:mod:`vservo.sensing` documents the options). It runs in one of two modes.
 
 **Continuous** (no option needs sampling: only ``projection: exact``, torque saturation,
 friction, limit reporting). The closed loop stays one smooth-enough ODE ``ẋ = f(t, x)``
