@@ -50,6 +50,7 @@ from vservo.controllers import (
     VSRelayAdaptive,
     rate_along_known_rates,
 )
+from vservo.digital import Command, DigitalController
 from vservo.dynamic_regressors import (
     BaseParameters,
     DynamicRegressor,
@@ -90,11 +91,13 @@ __all__ = [
     "CameraGeometry",
     "CameraOnly",
     "CascadeRunner",
+    "Command",
     "Comparison",
     "ComputedTorque",
     "ConfigError",
     "Controller",
     "ControllerContext",
+    "DigitalController",
     "DirectMRACIBVS",
     "DynamicController",
     "DynamicInput",

@@ -71,6 +71,7 @@ from vservo.controllers.base import (
     KinematicController,
     StopSimulation,
 )
+from vservo.digital import DigitalController
 from vservo.integrators import IntegrationStats, Integrator
 from vservo.metrics import DEFAULT_WINDOW
 from vservo.reference import SumOfSines
@@ -245,16 +246,6 @@ class SampledCascadeRunner(CascadeRunner):
                 s[f"{name}_fraction"] = np.mean(result[name], axis=0).tolist()
         return result
 
-    def _controller_step(self, t, xc, q, v, meas_p, a_dot_m):
-        """Evaluate both loops at a sample (the runner's one evaluation, on the measurement
-        the controller holds): (u, u̇, τ_cmd, ẋ_c, kdiag, ddiag)."""
-        nk = self._sk.stop - self._sk.start
-        ref, tau, xk_dot, xd_dot, _, kdiag, ddiag = self._loops(
-            t, q, v, meas_p, float(a_dot_m), xc[:nk], xc[nk:]
-        )
-        xc_dot = np.concatenate([np.asarray(xk_dot, float), np.asarray(xd_dot, float)])
-        return ref, np.asarray(tau, float), xc_dot, kdiag, ddiag
-
     def _run_sampled(self, duration, integrator, record_dt, progress, window) -> Result:
         if not (np.isfinite(duration) and duration > 0):
             raise ValueError(f"duration must be > 0 s, got {duration}")
@@ -369,53 +360,36 @@ class SampledCascadeRunner(CascadeRunner):
                 held["meas"] = meas
             queue.append((t + delay, meas))
 
+        controller = DigitalController(
+            self._loops,
+            xc,
+            self._sk.stop - self._sk.start,
+            self.controller_rate,
+            self.controller_integration,
+            T_f if filtered else None,
+            self._saturate,
+        )
+
         def sample(t, x):
             while queue and queue[0][0] <= t + _TOL:
                 held["meas"] = queue.popleft()[1]
             meas = held.get("meas")
             if meas is None:
                 raise StopSimulation(f"no camera frame of the target yet at t = {t:.4f} s")
-            q, v = x[:n].copy(), x[n:].copy()
-            a_m = float(meas.p[2])
-            if filtered:
-                w = held.setdefault("w", a_m)
-                a_dot_m = (a_m - w) / T_f
-                held["w"] = w + Tc * (a_m - w) / T_f
-            else:
-                a_dot_m = meas.a_dot
-            xc_now = held["xc_next"]
-            ref, tau_cmd, xc_dot, kdiag, ddiag = self._controller_step(
-                t, xc_now, q, v, meas.p, a_dot_m
-            )
-            if self.controller_integration == "euler":
-                xc_next = xc_now + Tc * xc_dot
-            else:
-                h = Tc
-
-                def F(tt, xx):
-                    return self._controller_step(tt, xx, q, v, meas.p, a_dot_m)[2]
-
-                k2 = F(t + 0.5 * h, xc_now + 0.5 * h * xc_dot)
-                k3 = F(t + 0.5 * h, xc_now + 0.5 * h * k2)
-                k4 = F(t + h, xc_now + h * k3)
-                xc_next = xc_now + (h / 6.0) * (xc_dot + 2.0 * (k2 + k3) + k4)
-            if not (np.all(np.isfinite(tau_cmd)) and np.all(np.isfinite(xc_next))):
-                raise StopSimulation(f"non-finite controller output at t = {t:.4f} s")
+            cmd = controller.step(t, x[:n].copy(), x[n:].copy(), meas.p, meas.a_dot)
             held.update(
-                u=np.asarray(ref.u, float),
-                u_dot=np.asarray(ref.u_dot, float),
-                tau_cmd=tau_cmd,
-                tau=self._saturate(tau_cmd),
-                xc=xc_now,
-                xc_next=xc_next,
-                kdiag=kdiag,
-                ddiag=ddiag,
+                u=cmd.u,
+                u_dot=cmd.u_dot,
+                tau_cmd=cmd.tau_cmd,
+                tau=cmd.tau,
+                xc=cmd.x,
+                kdiag=cmd.kinematic_diagnostics,
+                ddiag=cmd.dynamic_diagnostics,
                 p_m=meas.p,
-                a_dot_m=a_dot_m,
+                a_dot_m=cmd.a_dot,
             )
             counters["samples"] += 1
 
-        held["xc_next"] = xc
         start = time.perf_counter()
         kf = kc = ri = 0
         t = 0.0
