@@ -418,3 +418,10 @@ def test_inspect_of_a_config_with_the_target_out_of_view_is_a_usage_error(work: 
 def test_version(work: Path) -> None:
     proc = vservo("--version", cwd=work)
     assert proc.returncode == 0 and proc.stdout.strip() == f"vservo {vservo_pkg.__version__}"
+
+
+def test_a_zero_playback_speed_is_refused_before_the_run(work: Path) -> None:
+    proc = vservo("run", "--viz", "--speed", "0", cwd=work)
+    assert proc.returncode == 2
+    assert "argument --speed: must be a number > 0" in proc.stderr
+    assert "Traceback" not in proc.stderr
