@@ -23,7 +23,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import timeit
 from pathlib import Path
 
 import numpy as np
@@ -177,8 +176,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    ref = min(timeit.repeat("a + b", "import numpy as np; a = b = np.ones(3)", number=10000,
-                            repeat=5)) / 10000 * 1e6  # fmt: skip
+    from vservo.bench import reference_op_us  # here: the peer's own process never imports vservo
+
+    ref = reference_op_us()
     print(f"reference operation: one numpy add of two 3-vectors = {ref:.2f} µs")
     here = Path(__file__).resolve()
     peer_cmd = [sys.executable, "-c", f"import json, runpy; m = runpy.run_path({str(here)!r}); "

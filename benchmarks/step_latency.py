@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import argparse
 import time
-import timeit
 
 import numpy as np
 
 from vservo import load_experiment
+from vservo.bench import reference_op_us
 from vservo.digital import DigitalController
 
 
@@ -42,8 +42,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=5000)
     args = parser.parse_args()
-    ref = min(timeit.repeat("a + b", "import numpy as np; a = b = np.ones(3)", number=10000,
-                            repeat=5)) / 10000 * 1e6  # fmt: skip
+    ref = reference_op_us()
     print(f"reference operation: one numpy add of two 3-vectors = {ref:.2f} µs")
     for name in ("paper_3r.yaml", "panda_camera_only.yaml"):
         for integration in ("euler", "rk4"):

@@ -15,7 +15,6 @@ Times are medians over repeats on a shared machine; compare ratios measured in o
 from __future__ import annotations
 
 import os
-import platform
 import time
 from typing import TextIO
 
@@ -28,11 +27,12 @@ from vservo.dynamic_regressors import BaseParameters
 from vservo.experiment import load_experiment
 from vservo.integrators import make_integrator
 from vservo.kinematic_regressors import CameraOnly
+from vservo.provenance import provenance
 from vservo.reference import SumOfSines
 from vservo.robot import Robot
 from vservo.runner import CascadeRunner
 
-__all__ = ["panda_runner", "rhs_cost_us", "run_benchmarks"]
+__all__ = ["panda_runner", "reference_op_us", "rhs_cost_us", "run_benchmarks"]
 
 PANDA_Q0 = np.array([0.0, -0.4, 0.0, -2.2, 0.0, 1.9, 0.8])
 
@@ -47,6 +47,13 @@ def _median_call_us(fn, calls: int, repeats: int) -> float:
             fn()
         means.append((time.perf_counter() - start) / calls * 1e6)
     return float(np.median(means))
+
+
+def reference_op_us(calls: int = 10000, repeats: int = 5) -> float:
+    """Median cost [µs] of one numpy add of two 3-vectors: the call overhead that bounds a
+    Python right-hand side, printed beside every speed figure to scale it across machines."""
+    vec = np.ones(3)
+    return _median_call_us(lambda: vec + vec, calls, repeats)
 
 
 def rhs_cost_us(runner: CascadeRunner, calls: int = 2000, repeats: int = 7) -> float:
@@ -139,16 +146,10 @@ def run_benchmarks(quick: bool = False, stream: TextIO | None = None) -> dict[st
             stream.write(text + "\n")
             stream.flush()
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next(line.split(":", 1)[1].strip() for line in fh if "model name" in line)
-    except (OSError, StopIteration):
-        pass
+    cpu = provenance()["cpu"]
     say(f"machine: {os.cpu_count()} cores, {cpu}; numpy {np.__version__}, pin {pin.__version__}")
     calls, repeats = (500, 3) if quick else (2000, 7)
-    vec = np.ones(3)
-    out["numpy_op_us"] = _median_call_us(lambda: vec + vec, 20 * calls, repeats)
+    out["numpy_op_us"] = reference_op_us(20 * calls, repeats)
     say(
         f"speed reference: one numpy add of two 3-vectors = {out['numpy_op_us']:.2f} µs "
         "(the rhs is bound by such call overheads; scale figures by it across machines)"
