@@ -11,6 +11,21 @@ where ``Y_d(θ, θ̇, v_r, a_r) a_d = M(θ) a_r + C(θ, θ̇) v_r + g(θ)`` with
 (:mod:`vservo.dynamic_regressors`). The closed loop
 ``M σ̇ + (C + K_D) σ = Y_d ã_d`` is output strictly passive from ``ω₂`` to σ with storage
 ``V_d = ½(σᵀMσ + ã_dᵀΓ_d⁻¹ã_d)``: ``V̇_d = −σᵀK_Dσ`` (Theorem 2), using ``Ṁ − 2C`` skew.
+
+**Bounded adaptation bandwidth** (``adaptation_bandwidth: ω_max`` [rad/s], off by default).
+Linearized, the estimate and the arm's inertia form a loop ``M σ̇ ≈ Y_d ã_d``,
+``ã̇_d = −Γ_d Y_dᵀ σ`` of frequency ``ω``, ``ω² ≤ tr(M⁻¹ Y_d Γ_d Y_dᵀ)``, which grows with the
+reference rates (``Y_d`` holds ``u̇``). A digital controller that updates ``â_d`` by forward
+Euler every ``T`` seconds amplifies that loop once ``ω T`` is no longer small. With the option
+on, the update is scaled,
+
+    â̇_d = −ρ Γ_d Y_dᵀ σ,   ρ = 1 / (1 + ω̂² / ω_max²),   ω̂² = tr(M̂⁻¹ Y_d Γ_d Y_dᵀ)
+
+with ``M̂`` the nominal model's inertia (``pin.computeMinverse``): ``ρ ≈ 1`` (the law above)
+while ``ω̂ ≪ ω_max`` and ``ω̂_eff ≤ ω_max`` otherwise. The torque law is unchanged. The price is
+the proof: ``V̇_d = −σᵀK_Dσ + (1 − ρ) σᵀY_d ã_d``, not sign-definite, so Theorem 2 covers the
+run only while ``ρ = 1``; it is a step-size bound for a sampled implementation (``ω_max`` of
+a fraction of the control rate, e.g. 300 rad/s at 1 kHz), not a continuous-time improvement.
 """
 
 from __future__ import annotations
@@ -18,12 +33,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from vservo.controllers._dynamic import build_regressor
 from vservo.controllers.base import (
     ControllerContext,
     DynamicController,
     DynamicInput,
+    ParameterError,
     StateBlock,
 )
 from vservo.controllers.gains import as_spd_matrix, as_vector
@@ -46,13 +63,24 @@ class SlotineLiAdaptive(DynamicController):
         Damping on σ [N·m·s/rad].
     gamma_d : gain (d×d)
         Adaptation gain Γ_d.
+    adaptation_bandwidth : float, optional
+        ``ω_max`` [rad/s] of the bounded-bandwidth update (module docs); None = the law as
+        printed. Diagnostic ``adaptation_scale`` = ρ.
     """
 
-    def __init__(self, a_d0, regressor: str | dict = "base", K_D=2.0, gamma_d=1.0) -> None:
+    def __init__(
+        self,
+        a_d0,
+        regressor: str | dict = "base",
+        K_D=2.0,
+        gamma_d=1.0,
+        adaptation_bandwidth: float | None = None,
+    ) -> None:
         self.a_d0 = a_d0
         self.regressor = regressor
         self.K_D = K_D
         self.gamma_d = gamma_d
+        self.adaptation_bandwidth = adaptation_bandwidth
 
     def configure(self, ctx: ControllerContext) -> None:
         self.regressor_ = build_regressor(self.regressor, ctx)
@@ -60,6 +88,17 @@ class SlotineLiAdaptive(DynamicController):
         self.a_d0_ = as_vector(self.a_d0, d, "a_d0")
         self.K_D_ = as_spd_matrix(self.K_D, ctx.n, "K_D")
         self.gamma_d_ = as_spd_matrix(self.gamma_d, d, "gamma_d")
+        self.omega2_max_ = None
+        if self.adaptation_bandwidth is not None:
+            try:
+                w = float(self.adaptation_bandwidth)
+            except (TypeError, ValueError):
+                w = float("nan")
+            if not (np.isfinite(w) and w > 0):
+                raise ParameterError("adaptation_bandwidth", f"must be > 0 rad/s, got {w}")
+            self.omega2_max_ = w * w
+            self.model_ = ctx.robot.model
+            self.data_ = ctx.robot.new_data()
 
     def state_blocks(self) -> list[StateBlock]:
         return [StateBlock("a_d", self.a_d0_)]
@@ -74,4 +113,12 @@ class SlotineLiAdaptive(DynamicController):
         Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
         tau = Y @ x - self.K_D_ @ sigma
         a_d_dot = -(self.gamma_d_ @ (sigma @ Y))
-        return tau, a_d_dot, {"sigma": sigma}
+        diagnostics = {"sigma": sigma}
+        if self.omega2_max_ is not None:
+            Minv = pin.computeMinverse(self.model_, self.data_, inp.q)
+            Minv = np.triu(Minv) + np.triu(Minv, 1).T
+            omega2 = float(np.einsum("ij,jk,ik->", Minv, Y @ self.gamma_d_, Y))
+            rho = 1.0 / (1.0 + omega2 / self.omega2_max_)
+            a_d_dot *= rho
+            diagnostics["adaptation_scale"] = rho
+        return tau, a_d_dot, diagnostics
