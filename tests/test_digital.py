@@ -108,3 +108,171 @@ def test_errors_are_clear():
     data, label = load_yaml("paper_3r.yaml")
     with pytest.raises(ValueError, match="give the control rate"):
         DigitalController.from_experiment(experiment_from_dict(data, label))
+
+
+# --------------------------------------------------------------------- lag and prediction
+def _features(exp, q, v):
+    kin = exp.plant.target_kinematics(q, v, exp.plant.new_data())
+    return exp.camera.measure(kin.p, kin.p_dot, exp.target.beta_for(exp.camera))
+
+
+@pytest.mark.parametrize("config", ["paper_3r.yaml", "ur5_camera_only.yaml"])
+def test_the_indirect_loops_feature_jacobian_is_the_true_one_with_true_estimates(config):
+    """``Ĵ*`` at the true parameters and the true features = ∂p/∂θ by central differences."""
+    data, label = load_yaml(config)
+    exp = experiment_from_dict(data, label)
+    runner = exp.runner()
+    truth = runner.kinematic.true_state(exp.plant, exp.camera, exp.target.beta_for(exp.camera))
+    rng = np.random.default_rng(4)
+    n = exp.plant.n
+    for _ in range(3):
+        q = exp.q0 + 0.05 * rng.standard_normal(n)
+        p, _ = _features(exp, q, np.zeros(n))
+        xk = np.concatenate([p[:2], truth["a_perp"], truth["a_z"]])
+        J = runner.feature_jacobian(0.0, q, np.zeros(n), p, xk)
+        h = 1e-6
+        fd = np.column_stack(
+            [
+                (
+                    _features(exp, q + h * e, np.zeros(n))[0]
+                    - _features(exp, q - h * e, np.zeros(n))[0]
+                )
+                / (2 * h)
+                for e in np.eye(n)
+            ]
+        )
+        np.testing.assert_allclose(J, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+
+
+def _ticks(ctrl, exp, qs, frame=None, frame_time=None):
+    """Step ``ctrl`` at 1 ms ticks through joint positions ``qs`` (zero velocity at t = 0)."""
+    cmds = []
+    for k, q in enumerate(qs):
+        v = (qs[k] - qs[k - 1]) / ctrl.period if k else np.zeros_like(q)
+        p, a_dot = frame if frame is not None else _features(exp, q, v)
+        cmds.append(ctrl.step(k * ctrl.period, q, v, p, a_dot, frame_time))
+    return cmds
+
+
+def test_a_lagged_kinematic_loop_runs_on_the_encoders_of_t_minus_L():
+    exp = paper()
+    runner = exp.runner()
+    lag = 0.0025  # 2.5 ticks: the encoders are interpolated between ticks 2 and 3 back
+    ctrl = DigitalController(runner, runner.initial_state()[6:], 8, 1000.0, lag=lag)
+    qs = [exp.q0 + 0.01 * k * np.array([1.0, -0.5, 0.3]) for k in range(6)]
+    cmds = _ticks(ctrl, exp, qs)
+    k = 5
+    q_s = 0.5 * (qs[2] + qs[3])  # t − L = 2.5 ms
+    v_s = 0.5 * ((qs[2] - qs[1]) + (qs[3] - qs[2])) / ctrl.period
+    p, a_dot = _features(exp, qs[k], (qs[k] - qs[k - 1]) / ctrl.period)
+    ref, *_ = runner.kinematic_step(k * 1e-3 - lag, q_s, v_s, p, a_dot, cmds[k].x[:8])
+    np.testing.assert_allclose(cmds[k].u, ref.u + lag * ref.u_dot, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(cmds[k].u_dot, ref.u_dot, rtol=1e-12, atol=1e-15)
+    # before t = L the history's first entry stands for the past
+    ref0, *_ = runner.kinematic_step(
+        -lag, qs[0], np.zeros(3), *_features(exp, qs[0], np.zeros(3)), cmds[0].x[:8]
+    )
+    np.testing.assert_allclose(cmds[0].u, ref0.u + lag * ref0.u_dot, rtol=1e-12)
+
+
+def test_prediction_leaves_a_fresh_frame_and_moves_an_old_one_by_the_model():
+    exp = paper()
+    runner = exp.runner()
+    x0 = runner.initial_state()[6:]
+    qs = [exp.q0 + 0.01 * k * np.array([1.0, -0.5, 0.3]) for k in range(5)]
+    plain = _ticks(DigitalController(runner, x0, 8, 1000.0), exp, qs)
+    fresh = []
+    predicted = DigitalController(runner, x0, 8, 1000.0, prediction=True)
+    for k, q in enumerate(qs):  # every frame taken at its tick: prediction changes nothing
+        v = (qs[k] - qs[k - 1]) / 1e-3 if k else np.zeros(3)
+        fresh.append(predicted.step(k * 1e-3, q, v, *_features(exp, q, v), k * 1e-3))
+    for a, b in zip(plain, fresh, strict=True):
+        np.testing.assert_array_equal(a.u, b.u)
+        np.testing.assert_array_equal(a.tau, b.tau)
+    # one frame taken at t = 0 and used for 4 ms: moved by Ĵ*(θ(t), p0) (θ(t) − θ(0))
+    frame = _features(exp, qs[0], np.zeros(3))
+    ctrl = DigitalController(runner, x0, 8, 1000.0, prediction=True)
+    cmds = _ticks(ctrl, exp, qs, frame, 0.0)
+    k = 4
+    J = runner.feature_jacobian(k * 1e-3, qs[k], np.zeros(3), frame[0], cmds[k].x[:8])
+    np.testing.assert_allclose(cmds[k].p, frame[0] + J @ (qs[k] - qs[0]), rtol=1e-12)
+    np.testing.assert_array_equal(cmds[0].p, frame[0])
+    with pytest.raises(ValueError, match="capture time p_time"):
+        ctrl.step(0.005, qs[0], np.zeros(3), *frame)
+
+
+def _paper_with(**simulation):
+    data, _ = load_yaml("paper_3r.yaml")
+    data = copy.deepcopy(data)
+    data["simulation"].update(simulation)
+    return data
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"kinematic_lag": 0.004}, "kinematic_lag: only used with sampled-data control"),
+        ({"frame_prediction": "model"}, "frame_prediction: only used with sampled-data"),
+        ({"controller_rate": 1000, "kinematic_lag": "soon"}, "expected seconds or 'latency'"),
+        ({"controller_rate": 1000, "kinematic_lag": -0.001}, "must be >= 0 s or 'latency'"),
+        ({"controller_rate": 1000, "frame_prediction": "kalman"}, "kalman"),
+    ],
+)
+def test_bad_digital_options_are_named(change, message):
+    from vservo.config import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        experiment_from_dict(_paper_with(**change), "<digital>")
+
+
+def test_prediction_needs_a_loop_with_a_jacobian_model():
+    from vservo.config import ConfigError
+
+    data, label = load_yaml("paper_3r_calibrated.yaml")
+    data["simulation"].update(controller_rate=1000.0, frame_prediction="model")
+    with pytest.raises(ConfigError, match="CalibratedIBVS has none"):
+        experiment_from_dict(data, label)
+
+
+# --------------------------------------------------------------------- the shipped cases
+PAPER_OPTIONS = {
+    ("simulation", "controller_rate"),
+    ("simulation", "kinematic_lag"),
+    ("simulation", "frame_prediction"),
+    ("dynamic_loop", "params", "adaptation_bandwidth"),
+}
+
+
+def _leaves(tree, path=()):
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            yield from _leaves(value, (*path, key))
+    else:
+        yield path, tree
+
+
+@pytest.mark.parametrize("config", ["paper_3r_controller_1khz.yaml", "paper_3r_camera_250hz.yaml"])
+def test_a_sampled_case_is_the_paper_scenario_plus_its_sampling_and_options(config):
+    paper_cfg, _ = load_yaml("paper_3r.yaml")
+    case, _ = load_yaml(config)
+    base = {p: v for p, v in _leaves(paper_cfg) if p[0] not in ("name", "description")}
+    mine = {p: v for p, v in _leaves(case) if p[0] not in ("name", "description", "sensing")}
+    extra = set(mine) - set(base)
+    assert extra <= PAPER_OPTIONS, extra
+    assert {p for p in base if base[p] != mine.get(p)} == set()  # paper values untouched
+
+
+@pytest.mark.parametrize(
+    ("config", "max_exy", "max_ea"),
+    [("paper_3r_controller_1khz.yaml", 0.45, 0.1), ("paper_3r_camera_250hz.yaml", 1.0, 0.3)],
+)
+def test_the_paper_scenario_converges_with_a_real_controller_and_camera(config, max_exy, max_ea):
+    """Issue goals: RMS ‖e_xy‖ ≤ 1 px and |e_a| ≤ 0.5 px² over the last 10 s, peak |τ| ≤
+    100 N·m (measured 0.390 px / 0.053 px² / 26 N·m and 0.923 px / 0.165 px² / 75 N·m)."""
+    data, label = load_yaml(config)
+    result = experiment_from_dict(data, label).run()
+    s = result.summary
+    assert s["stop_reason"] is None
+    assert s["rms_exy_window"] <= max_exy
+    assert s["rms_ea_window"] <= max_ea
+    assert np.abs(result["tau"]).max() <= 100.0

@@ -38,7 +38,7 @@ from vservo.registry import RegistryError, make_controller, resolve
 from vservo.results import Result
 from vservo.robot import Robot
 from vservo.runner import CascadeRunner
-from vservo.sampled import CONTROLLER_INTEGRATIONS, SampledCascadeRunner
+from vservo.sampled import CONTROLLER_INTEGRATIONS, FRAME_PREDICTIONS, SampledCascadeRunner
 from vservo.sensing import ActuationOptions, SensingError, SensingOptions
 
 __all__ = ["Experiment", "experiment_from_dict", "load_experiment"]
@@ -73,6 +73,8 @@ class Experiment:
     actuation: ActuationOptions | None = None
     controller_rate: float | None = None
     controller_integration: str = "euler"
+    frame_prediction: str = "none"
+    kinematic_lag: float = 0.0
 
     @property
     def realistic(self) -> bool:
@@ -107,6 +109,8 @@ class Experiment:
                 actuation=self.actuation,
                 controller_rate=self.controller_rate,
                 controller_integration=self.controller_integration,
+                frame_prediction=self.frame_prediction,
+                kinematic_lag=self.kinematic_lag,
             )
         return CascadeRunner(*args)
 
@@ -166,6 +170,8 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
             "metrics_window",
             "controller_rate",
             "controller_integration",
+            "frame_prediction",
+            "kinematic_lag",
         ),
     )
     duration = sec.number("duration", default=30.0, positive=True)
@@ -198,8 +204,9 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
 
 def _realism(
     top: Section, plant: Robot
-) -> tuple[SensingOptions | None, ActuationOptions | None, float | None, str]:
-    """``sensing:``, ``actuation:``, ``simulation.controller_rate`` / ``controller_integration``."""
+) -> tuple[SensingOptions | None, ActuationOptions | None, float | None, str, str, float]:
+    """``sensing:``, ``actuation:``, ``simulation.controller_rate`` / ``controller_integration``
+    / ``frame_prediction``."""
     sensing = parse_sensing(top.section("sensing")) if "sensing" in top.data else None
     actuation = None
     if "actuation" in top.data:
@@ -208,12 +215,23 @@ def _realism(
     rate = None
     if sim.get("controller_rate") is not None:
         rate = sim.number("controller_rate", positive=True)
-    if "controller_integration" in sim.data and rate is None and not (sensing and sensing.sampled):
-        raise sim.error(
-            "controller_integration", "only used with sampled-data control (controller_rate)"
-        )
+    for key in ("controller_integration", "frame_prediction", "kinematic_lag"):
+        if key in sim.data and rate is None and not (sensing and sensing.sampled):
+            raise sim.error(key, "only used with sampled-data control (controller_rate)")
     integration = sim.choice("controller_integration", CONTROLLER_INTEGRATIONS, default="euler")
-    return sensing, actuation, rate, integration
+    prediction = sim.choice("frame_prediction", FRAME_PREDICTIONS, default="none")
+    lag: float = 0.0
+    if isinstance(sim.get("kinematic_lag"), str) and sim.get("kinematic_lag") != "latency":
+        raise sim.error(
+            "kinematic_lag", f"expected seconds or 'latency', got {sim.get('kinematic_lag')!r}"
+        )
+    if sim.get("kinematic_lag") == "latency":
+        lag = sensing.delay if sensing is not None else 0.0
+    elif "kinematic_lag" in sim.data:
+        lag = sim.number("kinematic_lag", default=0.0)
+        if lag < 0:
+            raise sim.error("kinematic_lag", f"must be >= 0 s or 'latency', got {lag:g}")
+    return sensing, actuation, rate, integration, prediction, lag
 
 
 def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experiment:
@@ -252,7 +270,9 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     kinematic, ksec = _controller(top, "kinematic_loop", "kinematic", nominal, camera, target)
     dynamic, dsec = _controller(top, "dynamic_loop", "dynamic", nominal, camera, target)
     duration, integrator, record_dt, window = _simulation(top)
-    sensing, actuation, controller_rate, controller_integration = _realism(top, plant)
+    realism = _realism(top, plant)
+    sensing, actuation, controller_rate, controller_integration = realism[:4]
+    frame_prediction, kinematic_lag = realism[4:]
     name = data.get("name") or Path(source).stem.strip("<>")
     exp = Experiment(
         name=str(name),
@@ -276,6 +296,8 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
         actuation=actuation,
         controller_rate=controller_rate,
         controller_integration=controller_integration,
+        frame_prediction=frame_prediction,
+        kinematic_lag=kinematic_lag,
     )
     try:  # configure once now, so parameter errors surface before any run
         runner = exp.runner()

@@ -209,11 +209,29 @@ class CascadeRunner:
 
         Returns ``(ref, tau_cmd, xk_dot, xd_dot, p_d, kdiag, ddiag)``.
         """
+        ref, xk_dot, p_d, kdiag = self.kinematic_step(t, q, v, p_v, a_dot, xk)
+        tau, xd_dot, ddiag = self.dynamic_step(t, q, v, ref, xd)
+        return ref, tau, xk_dot, xd_dot, p_d, kdiag, ddiag
+
+    def kinematic_step(self, t, q, v, p_v, a_dot, xk):
+        """The kinematic loop at time ``t`` [s] on joints ``q, v`` and features ``p_v``
+        ``[x, y, a]`` (area rate ``a_dot``), state ``xk``: ``(ref, ẋ_k, p_d, diagnostics)``."""
         p_d, p_d_dot, p_d_ddot = self.reference(t)
         kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), a_dot, p_d, p_d_dot, p_d_ddot)
         ref, xk_dot, kdiag = self.kinematic.compute(t, xk, kin_in)
-        tau, xd_dot, ddiag = self.dynamic.compute(t, xd, DynamicInput(q, v, ref.u, ref.u_dot))
-        return ref, tau, xk_dot, xd_dot, p_d, kdiag, ddiag
+        return ref, xk_dot, p_d, kdiag
+
+    def dynamic_step(self, t, q, v, ref, xd):
+        """The dynamic loop at ``t`` on ``q, v`` and the reference ``ref = (u, u̇)``, state
+        ``xd``: ``(τ [N·m], ẋ_d, diagnostics)``."""
+        return self.dynamic.compute(t, xd, DynamicInput(q, v, ref.u, ref.u_dot))
+
+    def feature_jacobian(self, t, q, v, p_v, xk) -> np.ndarray | None:
+        """The kinematic loop's estimate ``Ĵ*`` (3×n) at ``(q, p_v)`` with state ``xk``, or
+        None when the loop has no model (:meth:`KinematicController.feature_jacobian`)."""
+        p_d, p_d_dot, p_d_ddot = self.reference(t)
+        kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), 0.0, p_d, p_d_dot, p_d_ddot)
+        return self.kinematic.feature_jacobian(t, xk, kin_in)
 
     def _evaluate_full(self, t: float, x: np.ndarray):
         """``(ẋ, (kin, p_v, p_d, ref, τ applied, kdiag, ddiag), τ commanded)`` at ``(t, x)``."""

@@ -80,10 +80,16 @@ from vservo.robot import Robot
 from vservo.runner import CascadeRunner, Progress, RunStop
 from vservo.sensing import ActuationOptions, FeatureSensor, SensingOptions
 
-__all__ = ["CONTROLLER_INTEGRATIONS", "DEFAULT_CONTROLLER_RATE", "SampledCascadeRunner"]
+__all__ = [
+    "CONTROLLER_INTEGRATIONS",
+    "DEFAULT_CONTROLLER_RATE",
+    "FRAME_PREDICTIONS",
+    "SampledCascadeRunner",
+]
 
 DEFAULT_CONTROLLER_RATE = 4000.0
 CONTROLLER_INTEGRATIONS = ("euler", "rk4")
+FRAME_PREDICTIONS = ("none", "model")
 _TOL = 1e-9  # [s] two event times closer than this are the same instant
 
 
@@ -124,6 +130,8 @@ class SampledCascadeRunner(CascadeRunner):
         actuation: ActuationOptions | None = None,
         controller_rate: float | None = None,
         controller_integration: str = "euler",
+        frame_prediction: str = "none",
+        kinematic_lag: float | str = 0.0,
     ) -> None:
         super().__init__(plant, camera, target, reference, kinematic, dynamic, q0, v0, nominal)
         self.sensing = sensing or SensingOptions()
@@ -145,6 +153,25 @@ class SampledCascadeRunner(CascadeRunner):
             (self.sensing.frame_rate or self.controller_rate) if self.sampled else None
         )
         self.controller_integration = controller_integration
+        if frame_prediction not in FRAME_PREDICTIONS:
+            raise ValueError(
+                f"frame_prediction {frame_prediction!r} is not one of: "
+                f"{', '.join(FRAME_PREDICTIONS)}"
+            )
+        self.frame_prediction = frame_prediction if self.sampled else "none"
+        if (
+            self.frame_prediction == "model"
+            and type(kinematic).feature_jacobian is KinematicController.feature_jacobian
+        ):
+            raise ValueError(
+                f"frame_prediction: model needs a kinematic loop with a model of its feature "
+                f"Jacobian; {type(kinematic).__name__} has none (no feature_jacobian)"
+            )
+        if kinematic_lag == "latency":
+            kinematic_lag = self.sensing.delay
+        if not (isinstance(kinematic_lag, (int, float)) and kinematic_lag >= 0):
+            raise ValueError(f"kinematic_lag must be >= 0 s or 'latency', got {kinematic_lag!r}")
+        self.kinematic_lag = float(kinematic_lag) if self.sampled else 0.0
         if self.sensing.area_rate == "filtered" and self.sampled:
             if 1.0 / self.controller_rate >= 2.0 * self.sensing.area_rate_filter:
                 from vservo.sensing import SensingError
@@ -238,6 +265,8 @@ class SampledCascadeRunner(CascadeRunner):
             "frame_rate": self.frame_rate,
             "delay": self.sensing.delay if self.sampled else 0.0,
             "controller_integration": self.controller_integration if self.sampled else None,
+            "frame_prediction": self.frame_prediction,
+            "kinematic_lag": self.kinematic_lag,
             "sensing": self.sensing.describe(),
             "actuation": self.actuation.describe(),
         }
@@ -361,13 +390,16 @@ class SampledCascadeRunner(CascadeRunner):
             queue.append((t + delay, meas))
 
         controller = DigitalController(
-            self._loops,
+            self,
             xc,
             self._sk.stop - self._sk.start,
             self.controller_rate,
             self.controller_integration,
             T_f if filtered else None,
             self._saturate,
+            lag=self.kinematic_lag,
+            prediction=self.frame_prediction == "model",
+            history=self.kinematic_lag + Tf + delay + 2 * Tc,
         )
 
         def sample(t, x):
@@ -376,7 +408,7 @@ class SampledCascadeRunner(CascadeRunner):
             meas = held.get("meas")
             if meas is None:
                 raise StopSimulation(f"no camera frame of the target yet at t = {t:.4f} s")
-            cmd = controller.step(t, x[:n].copy(), x[n:].copy(), meas.p, meas.a_dot)
+            cmd = controller.step(t, x[:n].copy(), x[n:].copy(), meas.p, meas.a_dot, meas.t)
             held.update(
                 u=cmd.u,
                 u_dot=cmd.u_dot,

@@ -295,6 +295,17 @@ class KinematicController(Controller):
             Named signals worth recording (arrays or floats); recorded at output times.
         """
 
+    def feature_jacobian(self, t: float, x: np.ndarray, inp: KinematicInput) -> np.ndarray | None:
+        """The loop's estimate ``Ĵ*(θ, p)`` (3×n) of the feature Jacobian ``ṗ = J* θ̇``
+        [px/rad, px/rad, px²/rad] at the measured features, or None (the default: no model).
+
+        A digital controller with frame prediction uses it to carry a camera frame from its
+        capture time to the tick along the measured joint motion, ``p̂ = p + Ĵ* Δθ``
+        (:mod:`vservo.digital`); asking for prediction with a loop that returns None is an
+        error.
+        """
+        return None
+
 
 class DynamicController(Controller):
     """Dynamic loop: ``(θ, θ̇, u, u̇)`` → joint torques ``τ`` [N·m]."""

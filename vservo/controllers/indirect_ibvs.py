@@ -420,6 +420,18 @@ class IndirectAdaptiveIBVS(KinematicController):
             diagnostics["projection_ratio"] = proj_ratio
         return VelocityReference(u, u_dot), x_dot, diagnostics
 
+    def feature_jacobian(self, t: float, x: np.ndarray, inp: KinematicInput) -> np.ndarray:
+        """``Ĵ*(θ, p) = [a^½ (Ĵ⊥ − (p_xy − O_c) ĵ_z) ; −2 a^{3/2} ĵ_z]`` (eq. 8 with the
+        estimates, at the measured centroid; (31) uses the observer's) [px/rad, px²/rad]."""
+        p = self.regressor_.n_perp
+        B_perp, B_z, _, _ = self.regressor_.tensors(inp.q, inp.v)
+        sa = inp.a**0.5
+        j_z = x[2 + p :] @ B_z  # ĵ_z (n,)
+        out = np.empty((3, self.n_))
+        out[:2] = sa * (x[2 : 2 + p] @ B_perp - np.subtract(inp.p_xy, self.O_)[:, None] * j_z)
+        out[2] = -2.0 * inp.a * sa * j_z
+        return out
+
     # ----------------------------------------------------------------- options
     def _extended_solve(self, t, A, nu, q):
         """Null-space task and/or damped inverse: ``u = z + Aᵀ M⁻¹(ν − A z)`` (module docs).
