@@ -5,7 +5,9 @@
 What a robot's 1 kHz control thread would pay per tick: the paper's 3R (its shipped config)
 and the Panda (camera-only IBVS + base-parameter Slotine-Li, 43 parameters), each stepped at
 the same inputs and state after a warm-up; Euler controller integration (the default), and RK4 (four
-evaluations per tick). Prints the machine's reference operation for scaling.
+evaluations per tick), and Euler with the options of ``paper_3r_camera_250hz.yaml`` (bounded
+adaptation bandwidth, kinematic lag of one 250 Hz frame, frame prediction: the encoder history
+and one more Jacobian per tick). Prints the machine's reference operation for scaling.
 """
 
 from __future__ import annotations
@@ -15,24 +17,33 @@ import time
 
 import numpy as np
 
-from vservo import load_experiment
 from vservo.bench import reference_op_us
+from vservo.config import load_yaml
 from vservo.digital import DigitalController
+from vservo.experiment import experiment_from_dict
 
 
-def latency(name: str, integration: str, ticks: int) -> tuple[float, float]:
-    exp = load_experiment(name)
+def latency(name: str, integration: str, ticks: int, real_camera: bool) -> tuple[float, float]:
+    data, label = load_yaml(name)
+    if real_camera:  # the paper_3r_camera_250hz.yaml options, on any arm
+        data["dynamic_loop"]["params"]["adaptation_bandwidth"] = 300.0
+        data["simulation"].update(
+            controller_rate=1000.0, kinematic_lag="latency", frame_prediction="model"
+        )
+        data["sensing"] = {"frame_rate": 250.0, "latency_frames": 1}
+    exp = experiment_from_dict(data, label)
     ctrl = DigitalController.from_experiment(exp, rate=1000.0, integration=integration)
     kin = exp.plant.target_kinematics(exp.q0, exp.v0, exp.plant.new_data())
     p, a_dot = exp.camera.measure(kin.p, kin.p_dot, exp.target.beta_for(exp.camera))
     x0 = ctrl.x.copy()
-    for k in range(200):  # warm-up
-        ctrl.step(k * 1e-3, exp.q0, exp.v0, p, a_dot)
+    for k in range(200):  # warm-up (and a history for the lag)
+        ctrl.step(k * 1e-3, exp.q0, exp.v0, p, a_dot, k * 1e-3)
     costs = np.empty(ticks)
     for k in range(ticks):
         ctrl.x = x0.copy()  # the same tick again: fixed inputs must not drift the estimates
+        t = 0.2 + k * 1e-3
         start = time.perf_counter()
-        ctrl.step(0.1, exp.q0, exp.v0, p, a_dot)
+        ctrl.step(t, exp.q0, exp.v0, p, a_dot, t - 0.006)  # a frame 6 ms old
         costs[k] = time.perf_counter() - start
     p50, p99 = np.percentile(costs * 1e6, [50, 99])
     return float(p50), float(p99)
@@ -45,9 +56,10 @@ def main() -> None:
     ref = reference_op_us()
     print(f"reference operation: one numpy add of two 3-vectors = {ref:.2f} µs")
     for name in ("paper_3r.yaml", "panda_camera_only.yaml"):
-        for integration in ("euler", "rk4"):
-            p50, p99 = latency(name, integration, args.ticks)
-            print(f"{name:<24} {integration:<6} p50 {p50:6.1f} µs   p99 {p99:6.1f} µs")
+        for integration, real in (("euler", False), ("rk4", False), ("euler", True)):
+            p50, p99 = latency(name, integration, args.ticks, real)
+            what = f"{integration}{' + bw, lag, prediction' if real else ''}"
+            print(f"{name:<24} {what:<28} p50 {p50:6.1f} µs   p99 {p99:6.1f} µs")
 
 
 if __name__ == "__main__":

@@ -64,3 +64,37 @@ def test_script_scene_example_builds_a_scene_from_the_public_helpers():
     exy = float(re.search(r"RMS \|e_xy\| over the last 2 s: ([\d.]+) px", out).group(1))
     ea = float(re.search(r"RMS \|e_a\|  over the last 2 s: ([\d.]+) px", out).group(1))
     assert exy <= 1.0 and ea <= 0.5  # t ∈ [10, 12] s
+
+
+def _socket_example():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("socket_robot", EXAMPLES / "socket_robot.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_socket_example_drives_a_robot_process_with_the_simulators_controller():
+    """The robot in a child process over TCP gives exactly the in-process trajectory, and
+    that is the simulator's sampled run (which integrates the plant adaptively) to 1e-8."""
+    import dataclasses
+
+    import numpy as np
+
+    from vservo import load_experiment
+
+    example = _socket_example()
+    config = "paper_3r_camera_250hz.yaml"
+    remote = example.run(config, 0.4, realtime=False, in_process=False)
+    local = example.run(config, 0.4, realtime=False, in_process=True)
+    np.testing.assert_array_equal(remote["q"], local["q"])
+    exp = dataclasses.replace(load_experiment(config), duration=0.4, record_dt=0.001)
+    simulated = exp.run()
+    np.testing.assert_allclose(remote["q"], simulated["q"][:400], rtol=0, atol=1e-8)
+    assert remote["p99_us"] > 0
+
+    proc = _run([sys.executable, str(EXAMPLES / "socket_robot.py"), "--duration", "0.2"])
+    assert proc.returncode == 0, proc.stderr
+    assert "0.200 s at 1000 Hz (robot in another process, TCP 127.0.0.1)" in proc.stdout
+    assert re.search(r"round trip per tick: p50 \d+ µs, p99 \d+ µs", proc.stdout)

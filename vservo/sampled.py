@@ -32,7 +32,8 @@ at 0.41 s with a 1 kHz controller and converges at 2 kHz and above; measured):
   forward Euler ``x_{k+1} = x_k + T_c ẋ_k`` (``controller_integration: euler``, default, what
   a real digital controller runs) or classical RK4 with the measurements and encoders held and
   the reference evaluated at the stage times (``controller_integration: rk4``; the τ applied
-  is the one of the first stage);
+  is the one of the first stage); ``kinematic_lag`` and ``frame_prediction`` make the loop
+  consistent with old frames (:mod:`vservo.digital`);
 * between events the **plant** ``[q, θ̇]`` with ``τ`` held is integrated continuously by the
   configured integrator (RK4 substeps of at most ``dt``, or the adaptive integrator restarted
   on each interval); friction acts inside the plant's right-hand side.
@@ -107,6 +108,10 @@ class SampledCascadeRunner(CascadeRunner):
         needs sampling (then :data:`DEFAULT_CONTROLLER_RATE`).
     controller_integration : {"euler", "rk4"}
         How the controller integrates its own states between samples.
+    frame_prediction : {"none", "model"}
+        Carry each frame to the kinematic loop's time with its Jacobian (:mod:`vservo.digital`).
+    kinematic_lag : float or "latency"
+        Run the kinematic loop that many seconds in the past (``"latency"``: the camera's).
 
     Raises
     ------

@@ -99,6 +99,10 @@ class SlotineLiAdaptive(DynamicController):
             self.omega2_max_ = w * w
             self.model_ = ctx.robot.model
             self.data_ = ctx.robot.new_data()
+            # tr(M⁻¹ W) for a symmetric W from the upper triangle Pinocchio fills:
+            # weights 2 above the diagonal, 1 on it, 0 below
+            n = ctx.n
+            self.trace_weights_ = 2.0 * np.triu(np.ones((n, n)), 1) + np.eye(n)
 
     def state_blocks(self) -> list[StateBlock]:
         return [StateBlock("a_d", self.a_d0_)]
@@ -115,9 +119,9 @@ class SlotineLiAdaptive(DynamicController):
         a_d_dot = -(self.gamma_d_ @ (sigma @ Y))
         diagnostics = {"sigma": sigma}
         if self.omega2_max_ is not None:
-            Minv = pin.computeMinverse(self.model_, self.data_, inp.q)
-            Minv = np.triu(Minv) + np.triu(Minv, 1).T
-            omega2 = float(np.einsum("ij,jk,ik->", Minv, Y @ self.gamma_d_, Y))
+            Minv_upper = pin.computeMinverse(self.model_, self.data_, inp.q)
+            W = Y @ self.gamma_d_ @ Y.T
+            omega2 = float(np.einsum("ij,ij,ij->", Minv_upper, self.trace_weights_, W))
             rho = 1.0 / (1.0 + omega2 / self.omega2_max_)
             a_d_dot *= rho
             diagnostics["adaptation_scale"] = rho
