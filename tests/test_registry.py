@@ -292,5 +292,11 @@ def test_set_params_rejects_unknown_names(paper_config: dict) -> None:
 
 
 def test_param_names_exclude_self() -> None:
-    assert SlotineLiAdaptive.param_names() == ["a_d0", "regressor", "K_D", "gamma_d"]
+    assert SlotineLiAdaptive.param_names() == [
+        "a_d0",
+        "regressor",
+        "K_D",
+        "gamma_d",
+        "adaptation_bandwidth",
+    ]
     assert IndirectAdaptiveIBVS.param_names()[:3] == ["a_perp0", "a_z0", "parameterization"]
