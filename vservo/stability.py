@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-import scipy.linalg
 
 from vservo.controllers.gains import as_spd_matrix
 from vservo.experiment import Experiment
@@ -36,7 +35,8 @@ def rk4_limit(exp: Experiment) -> tuple[float, float] | None:
         K = as_spd_matrix(params["K_D"], n, "K_D")
         M = pin.crba(exp.nominal.model, exp.nominal.new_data(), exp.q0)
         M = np.triu(M) + np.triu(M, 1).T
-        lam = float(scipy.linalg.eigh(K, M, eigvals_only=True).max())
+        L = np.linalg.cholesky(M)  # K x = λ M x  ⇔  (L⁻¹ K L⁻ᵀ) y = λ y
+        lam = float(np.linalg.eigvalsh(np.linalg.solve(L, np.linalg.solve(L, K).T)).max())
     elif "K_v" in params:
         lam = float(np.linalg.eigvalsh(as_spd_matrix(params["K_v"], n, "K_v")).max())
     else:
