@@ -44,7 +44,7 @@ from vservo.reference import SumOfSines
 from vservo.results import Result
 from vservo.robot import Robot
 
-__all__ = ["CascadeRunner"]
+__all__ = ["CascadeRunner", "Recorder", "record_times"]
 
 Progress = Callable[[float, float], None]
 RESERVED = ("t", "q", "v", "p", "p_v", "p_d", "e_xy", "e_a", "u", "u_dot", "tau")
@@ -73,6 +73,41 @@ class RunStop:
         else:
             return False
         return True
+
+
+class Recorder:
+    """Signals at the output times, one row per call, into buffers allocated at the first row
+    (every run records through one: the continuous run its evaluations, the sampled run its
+    held controller values)."""
+
+    def __init__(self, n_samples: int, duration: float, progress: Progress | None) -> None:
+        self.n_samples = n_samples
+        self.duration = duration
+        self.progress = progress
+        self.buffers: dict[str, np.ndarray] = {}
+        self.count = 0
+
+    def add(self, t: float, row: dict[str, Any]) -> None:
+        """Record ``row`` (name → value) at time ``t`` [s]; report progress."""
+        buffers = self.buffers
+        if not buffers:
+            for name, value in row.items():
+                arr = np.asarray(value, float)
+                buffers[name] = np.full((self.n_samples, *arr.shape), np.nan)
+        for name, value in row.items():
+            buffers[name][self.count] = value
+        self.count += 1
+        if self.progress is not None:
+            self.progress(t, self.duration)
+
+
+def record_times(duration: float, record_dt: float) -> np.ndarray:
+    """The output times ``k · record_dt`` up to ``duration`` [s] (both validated > 0)."""
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be > 0 s, got {duration}")
+    if not (np.isfinite(record_dt) and record_dt > 0):
+        raise ValueError(f"record_dt must be > 0 s, got {record_dt}")
+    return np.arange(int(np.floor(duration / record_dt + 1e-9)) + 1) * record_dt
 
 
 class CascadeRunner:
@@ -321,27 +356,11 @@ class CascadeRunner:
         Returns a :class:`~vservo.results.Result` also when the run stops early (its
         ``stop_reason`` says why) or is interrupted with Ctrl-C (``"interrupted"``).
         """
-        if not (np.isfinite(duration) and duration > 0):
-            raise ValueError(f"duration must be > 0 s, got {duration}")
-        if not (np.isfinite(record_dt) and record_dt > 0):
-            raise ValueError(f"record_dt must be > 0 s, got {record_dt}")
-        n_samples = int(np.floor(duration / record_dt + 1e-9)) + 1
-        sample_times = np.arange(n_samples) * record_dt
-        buffers: dict[str, np.ndarray] = {}
-        count = 0
+        sample_times = record_times(duration, record_dt)
+        recorder = Recorder(len(sample_times), duration, progress)
 
         def on_sample(t: float, x: np.ndarray) -> None:
-            nonlocal count
-            sig = self.signals(t, x)
-            if not buffers:
-                for name, value in sig.items():
-                    arr = np.asarray(value, float)
-                    buffers[name] = np.full((n_samples, *arr.shape), np.nan)
-            for name, value in sig.items():
-                buffers[name][count] = value
-            count += 1
-            if progress is not None:
-                progress(t, duration)
+            recorder.add(t, self.signals(t, x))
 
         stats = IntegrationStats()
         start = time.perf_counter()
@@ -357,8 +376,7 @@ class CascadeRunner:
                 stats,
             )
         return self._finish(
-            buffers,
-            count,
+            recorder,
             stop.reason,
             time.perf_counter() - start,
             stats,
@@ -368,9 +386,9 @@ class CascadeRunner:
             integrator=integrator.describe(),
         )
 
-    def _finish(self, buffers, count, stop_reason, wall, stats, window, **facts) -> Result:
+    def _finish(self, recorder, stop_reason, wall, stats, window, **facts) -> Result:
         """The Result of a run: the recorded rows, summary metrics and run facts."""
-        signals = {name: buf[:count] for name, buf in buffers.items()}
+        signals = {name: buf[: recorder.count] for name, buf in recorder.buffers.items()}
         if not signals:
             signals = {"t": np.zeros(0)}
         summary = summarize(signals, stop_reason, window)

@@ -78,7 +78,7 @@ from vservo.metrics import DEFAULT_WINDOW
 from vservo.reference import SumOfSines
 from vservo.results import Result
 from vservo.robot import Robot
-from vservo.runner import CascadeRunner, Progress, RunStop
+from vservo.runner import CascadeRunner, Progress, Recorder, RunStop, record_times
 from vservo.sensing import ActuationOptions, FeatureSensor, SensingOptions
 
 __all__ = [
@@ -281,193 +281,209 @@ class SampledCascadeRunner(CascadeRunner):
         return result
 
     def _run_sampled(self, duration, integrator, record_dt, progress, window) -> Result:
-        if not (np.isfinite(duration) and duration > 0):
-            raise ValueError(f"duration must be > 0 s, got {duration}")
-        if not (np.isfinite(record_dt) and record_dt > 0):
-            raise ValueError(f"record_dt must be > 0 s, got {record_dt}")
-        n = self.plant.n
-        opt = self.sensing
-        Tc = 1.0 / self.controller_rate
-        Tf = 1.0 / self.frame_rate
-        delay = opt.delay
-        n_samples = int(np.floor(duration / record_dt + 1e-9)) + 1
-        record_times = np.arange(n_samples) * record_dt
-        rng = np.random.Generator(np.random.PCG64(opt.seed)) if opt.noisy else None
-        data = self._data
-        filtered = opt.area_rate == "filtered"
-        T_f = opt.area_rate_filter
-        hold = opt.on_target_lost == "hold"
-
-        x0 = self.initial_state()
-        xp = x0[: 2 * n].copy()
-        xc = x0[2 * n :].copy()
-        state_slices = {
-            name: slice(sl.start - 2 * n, sl.stop - 2 * n) for name, sl in self.state_slices.items()
-        }
-
-        # held controller-side values (set at the first sample)
-        held: dict[str, Any] = {}
-        queue: deque = deque()
-        counters = {"frames": 0, "lost": 0, "samples": 0}
-        buffers: dict[str, np.ndarray] = {}
-        count = 0
-        stats = IntegrationStats()
-
-        def plant_rhs(t, x):
-            q, v = x[:n], x[n:]
-            out = np.empty(2 * n)
-            out[:n] = v
-            out[n:] = self._plant_accel(q, v, held["tau"])
-            return out
-
-        last: list[np.ndarray] = [xp]
-
-        def on_step(t, x):
-            last[0] = x
-            if not np.all(np.isfinite(x)):
-                raise StopSimulation(f"non-finite state at t = {t:.4f} s")
-            if not hold:
-                p = self.plant.target_kinematics(x[:n], x[n:], data).p
-                reason = self.camera.visibility(p)
-                if reason is not None:
-                    raise StopSimulation(f"{reason} at t = {t:.4f} s")
-
-        def record(t, x):
-            nonlocal count
-            q, v = x[:n], x[n:]
-            kin = self.plant.target_kinematics(q, v, data)
-            visible = self.camera.visibility(kin.p) is None
-            try:
-                p_v = self._true_features(kin.p, kin.p_dot)[0] if visible else None
-            except CameraError:
-                p_v = None
-            if p_v is None:
-                p_v = np.full(3, np.nan)
-            p_d = self.reference(t)[0]
-            sig: dict[str, Any] = {
-                "t": t,
-                "q": q,
-                "v": v,
-                "p": kin.p,
-                "p_v": p_v,
-                "p_d": p_d,
-                "e_xy": p_v[:2] - p_d[:2],
-                "e_a": p_v[2] - p_d[2],
-                "u": held["u"],
-                "u_dot": held["u_dot"],
-                "tau": held["tau"],
-            }
-            for name, sl in state_slices.items():
-                sig[name] = held["xc"][sl]
-            for diag in (held["kdiag"], held["ddiag"]):
-                for name, value in diag.items():
-                    if name in sig:
-                        raise ValueError(f"diagnostic {name!r} clashes with a recorded signal")
-                    sig[name] = value
-            sig["p_m"] = held["p_m"]
-            sig["a_dot_m"] = held["a_dot_m"]
-            sig["target_visible"] = float(visible)
-            if self._tau_max is not None:
-                sig["tau_cmd"] = held["tau_cmd"]
-            sig.update(self._flags(q, v, held["tau_cmd"]))
-            if not buffers:
-                for name, value in sig.items():
-                    arr = np.asarray(value, float)
-                    buffers[name] = np.full((n_samples, *arr.shape), np.nan)
-            for name, value in sig.items():
-                buffers[name][count] = value
-            count += 1
-            if progress is not None:
-                progress(t, duration)
-
-        def capture(t, x):
-            kin = self.plant.target_kinematics(x[:n], x[n:], data)
-            meas = self.sensor.capture(t, kin.p, kin.p_dot, rng)
-            counters["frames"] += 1
-            if meas is None:
-                counters["lost"] += 1
-                if not hold:
-                    reason = self.camera.visibility(kin.p) or "target lost (no blob in the image)"
-                    raise StopSimulation(f"{reason} at t = {t:.4f} s")
-                return
-            if "meas" not in held:  # frame 0 stands for the scene before t = 0
-                held["meas"] = meas
-            queue.append((t + delay, meas))
-
-        controller = DigitalController(
-            self,
-            xc,
-            self._sk.stop - self._sk.start,
-            self.controller_rate,
-            self.controller_integration,
-            T_f if filtered else None,
-            self._saturate,
-            lag=self.kinematic_lag,
-            prediction=self.frame_prediction == "model",
-            history=self.kinematic_lag + Tf + delay + 2 * Tc,
-        )
-
-        def sample(t, x):
-            while queue and queue[0][0] <= t + _TOL:
-                held["meas"] = queue.popleft()[1]
-            meas = held.get("meas")
-            if meas is None:
-                raise StopSimulation(f"no camera frame of the target yet at t = {t:.4f} s")
-            cmd = controller.step(t, x[:n].copy(), x[n:].copy(), meas.p, meas.a_dot, meas.t)
-            held.update(
-                u=cmd.u,
-                u_dot=cmd.u_dot,
-                tau_cmd=cmd.tau_cmd,
-                tau=cmd.tau,
-                xc=cmd.x,
-                kdiag=cmd.kinematic_diagnostics,
-                ddiag=cmd.dynamic_diagnostics,
-                p_m=meas.p,
-                a_dot_m=cmd.a_dot,
-            )
-            counters["samples"] += 1
-
+        run = _SampledRun(self, duration, integrator, record_times(duration, record_dt), progress)
         start = time.perf_counter()
-        kf = kc = ri = 0
-        t = 0.0
         with RunStop() as stop, np.errstate(all="ignore"):  # non-finite values are reported
-            while True:
-                if abs(kf * Tf - t) <= _TOL:
-                    capture(t, xp)
-                    kf += 1
-                if abs(kc * Tc - t) <= _TOL:
-                    sample(t, xp)
-                    kc += 1
-                while ri < n_samples and record_times[ri] <= t + _TOL:
-                    record(float(record_times[ri]), xp)
-                    ri += 1
-                if t >= duration - _TOL:
-                    break
-                t_next = min(kf * Tf, kc * Tc, duration)
-                inside = record_times[ri:]
-                inside = inside[inside < t_next - _TOL]
-                rec_inside = []
-
-                def on_sample(tt, xx, _rec=rec_inside):
-                    _rec.append((tt, xx))
-
-                integrator.integrate(plant_rhs, t, xp, t_next, inside, on_sample, on_step, stats)
-                for tt, xx in rec_inside:
-                    record(float(tt), xx)
-                    ri += 1
-                xp = last[0]  # the integrator's last accepted step ends at t_next
-                t = t_next
+            run.run()
         return self._finish(
-            buffers,
-            count,
+            run.recorder,
             stop.reason,
             time.perf_counter() - start,
-            stats,
+            run.stats,
             window,
             integrator=f"{integrator.describe()} (plant, between controller samples)",
-            controller_samples=counters["samples"],
-            camera_frames=counters["frames"],
-            frames_lost=counters["lost"],
+            controller_samples=run.samples,
+            camera_frames=run.frames,
+            frames_lost=run.lost,
             duration=duration,
             record_dt=record_dt,
         )
+
+
+class _SampledRun:
+    """One sampled-data run (module docstring): the event loop over controller ticks, camera
+    frames and output times, with the plant integrated continuously in between.
+
+    State: the plant ``[q, θ̇]`` (``xp``), the digital controller (its own state), the frame
+    queue (captured, not yet arrived) and the values held since the last tick.
+    """
+
+    def __init__(self, runner, duration, integrator, times, progress) -> None:
+        self.r = runner
+        self.n = runner.plant.n
+        self.duration = duration
+        self.integrator = integrator
+        self.times = times
+        self.recorder = Recorder(len(times), duration, progress)
+        self.stats = IntegrationStats()
+        opt = runner.sensing
+        self.Tc = 1.0 / runner.controller_rate
+        self.Tf = 1.0 / runner.frame_rate
+        self.delay = opt.delay
+        self.rng = np.random.Generator(np.random.PCG64(opt.seed)) if opt.noisy else None
+        self.hold = opt.on_target_lost == "hold"
+        n = self.n
+        x0 = runner.initial_state()
+        self.xp = x0[: 2 * n].copy()
+        self.state_slices = {
+            name: slice(sl.start - 2 * n, sl.stop - 2 * n)
+            for name, sl in runner.state_slices.items()
+        }
+        self.held: dict[str, Any] = {}  # set at the first tick
+        self.queue: deque = deque()  # (arrival time, Measurement)
+        self.frames = self.lost = self.samples = 0
+        filtered = opt.area_rate == "filtered"
+        self.controller = DigitalController(
+            runner,
+            x0[2 * n :].copy(),
+            runner._sk.stop - runner._sk.start,
+            runner.controller_rate,
+            runner.controller_integration,
+            opt.area_rate_filter if filtered else None,
+            runner._saturate,
+            lag=runner.kinematic_lag,
+            prediction=runner.frame_prediction == "model",
+            history=runner.kinematic_lag + self.Tf + self.delay + 2 * self.Tc,
+        )
+
+    # ---------------------------------------------------------------- plant between events
+    def plant_rhs(self, t, x):
+        n = self.n
+        q, v = x[:n], x[n:]
+        out = np.empty(2 * n)
+        out[:n] = v
+        out[n:] = self.r._plant_accel(q, v, self.held["tau"])
+        return out
+
+    def check(self, t, x):
+        """After each accepted plant step: finite, and (unless held) the target in view."""
+        self._last = x
+        if not np.all(np.isfinite(x)):
+            raise StopSimulation(f"non-finite state at t = {t:.4f} s")
+        if not self.hold:
+            p = self.r.plant.target_kinematics(x[: self.n], x[self.n :], self.r._data).p
+            reason = self.r.camera.visibility(p)
+            if reason is not None:
+                raise StopSimulation(f"{reason} at t = {t:.4f} s")
+
+    # ---------------------------------------------------------------- events
+    def capture(self, t, x):
+        """A camera frame at ``t``: measured now, available ``delay`` later."""
+        r, n = self.r, self.n
+        kin = r.plant.target_kinematics(x[:n], x[n:], r._data)
+        meas = r.sensor.capture(t, kin.p, kin.p_dot, self.rng)
+        self.frames += 1
+        if meas is None:
+            self.lost += 1
+            if not self.hold:
+                reason = r.camera.visibility(kin.p) or "target lost (no blob in the image)"
+                raise StopSimulation(f"{reason} at t = {t:.4f} s")
+            return
+        if "meas" not in self.held:  # frame 0 stands for the scene before t = 0
+            self.held["meas"] = meas
+        self.queue.append((t + self.delay, meas))
+
+    def tick(self, t, x):
+        """A controller sample: the latest arrived frame, the encoders, one step."""
+        n, held, queue = self.n, self.held, self.queue
+        while queue and queue[0][0] <= t + _TOL:
+            held["meas"] = queue.popleft()[1]
+        meas = held.get("meas")
+        if meas is None:
+            raise StopSimulation(f"no camera frame of the target yet at t = {t:.4f} s")
+        cmd = self.controller.step(t, x[:n].copy(), x[n:].copy(), meas.p, meas.a_dot, meas.t)
+        held.update(
+            u=cmd.u,
+            u_dot=cmd.u_dot,
+            tau_cmd=cmd.tau_cmd,
+            tau=cmd.tau,
+            xc=cmd.x,
+            kdiag=cmd.kinematic_diagnostics,
+            ddiag=cmd.dynamic_diagnostics,
+            p_m=meas.p,
+            a_dot_m=cmd.a_dot,
+        )
+        self.samples += 1
+
+    def record(self, t, x):
+        """One output row: the true features at ``x``, the held controller values."""
+        r, n, held = self.r, self.n, self.held
+        q, v = x[:n], x[n:]
+        kin = r.plant.target_kinematics(q, v, r._data)
+        visible = r.camera.visibility(kin.p) is None
+        try:
+            p_v = r._true_features(kin.p, kin.p_dot)[0] if visible else None
+        except CameraError:
+            p_v = None
+        if p_v is None:
+            p_v = np.full(3, np.nan)
+        p_d = r.reference(t)[0]
+        sig: dict[str, Any] = {
+            "t": t,
+            "q": q,
+            "v": v,
+            "p": kin.p,
+            "p_v": p_v,
+            "p_d": p_d,
+            "e_xy": p_v[:2] - p_d[:2],
+            "e_a": p_v[2] - p_d[2],
+            "u": held["u"],
+            "u_dot": held["u_dot"],
+            "tau": held["tau"],
+        }
+        for name, sl in self.state_slices.items():
+            sig[name] = held["xc"][sl]
+        for diag in (held["kdiag"], held["ddiag"]):
+            for name, value in diag.items():
+                if name in sig:
+                    raise ValueError(f"diagnostic {name!r} clashes with a recorded signal")
+                sig[name] = value
+        sig["p_m"] = held["p_m"]
+        sig["a_dot_m"] = held["a_dot_m"]
+        sig["target_visible"] = float(visible)
+        if r._tau_max is not None:
+            sig["tau_cmd"] = held["tau_cmd"]
+        sig.update(r._flags(q, v, held["tau_cmd"]))
+        self.recorder.add(t, sig)
+
+    # ---------------------------------------------------------------- the loop
+    def run(self) -> None:
+        """Events in time order (a frame before a tick at the same instant), output rows at
+        their times, the plant integrated between consecutive events."""
+        Tc, Tf, times, duration = self.Tc, self.Tf, self.times, self.duration
+        n_times = len(times)
+        kf = kc = ri = 0
+        t = 0.0
+        xp = self.xp
+        while True:
+            if abs(kf * Tf - t) <= _TOL:
+                self.capture(t, xp)
+                kf += 1
+            if abs(kc * Tc - t) <= _TOL:
+                self.tick(t, xp)
+                kc += 1
+            while ri < n_times and times[ri] <= t + _TOL:
+                self.record(float(times[ri]), xp)
+                ri += 1
+            if t >= duration - _TOL:
+                break
+            t_next = min(kf * Tf, kc * Tc, duration)
+            inside = times[ri:]
+            inside = inside[inside < t_next - _TOL]
+            rows: list = []
+            self._last = xp
+            self.integrator.integrate(
+                self.plant_rhs,
+                t,
+                xp,
+                t_next,
+                inside,
+                lambda tt, xx, rows=rows: rows.append((tt, xx)),
+                self.check,
+                self.stats,
+            )
+            for tt, xx in rows:
+                self.record(float(tt), xx)
+                ri += 1
+            xp = self._last  # the integrator's last accepted step ends at t_next
+            t = t_next
