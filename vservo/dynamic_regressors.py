@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from vservo.basis import independent_columns
+from vservo.kernels import compiled as kernels
 from vservo.robot import Robot
 from vservo.specs import build_from_spec
 
@@ -383,7 +384,24 @@ class Paper3RDynamics(DynamicRegressor):
     def regressor(
         self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_r: np.ndarray
     ) -> np.ndarray:
-        """Closed-form regressor ``(3, 6)`` (class docs)."""
+        """Closed-form regressor ``(3, 6)`` (class docs; the compiled kernel when it is
+        built, else :meth:`regressor_reference`)."""
+        if kernels is None:
+            return self.regressor_reference(q, v, v_r, a_r)
+        out = np.empty((3, 6))
+        kernels.paper3r_dynamic(
+            np.ascontiguousarray(q, float),
+            np.ascontiguousarray(v, float),
+            np.ascontiguousarray(v_r, float),
+            np.ascontiguousarray(a_r, float),
+            out,
+        )
+        return out
+
+    def regressor_reference(
+        self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_r: np.ndarray
+    ) -> np.ndarray:
+        """The closed form in Python scalar math (the kernel's specification)."""
         _, q2, q3 = q.tolist()
         v1, v2, v3 = v.tolist()
         w1, w2, w3 = v_r.tolist()

@@ -32,6 +32,7 @@ import numpy as np
 
 from vservo.basis import BasisError, independent_columns
 from vservo.camera import Camera
+from vservo.kernels import compiled as kernels
 from vservo.robot import Robot
 from vservo.specs import build_from_spec
 
@@ -492,7 +493,20 @@ class Paper3R(KinematicRegressor):
         return l2, l3
 
     def tensors(self, q: np.ndarray, v: np.ndarray) -> Tensors:
-        """See :meth:`KinematicRegressor.tensors`; closed form in scalar math."""
+        """See :meth:`KinematicRegressor.tensors`; closed form (the compiled kernel when it
+        is built, else :meth:`tensors_reference`)."""
+        if kernels is None:
+            return self.tensors_reference(q, v)
+        flat = np.empty(60)
+        kernels.paper3r_tensors(
+            np.ascontiguousarray(q, float), np.ascontiguousarray(v, float), self._sign, flat
+        )
+        B_perp = flat[:48].reshape(2, 2, 4, 3)
+        B_z = flat[48:].reshape(2, 2, 3)
+        return B_perp[0], B_z[0], B_perp[1], B_z[1]
+
+    def tensors_reference(self, q: np.ndarray, v: np.ndarray) -> Tensors:
+        """The closed form in Python scalar math (the kernel's specification)."""
         q1, q2, q3 = q.tolist()
         w1, w2, w3 = v.tolist()
         w23 = w2 + w3

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vservo.kernels import compiled as kernels
+
 __all__ = ["ReferenceError", "SumOfSines"]
 
 
@@ -68,9 +70,19 @@ class SumOfSines:
         )
         object.__setattr__(self, "_terms", terms)
         object.__setattr__(self, "_offset", tuple(offset.tolist()))
+        object.__setattr__(self, "_terms_array", np.array(terms, float).reshape(-1, 4))
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(p_d, ṗ_d, p̈_d)`` at time ``t`` [s]."""
+        """``(p_d, ṗ_d, p̈_d)`` at time ``t`` [s] (the compiled kernel when it is built, else
+        :meth:`evaluate_reference`)."""
+        if kernels is None:
+            return self.evaluate_reference(t)
+        out = np.empty(9)
+        kernels.sum_of_sines(float(t), self._terms_array, self.offset, out)
+        return out[:3], out[3:6], out[6:]
+
+    def evaluate_reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(p_d, ṗ_d, p̈_d)`` in Python floats (the kernel's specification)."""
         p = list(self._offset)
         dp = [0.0, 0.0, 0.0]
         ddp = [0.0, 0.0, 0.0]

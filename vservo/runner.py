@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from vservo.camera import Camera, CameraError, SphereTarget
+from vservo.compiled import CompiledRHS
 from vservo.controllers.base import (
     ControllerContext,
     DynamicController,
@@ -176,6 +177,7 @@ class CascadeRunner:
                 raise
         self._layout(n)
         self._check_diagnostic_names()
+        self._compiled = CompiledRHS.for_runner(self)
 
     def _check_diagnostic_names(self) -> None:
         """Diagnostic names clashing with signals or across loops: an error now, not mid-run."""
@@ -290,6 +292,10 @@ class CascadeRunner:
         return x_dot, (kin, p_v, p_d, ref, tau, kdiag, ddiag), tau_cmd
 
     def _evaluate(self, t: float, x: np.ndarray):
+        """``(ẋ, parts)``: through the compiled kernels when they serve this cascade
+        (:mod:`vservo.compiled`; the same equations), else the Python evaluation."""
+        if self._compiled is not None:
+            return self._compiled.evaluate(t, x)
         x_dot, parts, _ = self._evaluate_full(t, x)
         return x_dot, parts
 

@@ -73,6 +73,7 @@ from vservo.controllers.base import (
 from vservo.controllers.gains import as_bounds, as_spd_matrix, as_vector
 from vservo.controllers.linalg import inverse3, matvec3
 from vservo.controllers.projection import PROJECTION_KINDS, project_update
+from vservo.kernels import compiled as kernels
 from vservo.kinematic_regressors import KinematicRegressor, make_kinematic_regressor
 
 __all__ = ["AZ_LAWS", "NULLSPACE_TASKS", "SAFEGUARDS", "IndirectAdaptiveIBVS"]
@@ -81,6 +82,25 @@ AZ_LAWS = ("corrected", "printed")
 AREA_RATES = ("measured", "model")
 NULLSPACE_TASKS = ("joint_centering",)
 SAFEGUARDS = ("damped", "hadamard")
+
+
+def _S(r_o: np.ndarray, a: float) -> np.ndarray:
+    """``S`` of (31) with ``r_o = p_xyo − O_c``: ``Ĵ* = S [Ĵ⊥; ĵ_z]``."""
+    sa = a**0.5
+    return np.array([[sa, 0.0, -sa * r_o[0]], [0.0, sa, -sa * r_o[1]], [0.0, 0.0, -2.0 * a * sa]])
+
+
+def _S_dot(r_o: np.ndarray, r_o_dot: np.ndarray, a: float, a_dot: float) -> np.ndarray:
+    """``dS/dt`` along ``ṙ_o = ṗ_xyo`` and ``ȧ``."""
+    sa = a**0.5
+    sa_dot = 0.5 * a_dot / sa
+    return np.array(
+        [
+            [sa_dot, 0.0, -(sa_dot * r_o[0] + sa * r_o_dot[0])],
+            [0.0, sa_dot, -(sa_dot * r_o[1] + sa * r_o_dot[1])],
+            [0.0, 0.0, -3.0 * sa * a_dot],
+        ]
+    )
 
 
 class IndirectAdaptiveIBVS(KinematicController):
@@ -284,6 +304,33 @@ class IndirectAdaptiveIBVS(KinematicController):
                         f" (or a list of them), got {spec!r}",
                     )
         self.extended_ = self.ns_gain_ is not None or self.damping_ is not None
+        self._configure_kernel()
+
+    def _configure_kernel(self) -> None:
+        """Use the compiled kernel for the standard options (the reference otherwise)."""
+        self.kernel_ = None
+        m = self.regressor_.n_perp + self.regressor_.n_z
+        if kernels is None or self.extended_ or self.min_ratio_ is not None:
+            return
+        if self.n_ > 64 or m > 256:
+            return
+        (k00, k01), (k10, k11), k_a = self.K_k_floats_
+        (o00, o01), (o10, o11) = self.K_o_floats_
+        lo_p, hi_p = self.bounds_perp_ or (0.0, 0.0)
+        lo_z, hi_z = self.bounds_z_ or (0.0, 0.0)
+        self.kernel_par_ = np.array(
+            [k00, k01, k10, k11, k_a, o00, o01, o10, o11, *self.O_, lo_p, hi_p, lo_z, hi_z,
+             self.singular_tol_, 0.0]
+        )  # fmt: skip
+        self.kernel_flags_ = (
+            int(self.printed_)
+            | 2 * int(self.model_area_rate_)
+            | 4 * int(self.bounds_perp_ is not None)
+            | 8 * int(self.bounds_z_ is not None)
+            | 16 * int(self.projection == "gamma")
+        )
+        self.gamma_ = np.ascontiguousarray(self.gamma_)
+        self.kernel_ = kernels.indirect_ibvs
 
     def state_blocks(self) -> list[StateBlock]:
         return [
@@ -300,118 +347,129 @@ class IndirectAdaptiveIBVS(KinematicController):
     def compute(
         self, t: float, x: np.ndarray, inp: KinematicInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
-        # Implementation note (speed, ≈ 1 µs per numpy call dominates): the two estimate
-        # blocks are one stacked vector â = [â⊥; â_z] against a stacked regressor tensor
-        # B (3, p+q, n) with rows [B⊥ | 0] and [0 | B_z], so that G = â B = [Ĵ⊥; ĵ_z] and
-        # Y(θ, u) = B u each take one numpy call; 2- and 3-vectors are Python floats.
-        p, n = self.regressor_.n_perp, self.n_
-        a_hat = x[2:]
-        xo, yo = x[:2].tolist()
-        px, py = inp.p_xy.tolist()
-        pdx, pdy, pda = inp.p_d.tolist()
-        vdx, vdy, vda = inp.p_d_dot.tolist()
-        a, a_dot = inp.a, inp.a_dot
-        Ox, Oy = self.O_
-        (kk00, kk01), (kk10, kk11), k_a = self.K_k_floats_
-        (ko00, ko01), (ko10, ko11) = self.K_o_floats_
+        """The loop at ``(t, x, inp)``: the compiled kernel when it is built and the options
+        are the standard ones, else :meth:`compute_reference` (the same equations)."""
+        if self.kernel_ is None:
+            return self.compute_reference(t, x, inp)
+        n, p, m = self.n_, self.regressor_.n_perp, x.size - 2
         B_perp, B_z, B_perp_dot, B_z_dot = self.regressor_.tensors(inp.q, inp.v)
-        B = np.zeros(self.stacked_shape_)
-        B[:2, :p] = B_perp
-        B[2, p:] = B_z
-        B_dot = np.zeros(self.stacked_shape_)
-        B_dot[:2, :p] = B_perp_dot
-        B_dot[2, p:] = B_z_dot
+        out = np.empty(2 * n + 4 + m)
+        singular, ratio, proj_perp, proj_z = self.kernel_(
+            x,
+            np.ascontiguousarray(B_perp),
+            np.ascontiguousarray(B_z),
+            np.ascontiguousarray(B_perp_dot),
+            np.ascontiguousarray(B_z_dot),
+            inp.p_xy,
+            inp.a,
+            inp.a_dot,
+            inp.p_d,
+            inp.p_d_dot,
+            inp.p_d_ddot,
+            inp.v,
+            self.kernel_par_,
+            self.gamma_,
+            out,
+            n,
+            p,
+            m - p,
+            self.kernel_flags_,
+        )
+        if singular:
+            self._singular(t, ratio)
+        diagnostics = {
+            "e_o": out[2 * n + 2 + m :],
+            "jacobian_ratio": ratio,
+            "projection_perp": proj_perp,
+            "projection_z": proj_z,
+        }
+        return VelocityReference(out[:n], out[n : 2 * n]), out[2 * n : 2 * n + 2 + m], diagnostics
 
-        # Estimated feature Jacobian (31): Ĵ* = S G, and control (30).
-        G = a_hat @ B
+    def _singular(self, t: float, ratio: float):
+        raise SingularJacobianError(
+            f"estimated feature Jacobian singular at t = {t:.4f} s "
+            f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
+        )
+
+    def compute_reference(
+        self, t: float, x: np.ndarray, inp: KinematicInput
+    ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
+        """The paper's equations (module docstring) in plain numpy, every option included:
+        the specification the compiled kernel is checked against (tests/test_kernels.py)."""
+        p = self.regressor_.n_perp
+        p_xyo, a_perp, a_z = x[:2], x[2 : 2 + p], x[2 + p :]
+        a, a_dot, p_xy = inp.a, inp.a_dot, inp.p_xy
         sa = a**0.5
-        a32 = a * sa
+        O_c = np.asarray(self.O_)
+        K_k, K_o = self.K_k_, self.K_o_
+        B_perp, B_z, B_perp_dot, B_z_dot = self.regressor_.tensors(inp.q, inp.v)
+        J_perp = a_perp @ B_perp  # Ĵ⊥ (2, n)
+        j_z = a_z @ B_z  # ĵ_z (n,)
         if self.model_area_rate_:
-            a_dot = -2.0 * a32 * float(G[2] @ inp.v)
-        rox, roy = xo - Ox, yo - Oy
-        S = np.array([[sa, 0.0, -sa * rox], [0.0, sa, -sa * roy], [0.0, 0.0, -2.0 * a32]])
-        A = S @ G
-        ex, ey = px - pdx, py - pdy
-        e_a = a - pda
-        eox, eoy = xo - px, yo - py
-        exo, eyo = xo - pdx, yo - pdy  # p_o − p_d (observer centroid)
-        nu = (vdx - (kk00 * exo + kk01 * eyo), vdy - (kk10 * exo + kk11 * eyo), vda - k_a * e_a)
-        if self.extended_:
-            u, w, inv, inv_M, z, ratio = self._extended_solve(t, A, nu, inp.q)
-        else:
-            AAt = A if n == 3 else A @ A.T
-            inv, ratio = inverse3(AAt)
-            if not ratio >= self.singular_tol_:
-                raise SingularJacobianError(
-                    f"estimated feature Jacobian singular at t = {t:.4f} s "
-                    f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
-                )
-            if n == 3:
-                u = matvec3(inv, *nu)
-            else:
-                w = matvec3(inv, *nu)
-                u = A.T @ w
+            a_dot = -2.0 * a**1.5 * (j_z @ inp.v)
 
-        # Observer (29) and adaptation (32-33) along Y(θ, u) = B u.
-        Yu = B @ u  # (3, p+q): rows [Y⊥(θ,u) | 0] and [0 | Y_z(θ,u)]
-        gu_x, gu_y, gu_z = (G @ u).tolist()  # Ĵ⊥ u and ĵ_z u
-        rx, ry = px - Ox, py - Oy
-        xo_dot = (
-            sa * (gu_x - (rx + ex) * gu_z) - (ko00 * eox + ko01 * eoy) + (kk00 * ex + kk01 * ey)
-        )
-        yo_dot = (
-            sa * (gu_y - (ry + ey) * gu_z) - (ko10 * eox + ko11 * eoy) + (kk10 * ex + kk11 * ey)
-        )
-        dx, dy = ex - eox, ey - eoy
-        scal = sa * (rx * dx + ry * dy) + 2.0 * a32 * e_a
+        # (31) Ĵ* = S(p_xyo, a) G with G = [Ĵ⊥; ĵ_z], and the control (30)
+        G = np.vstack([J_perp, j_z])
+        S = _S(p_xyo - O_c, a)
+        J_star = S @ G
+        e_xy = p_xy - inp.p_d[:2]
+        e_a = a - inp.p_d[2]
+        e_o = p_xyo - p_xy
+        p_o = np.append(p_xyo, a)
+        nu = inp.p_d_dot - K_k @ (p_o - inp.p_d)
+        if self.extended_:
+            u, w, inv, inv_M, z, ratio = self._extended_solve(t, J_star, nu, inp.q)
+        else:
+            F = J_star if self.n_ == 3 else J_star @ J_star.T
+            inv, ratio = inverse3(F)
+            if inv is None or not ratio >= self.singular_tol_:
+                self._singular(t, ratio)
+            F_inv = np.array(inv).reshape(3, 3)
+            w = F_inv @ nu
+            u = w if self.n_ == 3 else J_star.T @ w
+
+        # (29) observer, (32)-(33) adaptation along Y(θ, u)
+        r = p_xy - O_c
+        p_xyo_dot = sa * (J_perp @ u - (r + e_xy) * (j_z @ u)) - K_o @ e_o + K_k[:2, :2] @ e_xy
+        Y_perp = B_perp @ u  # Y⊥(θ, u) (2, p)
+        Y_z = B_z @ u  # Y_z(θ, u) (q,)
+        d = e_xy - e_o
+        depth = sa * (r @ d) + 2.0 * a**1.5 * e_a
         if self.printed_:
-            scal -= sa * (eox * ex + eoy * ey)
-        x_dot = np.empty(x.size)
-        x_dot[0] = xo_dot
-        x_dot[1] = yo_dot
-        x_dot[2:] = self.gamma_ @ (np.array([sa * dx, sa * dy, -scal]) @ Yu)
-        g = x_dot[2:]
+            depth -= sa * (e_o @ e_xy)
+        a_perp_dot = self.gamma_perp_ @ (sa * (d @ Y_perp))
+        a_z_dot = -(self.gamma_z_ @ (depth * Y_z))
         proj_perp = proj_z = 0
         if self.bounds_perp_ is not None:
-            g[:p], proj_perp = project_update(
-                a_hat[:p], g[:p], *self.bounds_perp_, self.proj_gamma_perp_
+            a_perp_dot, proj_perp = project_update(
+                a_perp, a_perp_dot, *self.bounds_perp_, self.proj_gamma_perp_
             )
         if self.bounds_z_ is not None:
-            g[p:], proj_z = project_update(a_hat[p:], g[p:], *self.bounds_z_, self.proj_gamma_z_)
+            a_z_dot, proj_z = project_update(a_z, a_z_dot, *self.bounds_z_, self.proj_gamma_z_)
+        g = np.concatenate([a_perp_dot, a_z_dot])
         proj_ratio = 0
         if self.min_ratio_ is not None and ratio <= self.min_ratio_ and inv is not None:
-            proj_ratio = self._project_ratio(A, S, B, inv, g)
+            B = np.zeros(self.stacked_shape_)
+            B[:2, :p] = B_perp
+            B[2, p:] = B_z
+            proj_ratio = self._project_ratio(J_star, S, B, inv, g)
 
-        # u̇ in closed form: d/dt Ĵ* = Ṡ G + S Ġ from known rates only.
-        G_dot = a_hat @ B_dot + g @ B
-        sa_dot = 0.5 * a_dot / sa
-        S_dot = np.array(
-            [
-                [sa_dot, 0.0, -(sa_dot * rox + sa * xo_dot)],
-                [0.0, sa_dot, -(sa_dot * roy + sa * yo_dot)],
-                [0.0, 0.0, -3.0 * sa * a_dot],
-            ]
-        )
-        A_dot = S_dot @ G + S @ G_dot
-        exo_dot, eyo_dot = xo_dot - vdx, yo_dot - vdy
-        adx, ady, ada = inp.p_d_ddot.tolist()
-        nu_dot = (
-            adx - (kk00 * exo_dot + kk01 * eyo_dot),
-            ady - (kk10 * exo_dot + kk11 * eyo_dot),
-            ada - k_a * (a_dot - vda),
-        )
+        # u̇ = Ĵ*⁻¹ (ν̇ − (d/dt Ĵ*) u), d/dt Ĵ* = Ṡ G + S Ġ: known rates only
+        G_dot = np.vstack([a_perp @ B_perp_dot + g[:p] @ B_perp, a_z @ B_z_dot + g[p:] @ B_z])
+        J_star_dot = _S_dot(p_xyo - O_c, p_xyo_dot, a, a_dot) @ G + S @ G_dot
+        p_o_dot = np.append(p_xyo_dot, a_dot)
+        nu_dot = inp.p_d_ddot - K_k @ (p_o_dot - inp.p_d_dot)
         if self.extended_:
-            u_dot = self._extended_rate(A, A_dot, w, inv_M, z, nu_dot, inp.v)
-        elif n == 3:
-            r0, r1, r2 = (A_dot @ u).tolist()
-            u_dot = matvec3(inv, nu_dot[0] - r0, nu_dot[1] - r1, nu_dot[2] - r2)
-        else:
-            Adt_w = A_dot.T @ w
-            r0, r1, r2 = (A_dot @ u + A @ Adt_w).tolist()
-            u_dot = Adt_w + A.T @ matvec3(inv, nu_dot[0] - r0, nu_dot[1] - r1, nu_dot[2] - r2)
+            u_dot = self._extended_rate(J_star, J_star_dot, w, inv_M, z, nu_dot, inp.v)
+        elif self.n_ == 3:
+            u_dot = F_inv @ (nu_dot - J_star_dot @ u)
+        else:  # derivative of u = Ĵ*ᵀ (Ĵ*Ĵ*ᵀ)⁻¹ ν
+            w_dot = F_inv @ (nu_dot - J_star_dot @ u - J_star @ (J_star_dot.T @ w))
+            u_dot = J_star_dot.T @ w + J_star.T @ w_dot
 
+        x_dot = np.concatenate([p_xyo_dot, g])
         diagnostics = {
-            "e_o": np.array([eox, eoy]),
+            "e_o": e_o,
             "jacobian_ratio": ratio,
             "projection_perp": proj_perp,
             "projection_z": proj_z,

@@ -44,6 +44,7 @@ from vservo.controllers.base import (
     StateBlock,
 )
 from vservo.controllers.gains import as_spd_matrix, as_vector
+from vservo.kernels import compiled as kernels
 
 __all__ = ["SlotineLiAdaptive"]
 
@@ -115,8 +116,14 @@ class SlotineLiAdaptive(DynamicController):
     ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
         sigma = inp.v - inp.u
         Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
-        tau = Y @ x - self.K_D_ @ sigma
-        a_d_dot = -(self.gamma_d_ @ (sigma @ Y))
+        if kernels is None:
+            tau = Y @ x - self.K_D_ @ sigma  # (21)
+            a_d_dot = -(self.gamma_d_ @ (sigma @ Y))  # (22)
+        else:  # the same two lines, compiled
+            tau, a_d_dot = np.empty(sigma.size), np.empty(x.size)
+            kernels.slotine_li(
+                np.ascontiguousarray(Y), x, sigma, self.K_D_, self.gamma_d_, tau, a_d_dot
+            )
         diagnostics = {"sigma": sigma}
         if self.omega2_max_ is not None:
             Minv_upper = pin.computeMinverse(self.model_, self.data_, inp.q)

@@ -1,0 +1,112 @@
+"""vservo.compiled: the ideal cascade's compiled right-hand side is the Python evaluation.
+
+For every shipped scene it serves, ẋ from the kernels equals ``CascadeRunner._evaluate`` to
+1e-9 at random states; runners it must not serve fall back to the Python evaluation; a state
+the kernel cannot evaluate gives the Python path's stop; and ``VSERVO_KERNELS=0`` turns the
+kernels off.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from vservo import load_experiment
+from vservo.config import load_yaml
+from vservo.controllers.base import StopSimulation
+from vservo.experiment import experiment_from_dict
+
+pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
+
+
+@pytest.mark.parametrize(
+    "config",
+    ["paper_3r.yaml", "paper_3r_vs.yaml", "ur5_camera_only.yaml", "panda_camera_only.yaml"],
+)
+def test_the_compiled_rhs_is_the_python_evaluation(config):
+    exp = load_experiment(config)
+    runner = exp.runner()
+    if runner._compiled is None:
+        assert type(runner.kinematic).__name__ != "IndirectAdaptiveIBVS"
+        return
+    rng = np.random.default_rng(1)
+    x0 = runner.initial_state()
+    n = exp.plant.n
+    for _ in range(25):
+        x = x0.copy()
+        x[: 2 * n] += rng.normal(0.0, 0.05, 2 * n)
+        x[2 * n :] *= 1.0 + rng.normal(0.0, 0.05, x.size - 2 * n)
+        t = float(rng.uniform(0.0, 30.0))
+        fast, fast_parts = runner._evaluate(t, x)
+        python, python_parts, _ = runner._evaluate_full(t, x)
+        np.testing.assert_allclose(fast, python, rtol=1e-9, atol=1e-9 * np.abs(python).max())
+        fast_sig, python_sig = _signals(fast_parts), _signals(python_parts)
+        assert fast_sig.keys() == python_sig.keys()
+        for name, value in python_sig.items():
+            np.testing.assert_allclose(fast_sig[name], value, rtol=1e-9, atol=1e-9, err_msg=name)
+
+
+def _signals(parts):
+    kin, p_v, p_d, ref, tau, kdiag, ddiag = parts
+    base = {"p": kin.p, "p_v": p_v, "p_d": p_d, "u": ref.u, "u_dot": ref.u_dot, "tau": tau}
+    return base | kdiag | ddiag
+
+
+def _paper(**changes):
+    data, label = load_yaml("paper_3r.yaml")
+    data = copy.deepcopy(data)
+    for section, values in changes.items():
+        data.setdefault(section, {}).update(values)
+    return experiment_from_dict(data, label)
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"simulation": {"controller_rate": 1000.0}},  # the realistic runner
+        {"actuation": {"torque_limit": 50.0}},
+        {
+            "kinematic_loop": {
+                "params": {
+                    **_paper().config["kinematic_loop"]["params"],
+                    "safeguard": {"type": "damped", "lambda": 5.0},
+                }
+            }
+        },
+    ],
+)
+def test_other_runners_use_the_python_evaluation(changes):
+    assert _paper(**changes).runner()._compiled is None
+
+
+@pytest.mark.parametrize("where", ["non-finite joint", "zero estimates"])
+def test_a_state_the_kernel_cannot_evaluate_stops_as_the_python_path_does(where):
+    runner = _paper().runner()
+    x = runner.initial_state()
+    if where == "non-finite joint":
+        x[1] = np.nan
+    else:
+        x[runner.state_slices["a_perp"]] = 0.0  # Ĵ* singular
+    with pytest.raises(StopSimulation) as fast:
+        runner.rhs(0.0, x)
+    with pytest.raises(StopSimulation) as python:
+        runner._evaluate_full(0.0, x)
+    assert str(fast.value) == str(python.value)
+
+
+def test_vservo_kernels_0_turns_the_kernels_off():
+    code = (
+        "from vservo import load_experiment; from vservo.kernels import compiled; "
+        "r = load_experiment('paper_3r.yaml').runner(); "
+        "print(compiled is None, r._compiled is None, r.kinematic.kernel_ is None)"
+    )
+    env = {**os.environ, "VSERVO_KERNELS": "0"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    )
+    assert out.stdout.split() == ["True", "True", "True"]

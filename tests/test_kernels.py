@@ -1,0 +1,200 @@
+"""vservo._kernels: the compiled kernels agree with the Python reference to 1e-9.
+
+The reference (``IndirectAdaptiveIBVS.compute_reference``) is the paper's equations in plain
+numpy; the kernel is what runs when the extension is built. Each case draws random states and
+inputs, including ones where a norm projection is active, for the 3R (n = 3, inverse) and the
+UR5 (n = 6, pseudo-inverse), both a_z laws, both area-rate sources and both projection forms.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from vservo.controllers import ControllerContext, IndirectAdaptiveIBVS, SingularJacobianError
+from vservo.controllers.base import KinematicInput
+from vservo.kinematic_regressors import make_kinematic_regressor
+from vservo.robot import Robot
+
+kernels = pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
+
+ROBOTS = {"paper_3r": ("paper_3r", {"type": "paper_3r"}), "ur5": ("ur5", "camera_only")}
+
+
+def _controller(robot_name, az_law, area_rate, projection, bounds):
+    source, parameterization = ROBOTS[robot_name]
+    robot = Robot.load(source)
+    reg = make_kinematic_regressor(parameterization, robot)
+    p, q = reg.n_perp, reg.n_z
+    rng = np.random.default_rng(3)
+    ctrl = IndirectAdaptiveIBVS(
+        rng.uniform(1.0, 3.0, p),
+        rng.uniform(0.02, 0.05, q),
+        reg,
+        p_xyo0=[200.0, -10.0],
+        K_k=[[2.0, 0.3, 0.0], [0.3, 2.5, 0.0], [0.0, 0.0, 1.5]] if az_law == "corrected" else 2.0,
+        K_o=[[4.0, -0.5], [-0.5, 3.0]],
+        gamma_perp=np.diag(rng.uniform(0.1, 1.0, p)),
+        gamma_z=np.diag(rng.uniform(1e-6, 1e-5, q)),
+        bounds_perp=bounds[0],
+        bounds_z=bounds[1],
+        projection=projection,
+        az_law=az_law,
+        principal_point=[3.0, -2.0],
+        area_rate=area_rate,
+    )
+    ctrl.configure(ControllerContext(robot))
+    return ctrl, robot
+
+
+def _inputs(ctrl, robot, rng):
+    n = robot.n
+    p = ctrl.regressor_.n_perp
+    x = np.concatenate(
+        [
+            rng.uniform(-50, 250, 2),
+            rng.uniform(0.5, 4.0, p) * rng.choice([-1.0, 1.0], p),
+            rng.uniform(0.01, 0.06, ctrl.regressor_.n_z),
+        ]
+    )
+    inp = KinematicInput(
+        rng.uniform(-1.5, 1.5, n),
+        rng.normal(0.0, 0.5, n),
+        rng.uniform(-100, 250, 2),
+        float(rng.uniform(50, 150)),
+        float(rng.normal(0.0, 5.0)),
+        np.array([*rng.uniform(-100, 250, 2), rng.uniform(50, 150)]),
+        rng.normal(0.0, 20.0, 3),
+        rng.normal(0.0, 20.0, 3),
+    )
+    return x, inp
+
+
+CASES = list(
+    itertools.product(
+        ROBOTS, ("corrected", "printed"), ("measured", "model"), ("euclidean", "gamma")
+    )
+)
+
+
+@pytest.mark.parametrize(("robot_name", "az_law", "area_rate", "projection"), CASES)
+def test_the_indirect_ibvs_kernel_is_the_reference(robot_name, az_law, area_rate, projection):
+    # tight bounds around the drawn norms so that both projections act in many draws
+    ctrl, robot = _controller(robot_name, az_law, area_rate, projection, ([2.0, 4.0], [0.03, 0.06]))
+    assert ctrl.kernel_ is not None
+    rng = np.random.default_rng(11)
+    active = set()
+    for _ in range(40):
+        x, inp = _inputs(ctrl, robot, rng)
+        try:
+            ref, x_dot, diag = ctrl.compute_reference(0.5, x, inp)
+        except SingularJacobianError:
+            with pytest.raises(SingularJacobianError):
+                ctrl.compute(0.5, x, inp)
+            continue
+        fast, fast_dot, fast_diag = ctrl.compute(0.5, x, inp)
+        for got, want in ((fast.u, ref.u), (fast.u_dot, ref.u_dot), (fast_dot, x_dot)):
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+        np.testing.assert_allclose(fast_diag["e_o"], diag["e_o"], rtol=1e-12)
+        assert fast_diag["jacobian_ratio"] == pytest.approx(diag["jacobian_ratio"], rel=1e-9)
+        for key in ("projection_perp", "projection_z"):
+            assert fast_diag[key] == diag[key]
+            active.add((key, diag[key]))
+    assert {("projection_perp", 1), ("projection_z", 1)} <= active  # the projections were hit
+
+
+def test_a_singular_estimate_stops_in_both_paths_with_the_same_message():
+    ctrl, robot = _controller("paper_3r", "corrected", "measured", "euclidean", (None, None))
+    x, inp = _inputs(ctrl, robot, np.random.default_rng(0))
+    x[2:] = 0.0  # Ĵ* = 0
+    messages = []
+    for compute in (ctrl.compute, ctrl.compute_reference):
+        with pytest.raises(SingularJacobianError) as info:
+            compute(1.25, x, inp)
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
+    assert "singular at t = 1.2500 s" in messages[0]
+
+
+@pytest.mark.parametrize(
+    "option",
+    [
+        {"safeguard": {"type": "damped", "lambda": 5.0}},
+        {"safeguard": {"type": "hadamard", "min_ratio": 0.1}},
+    ],
+)
+def test_options_outside_the_kernel_run_the_reference(option):
+    robot = Robot.load("paper_3r")
+    ctrl = IndirectAdaptiveIBVS(
+        [-5.67, -4.35, 9.82, 7.53],
+        [0.027, 0.021],
+        {"type": "paper_3r"},
+        p_xyo0=[210.0, 0.0],
+        **option,
+    )
+    ctrl.configure(ControllerContext(robot))
+    assert ctrl.kernel_ is None
+
+
+@pytest.mark.parametrize("placement", ["above", "below"])
+def test_the_paper_3r_tensor_kernel_is_the_reference(placement):
+    reg = make_kinematic_regressor(
+        {"type": "paper_3r", "placement": placement}, Robot.load("paper_3r")
+    )
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q, v = rng.uniform(-np.pi, np.pi, 3), rng.normal(0.0, 2.0, 3)
+        for got, want in zip(reg.tensors(q, v), reg.tensors_reference(q, v), strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-15, atol=1e-15)
+
+
+def test_the_sum_of_sines_kernel_is_the_reference():
+    from vservo.reference import SumOfSines
+
+    ref = SumOfSines(
+        [210.0, -60.0, 95.0],
+        [[30.0, 30.0, 3.0], [30.0, 0.0, 0.0]],
+        [[0.628, 0.628, 0.1], [0.942, 0.3, 0.0]],
+        [[0.0, 1.6, 0.0], [0.2, 0.0, 0.0]],
+    )
+    for t in np.linspace(0.0, 40.0, 41):
+        for got, want in zip(ref(t), ref.evaluate_reference(t), strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-12)
+
+
+def test_the_paper_3r_dynamic_regressor_kernel_is_the_reference():
+    from vservo.dynamic_regressors import make_dynamic_regressor
+
+    reg = make_dynamic_regressor("paper_3r", Robot.load("paper_3r"))
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        q, v, v_r, a_r = rng.normal(0.0, 1.5, (4, 3))
+        np.testing.assert_allclose(
+            reg.regressor(q, v, v_r, a_r), reg.regressor_reference(q, v, v_r, a_r), rtol=1e-15
+        )
+
+
+@pytest.mark.parametrize(("source", "regressor"), [("paper_3r", "paper_3r"), ("ur5", "base")])
+def test_the_slotine_li_kernel_is_its_two_equations(source, regressor):
+    from vservo.controllers import DynamicInput, SlotineLiAdaptive
+    from vservo.dynamic_regressors import make_dynamic_regressor
+
+    robot = Robot.load(source)
+    reg = make_dynamic_regressor(regressor, robot)
+    rng = np.random.default_rng(4)
+    d, n = reg.n_params, robot.n
+    K_D = np.diag(rng.uniform(1.0, 3.0, n))
+    gamma = np.diag(rng.uniform(0.1, 1.0, d))
+    ctrl = SlotineLiAdaptive(np.zeros(d), reg, K_D=K_D, gamma_d=gamma)
+    ctrl.configure(ControllerContext(robot))
+    for _ in range(10):
+        q, v, u, u_dot = rng.normal(0.0, 1.0, (4, n))
+        a_hat = rng.normal(0.0, 1.0, d)
+        tau, a_dot, diag = ctrl.compute(0.0, a_hat, DynamicInput(q, v, u, u_dot))
+        Y = reg.regressor(q, v, u, u_dot)
+        sigma = v - u
+        np.testing.assert_allclose(tau, Y @ a_hat - K_D @ sigma, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(a_dot, -gamma @ (Y.T @ sigma), rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(diag["sigma"], sigma)

@@ -1,0 +1,529 @@
+/* Compiled kernels of vservo's built-in controllers (an optional extension).
+ *
+ * indirect_ibvs: one evaluation of IndirectAdaptiveIBVS (paper eq. 29-36, corrected, with
+ * the closed-form u_dot) for its standard options: any number of joints, Euclidean or
+ * Gamma-weighted norm projections, the printed or corrected a_z law, measured or model area
+ * rate. The Python method IndirectAdaptiveIBVS._compute_reference is the specification;
+ * tests/test_kernels.py checks this kernel against it to 1e-9. Arrays are passed through the
+ * buffer protocol (C-contiguous float64), so no numpy headers are needed to build it.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+#define MAXN 64   /* joints */
+#define MAXP 256  /* estimated parameters p + q */
+
+/* inverse of a 3x3 row-major matrix by the adjugate; returns the rows' Hadamard ratio and
+ * sets *ok = 0 when det = 0 (inv untouched) */
+static double inverse3(const double *A, double *inv, int *ok) {
+    double a = A[0], b = A[1], c = A[2], d = A[3], e = A[4], f = A[5], g = A[6], h = A[7],
+           i = A[8];
+    double c0 = e * i - f * h, c1 = f * g - d * i, c2 = d * h - e * g;
+    double det = a * c0 + b * c1 + c * c2;
+    double norms = sqrt((a * a + b * b + c * c) * (d * d + e * e + f * f) * (g * g + h * h + i * i));
+    double ratio = norms > 0.0 ? fabs(det) / norms : 0.0;
+    if (det == 0.0) {
+        *ok = 0;
+        return ratio;
+    }
+    double k = 1.0 / det;
+    inv[0] = c0 * k; inv[1] = (c * h - b * i) * k; inv[2] = (b * f - c * e) * k;
+    inv[3] = c1 * k; inv[4] = (a * i - c * g) * k; inv[5] = (c * d - a * f) * k;
+    inv[6] = c2 * k; inv[7] = (b * g - a * h) * k; inv[8] = (a * e - b * d) * k;
+    *ok = 1;
+    return ratio;
+}
+
+static void matvec3(const double *M, const double *y, double *out) {
+    for (int r = 0; r < 3; r++) out[r] = M[3 * r] * y[0] + M[3 * r + 1] * y[1] + M[3 * r + 2] * y[2];
+}
+
+/* projection of the update g of estimate a (size m) into the annulus lo <= |a| <= hi;
+ * gamma (row stride ld, or NULL) gives the Gamma-weighted form; returns +1/-1/0 */
+static int project(const double *a, double *g, int m, double lo, double hi, const double *gamma,
+                   int ld) {
+    double norm2 = 0.0, ag = 0.0;
+    for (int k = 0; k < m; k++) {
+        norm2 += a[k] * a[k];
+        ag += a[k] * g[k];
+    }
+    int active;
+    if (ag > 0.0 && norm2 >= hi * hi) active = 1;
+    else if (ag < 0.0 && norm2 <= lo * lo) active = -1;
+    else return 0;
+    if (gamma == NULL) {
+        double s = ag / norm2;
+        for (int k = 0; k < m; k++) g[k] -= s * a[k];
+    } else {
+        double ga[MAXP], aga = 0.0;
+        for (int r = 0; r < m; r++) {
+            ga[r] = 0.0;
+            for (int k = 0; k < m; k++) ga[r] += gamma[r * ld + k] * a[k];
+            aga += a[r] * ga[r];
+        }
+        double s = ag / aga;
+        for (int k = 0; k < m; k++) g[k] -= s * ga[k];
+    }
+    return active;
+}
+
+/* one evaluation of the indirect loop (see indirect_ibvs below for the arguments); returns 1
+ * when J*_hat is singular (ratio below par[15]), else 0 */
+static int ibvs_core(const double *x, const double *Bp, const double *Bz, const double *Bpd,
+                     const double *Bzd, const double *pxy, double a, double a_dot,
+                     const double *pd, const double *pdd, const double *pddd, const double *v,
+                     const double *par, const double *Gam, double *out, int n, int p, int q,
+                     int flags, double *ratio_out, int *proj_out) {
+    int m = p + q;
+    const double *ahat = x + 2;
+    const int printed = flags & 1, model_rate = flags & 2, bperp = flags & 4, bz = flags & 8,
+              weighted = flags & 16;
+    double xo = x[0], yo = x[1];
+    double px = pxy[0], py = pxy[1];
+    double pdx = pd[0], pdy = pd[1], pda = pd[2], vdx = pdd[0], vdy = pdd[1], vda = pdd[2];
+    double adx = pddd[0], ady = pddd[1], ada = pddd[2];
+    double k00 = par[0], k01 = par[1], k10 = par[2], k11 = par[3], ka = par[4];
+    double o00 = par[5], o01 = par[6], o10 = par[7], o11 = par[8], Ox = par[9], Oy = par[10];
+
+    /* G = [J_perp_hat; j_z_hat] (3 x n) */
+    double G[3][MAXN];
+    for (int j = 0; j < n; j++) {
+        double g0 = 0.0, g1 = 0.0, g2 = 0.0;
+        for (int k = 0; k < p; k++) {
+            g0 += ahat[k] * Bp[k * n + j];
+            g1 += ahat[k] * Bp[(p + k) * n + j];
+        }
+        for (int k = 0; k < q; k++) g2 += ahat[p + k] * Bz[k * n + j];
+        G[0][j] = g0; G[1][j] = g1; G[2][j] = g2;
+    }
+    double sa = sqrt(a), a32 = a * sa;
+    if (model_rate) {
+        double gv = 0.0;
+        for (int j = 0; j < n; j++) gv += G[2][j] * v[j];
+        a_dot = -2.0 * a32 * gv;
+    }
+    double rox = xo - Ox, roy = yo - Oy;
+    /* A = S G, eq. 31 */
+    double A[3][MAXN];
+    for (int j = 0; j < n; j++) {
+        A[0][j] = sa * G[0][j] - sa * rox * G[2][j];
+        A[1][j] = sa * G[1][j] - sa * roy * G[2][j];
+        A[2][j] = -2.0 * a32 * G[2][j];
+    }
+    double ex = px - pdx, ey = py - pdy, e_a = a - pda;
+    double eox = xo - px, eoy = yo - py, exo = xo - pdx, eyo = yo - pdy;
+    double nu[3] = {vdx - (k00 * exo + k01 * eyo), vdy - (k10 * exo + k11 * eyo), vda - ka * e_a};
+    double F[9], inv[9], w[3], u[MAXN];
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++) {
+            if (n == 3) F[3 * r + c] = A[r][c];
+            else {
+                double s = 0.0;
+                for (int j = 0; j < n; j++) s += A[r][j] * A[c][j];
+                F[3 * r + c] = s;
+            }
+        }
+    int ok;
+    double ratio = inverse3(F, inv, &ok);
+    *ratio_out = ratio;
+    if (!ok || !(ratio >= par[15])) return 1;
+    if (n == 3) matvec3(inv, nu, u);
+    else {
+        matvec3(inv, nu, w);
+        for (int j = 0; j < n; j++) u[j] = A[0][j] * w[0] + A[1][j] * w[1] + A[2][j] * w[2];
+    }
+    /* observer (29) */
+    double gu[3] = {0.0, 0.0, 0.0};
+    for (int j = 0; j < n; j++) {
+        gu[0] += G[0][j] * u[j]; gu[1] += G[1][j] * u[j]; gu[2] += G[2][j] * u[j];
+    }
+    double rx = px - Ox, ry = py - Oy;
+    double xo_dot = sa * (gu[0] - (rx + ex) * gu[2]) - (o00 * eox + o01 * eoy) + (k00 * ex + k01 * ey);
+    double yo_dot = sa * (gu[1] - (ry + ey) * gu[2]) - (o10 * eox + o11 * eoy) + (k10 * ex + k11 * ey);
+    /* adaptation (32-33): phi = [sa dx, sa dy, -scal] . Y(theta, u), g = Gamma phi */
+    double dx = ex - eox, dy = ey - eoy;
+    double scal = sa * (rx * dx + ry * dy) + 2.0 * a32 * e_a;
+    if (printed) scal -= sa * (eox * ex + eoy * ey);
+    double phi[MAXP], g[MAXP];
+    for (int k = 0; k < p; k++) {
+        double y0 = 0.0, y1 = 0.0;
+        for (int j = 0; j < n; j++) {
+            y0 += Bp[k * n + j] * u[j];
+            y1 += Bp[(p + k) * n + j] * u[j];
+        }
+        phi[k] = sa * dx * y0 + sa * dy * y1;
+    }
+    for (int k = 0; k < q; k++) {
+        double y2 = 0.0;
+        for (int j = 0; j < n; j++) y2 += Bz[k * n + j] * u[j];
+        phi[p + k] = -scal * y2;
+    }
+    for (int r = 0; r < m; r++) {
+        double s = 0.0;
+        for (int k = 0; k < m; k++) s += Gam[r * m + k] * phi[k];
+        g[r] = s;
+    }
+    int proj_perp = 0, proj_z = 0;
+    if (bperp) proj_perp = project(ahat, g, p, par[11], par[12], weighted ? Gam : NULL, m);
+    if (bz) proj_z = project(ahat + p, g + p, q, par[13], par[14], weighted ? Gam + p * m + p : NULL, m);
+    /* u_dot = J*^-1 (nu_dot - (d/dt J*) u): d/dt J* = S_dot G + S G_dot */
+    double Gd[3][MAXN];
+    for (int j = 0; j < n; j++) {
+        double g0 = 0.0, g1 = 0.0, g2 = 0.0;
+        for (int k = 0; k < p; k++) {
+            g0 += ahat[k] * Bpd[k * n + j] + g[k] * Bp[k * n + j];
+            g1 += ahat[k] * Bpd[(p + k) * n + j] + g[k] * Bp[(p + k) * n + j];
+        }
+        for (int k = 0; k < q; k++) g2 += ahat[p + k] * Bzd[k * n + j] + g[p + k] * Bz[k * n + j];
+        Gd[0][j] = g0; Gd[1][j] = g1; Gd[2][j] = g2;
+    }
+    double sa_dot = 0.5 * a_dot / sa;
+    double s02 = -(sa_dot * rox + sa * xo_dot), s12 = -(sa_dot * roy + sa * yo_dot);
+    double Ad[3][MAXN];
+    for (int j = 0; j < n; j++) {
+        Ad[0][j] = sa_dot * G[0][j] + s02 * G[2][j] + sa * Gd[0][j] - sa * rox * Gd[2][j];
+        Ad[1][j] = sa_dot * G[1][j] + s12 * G[2][j] + sa * Gd[1][j] - sa * roy * Gd[2][j];
+        Ad[2][j] = -3.0 * sa * a_dot * G[2][j] - 2.0 * a32 * Gd[2][j];
+    }
+    double exo_dot = xo_dot - vdx, eyo_dot = yo_dot - vdy;
+    double nu_dot[3] = {adx - (k00 * exo_dot + k01 * eyo_dot), ady - (k10 * exo_dot + k11 * eyo_dot),
+                        ada - ka * (a_dot - vda)};
+    double *u_dot = out + n;
+    double rhs[3], sol[3];
+    if (n == 3) {
+        for (int r = 0; r < 3; r++) {
+            double s = 0.0;
+            for (int j = 0; j < n; j++) s += Ad[r][j] * u[j];
+            rhs[r] = nu_dot[r] - s;
+        }
+        matvec3(inv, rhs, u_dot);
+    } else {
+        double Adtw[MAXN];
+        for (int j = 0; j < n; j++) Adtw[j] = Ad[0][j] * w[0] + Ad[1][j] * w[1] + Ad[2][j] * w[2];
+        for (int r = 0; r < 3; r++) {
+            double s = 0.0;
+            for (int j = 0; j < n; j++) s += Ad[r][j] * u[j] + A[r][j] * Adtw[j];
+            rhs[r] = nu_dot[r] - s;
+        }
+        matvec3(inv, rhs, sol);
+        for (int j = 0; j < n; j++) u_dot[j] = Adtw[j] + A[0][j] * sol[0] + A[1][j] * sol[1] + A[2][j] * sol[2];
+    }
+    memcpy(out, u, n * sizeof(double));
+    double *x_dot = out + 2 * n;
+    x_dot[0] = xo_dot;
+    x_dot[1] = yo_dot;
+    memcpy(x_dot + 2, g, m * sizeof(double));
+    out[2 * n + 2 + m] = eox;
+    out[2 * n + 3 + m] = eoy;
+    proj_out[0] = proj_perp;
+    proj_out[1] = proj_z;
+    return 0;
+}
+
+/* indirect_ibvs(x, B_perp, B_z, B_perp_dot, B_z_dot, p_xy, a, a_dot, p_d, p_d_dot, p_d_ddot,
+ *               v, par, gamma, out, n, p, q, flags)
+ *   x      (2 + p + q)    [x_o, y_o, a_perp, a_z]
+ *   B_perp (2, p, n), B_z (q, n) and their rates (kinematic regressor tensors)
+ *   p_xy (2), a, a_dot, p_d, p_d_dot, p_d_ddot (3 each), v (n): the loop's inputs
+ *   par    (17)           [K_k00, K_k01, K_k10, K_k11, k_a, K_o00, K_o01, K_o10, K_o11,
+ *                          O_x, O_y, perp_lo, perp_hi, z_lo, z_hi, singular_tol, (unused)]
+ *   gamma  ((p+q)^2)      block-diagonal adaptation gain
+ *   out    (2n + 2 + p + q + 2), written: [u, u_dot, x_dot, e_o]
+ *   flags  bit 0 printed a_z law, bit 1 model area rate, bit 2 perp bounds, bit 3 z bounds,
+ *          bit 4 Gamma-weighted projection
+ * returns (singular: bool, ratio, projection_perp, projection_z)
+ */
+static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
+    Py_buffer bx, bbp, bbz, bbpd, bbzd, bpxy, bpd, bpdd, bpddd, bv, bpar, bgam, bout;
+    double a, a_dot;
+    int n, p, q, flags;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*ddy*y*y*y*y*y*w*iiii", &bx, &bbp, &bbz, &bbpd,
+                          &bbzd, &bpxy, &a, &a_dot, &bpd, &bpdd, &bpddd, &bv, &bpar, &bgam,
+                          &bout, &n, &p, &q, &flags))
+        return NULL;
+    PyObject *result = NULL;
+    int m = p + q;
+    Py_ssize_t d = sizeof(double);
+    if (n < 3 || n > MAXN || p < 0 || q < 0 || m > MAXP || bx.len != (2 + m) * d ||
+        bbp.len != 2 * p * n * d || bbz.len != q * n * d || bbpd.len != bbp.len ||
+        bbzd.len != bbz.len || bpxy.len != 2 * d || bpd.len != 3 * d || bpdd.len != 3 * d ||
+        bpddd.len != 3 * d || bv.len != n * d || bpar.len != 17 * d ||
+        bgam.len != m * m * d || bout.len != (2 * n + 4 + m) * d) {
+        PyErr_SetString(PyExc_ValueError, "indirect_ibvs: buffer sizes do not match n, p, q");
+        goto done;
+    }
+    const double *x = bx.buf, *Bp = bbp.buf, *Bz = bbz.buf, *Bpd = bbpd.buf, *Bzd = bbzd.buf;
+    const double *pxy = bpxy.buf, *pd = bpd.buf, *pdd = bpdd.buf, *pddd = bpddd.buf;
+    const double *v = bv.buf, *par = bpar.buf, *Gam = bgam.buf;
+    double *out = bout.buf;
+    double ratio = 0.0;
+    int proj[2] = {0, 0};
+    int singular = ibvs_core(x, Bp, Bz, Bpd, Bzd, pxy, a, a_dot, pd, pdd, pddd, v, par, Gam, out,
+                             n, p, q, flags, &ratio, proj);
+    result = Py_BuildValue("(Odii)", singular ? Py_True : Py_False, ratio, proj[0], proj[1]);
+done:
+    PyBuffer_Release(&bx); PyBuffer_Release(&bbp); PyBuffer_Release(&bbz);
+    PyBuffer_Release(&bbpd); PyBuffer_Release(&bbzd); PyBuffer_Release(&bpxy);
+    PyBuffer_Release(&bpd); PyBuffer_Release(&bpdd); PyBuffer_Release(&bpddd);
+    PyBuffer_Release(&bv); PyBuffer_Release(&bpar); PyBuffer_Release(&bgam);
+    PyBuffer_Release(&bout);
+    return result;
+}
+
+/* the paper 3R tensors (60 numbers, layout of Paper3R.tensors_reference) at q, w = v */
+static void paper3r_fill(const double *q, const double *w, double m, double *o) {
+    double w1 = w[0], w2 = w[1], w23 = w[1] + w[2];
+    double c1 = cos(q[0]), s1 = sin(q[0]), c2 = cos(q[1]), s2 = sin(q[1]);
+    double c23 = cos(q[1] + q[2]), s23 = sin(q[1] + q[2]);
+    double a = s1 * c2, b = c1 * s2, c = s1 * c23, d = c1 * s23;
+    double e = c1 * c2, f = s1 * s2, g = c1 * c23, h = s1 * s23;
+    double ad = e * w1 - f * w2, bd = e * w2 - f * w1, cd = g * w1 - h * w23, dd = g * w23 - h * w1;
+    double ed = -a * w1 - b * w2, fd = b * w1 + a * w2, gd = -c * w1 - d * w23, hd = d * w1 + c * w23;
+    const double vals[60] = {
+        -a, -b, 0.0, -c, -d, -d, -e, f, 0.0, -g, h, h,
+        m * e, -m * f, 0.0, m * g, -m * h, -m * h, -m * a, -m * b, 0.0, -m * c, -m * d, -m * d,
+        -ad, -bd, 0.0, -cd, -dd, -dd, -ed, fd, 0.0, -gd, hd, hd,
+        m * ed, -m * fd, 0.0, m * gd, -m * hd, -m * hd, -m * ad, -m * bd, 0.0, -m * cd, -m * dd, -m * dd,
+        0.0, m * c2, 0.0, 0.0, m * c23, m * c23,
+        0.0, -m * s2 * w2, 0.0, 0.0, -m * s23 * w23, -m * s23 * w23,
+    };
+    memcpy(o, vals, sizeof vals);
+}
+
+/* paper3r_tensors(q, v, sign, out): the closed-form kinematic regressor tensors of the
+ * paper's 3R arm, in the layout of Paper3R.tensors_reference (60 numbers: B_perp, B_perp_dot
+ * (2 x 2 x 4 x 3 flattened), then B_z and B_z_dot (2 x 2 x 3)). */
+static PyObject *paper3r_tensors(PyObject *self, PyObject *args) {
+    Py_buffer bq, bv, bout;
+    double m;
+    if (!PyArg_ParseTuple(args, "y*y*dw*", &bq, &bv, &m, &bout)) return NULL;
+    PyObject *result = NULL;
+    if (bq.len != 3 * sizeof(double) || bv.len != 3 * sizeof(double) ||
+        bout.len != 60 * sizeof(double)) {
+        PyErr_SetString(PyExc_ValueError, "paper3r_tensors: q, v need 3 numbers, out 60");
+        goto done;
+    }
+    paper3r_fill(bq.buf, bv.buf, m, bout.buf);
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bout);
+    return result;
+}
+
+/* sum_of_sines(t, terms, offset, out): p_d, p_d_dot, p_d_ddot (out: 9) of
+ * offset + sum_k A_k sin(w_k t + phi_k) per feature; terms: rows [feature, A, w, phi] */
+static PyObject *sum_of_sines(PyObject *self, PyObject *args) {
+    Py_buffer bterms, boff, bout;
+    double t;
+    if (!PyArg_ParseTuple(args, "dy*y*w*", &t, &bterms, &boff, &bout)) return NULL;
+    PyObject *result = NULL;
+    if (bterms.len % (4 * sizeof(double)) != 0 || boff.len != 3 * sizeof(double) ||
+        bout.len != 9 * sizeof(double)) {
+        PyErr_SetString(PyExc_ValueError, "sum_of_sines: terms (k, 4), offset (3), out (9)");
+        goto done;
+    }
+    const double *terms = bterms.buf, *off = boff.buf;
+    double *o = bout.buf;
+    Py_ssize_t k = bterms.len / (4 * sizeof(double));
+    for (int j = 0; j < 3; j++) {
+        o[j] = off[j];
+        o[3 + j] = 0.0;
+        o[6 + j] = 0.0;
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        int j = (int)terms[4 * i];
+        double amp = terms[4 * i + 1], omega = terms[4 * i + 2], arg = omega * t + terms[4 * i + 3];
+        double s = amp * sin(arg);
+        o[j] += s;
+        o[3 + j] += amp * omega * cos(arg);
+        o[6 + j] -= omega * omega * s;
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyBuffer_Release(&bterms); PyBuffer_Release(&boff); PyBuffer_Release(&bout);
+    return result;
+}
+
+/* paper3r_dynamic(q, v, v_r, a_r, out): the paper 3R Slotine-Li regressor Y_d (3 x 6) in the
+ * layout of Paper3RDynamic.regressor_reference */
+static PyObject *paper3r_dynamic(PyObject *self, PyObject *args) {
+    Py_buffer bq, bv, bw, bb, bout;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*w*", &bq, &bv, &bw, &bb, &bout)) return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t d3 = 3 * sizeof(double);
+    if (bq.len != d3 || bv.len != d3 || bw.len != d3 || bb.len != d3 ||
+        bout.len != 18 * (Py_ssize_t)sizeof(double)) {
+        PyErr_SetString(PyExc_ValueError, "paper3r_dynamic: 3-vectors in, 18 numbers out");
+        goto done;
+    }
+    const double *q = bq.buf, *vv = bv.buf, *w = bw.buf, *b = bb.buf;
+    double *o = bout.buf;
+    double q2 = q[1], q3 = q[2], v1 = vv[0], v2 = vv[1], v3 = vv[2];
+    double w1 = w[0], w2 = w[1], w3 = w[2], b1 = b[0], b2 = b[1], b3 = b[2];
+    double c2 = cos(q2), s2 = sin(q2), c3 = cos(q3), s3 = sin(q3);
+    double c23 = cos(q2 + q3), s23 = sin(q2 + q3);
+    double s223 = s2 * c23 + c2 * s23;
+    double P = v1 * w2 + v2 * w1, Q = v1 * w3 + v3 * w1, R = v1 * w1;
+    double cs2 = c2 * s2, cs23 = c23 * s23, c2s23 = c2 * s23, b23 = b2 + b3;
+    const double vals[18] = {
+        b1, c2 * c2 * b1 - cs2 * P, c23 * c23 * b1 - cs23 * (P + Q),
+        2.0 * c2 * c23 * b1 - s223 * P - c2s23 * Q, 0.0, 0.0,
+        0.0, b2 + cs2 * R, b23 + cs23 * R,
+        c3 * (2.0 * b2 + b3) + s223 * R - s3 * (v2 * w3 + v3 * w2 + v3 * w3), c2, c23,
+        0.0, 0.0, b23 + cs23 * R, c3 * b2 + c2s23 * R + s3 * v2 * w2, 0.0, c23,
+    };
+    memcpy(o, vals, sizeof vals);
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bw);
+    PyBuffer_Release(&bb); PyBuffer_Release(&bout);
+    return result;
+}
+
+/* slotine_li(Y, a_hat, sigma, K_D, gamma, tau, a_dot): tau = Y a_hat - K_D sigma,
+ * a_dot = -gamma Y^T sigma (Y: n x d) */
+static PyObject *slotine_li(PyObject *self, PyObject *args) {
+    Py_buffer bY, ba, bs, bK, bG, bt, bad;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*w*w*", &bY, &ba, &bs, &bK, &bG, &bt, &bad))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t dd = sizeof(double), n = bs.len / dd, d = ba.len / dd;
+    if (n < 1 || d < 1 || d > MAXP || bY.len != n * d * dd || bK.len != n * n * dd ||
+        bG.len != d * d * dd || bt.len != n * dd || bad.len != d * dd) {
+        PyErr_SetString(PyExc_ValueError, "slotine_li: buffer sizes do not match");
+        goto done;
+    }
+    const double *Y = bY.buf, *ah = ba.buf, *sg = bs.buf, *K = bK.buf, *G = bG.buf;
+    double *tau = bt.buf, *adot = bad.buf, phi[MAXP];
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double s = 0.0;
+        for (Py_ssize_t k = 0; k < d; k++) s += Y[i * d + k] * ah[k];
+        for (Py_ssize_t j = 0; j < n; j++) s -= K[i * n + j] * sg[j];
+        tau[i] = s;
+    }
+    for (Py_ssize_t k = 0; k < d; k++) {
+        double s = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) s += sg[i] * Y[i * d + k];
+        phi[k] = s;
+    }
+    for (Py_ssize_t r = 0; r < d; r++) {
+        double s = 0.0;
+        for (Py_ssize_t k = 0; k < d; k++) s += G[r * d + k] * phi[k];
+        adot[r] = -s;
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyBuffer_Release(&bY); PyBuffer_Release(&ba); PyBuffer_Release(&bs);
+    PyBuffer_Release(&bK); PyBuffer_Release(&bG); PyBuffer_Release(&bt);
+    PyBuffer_Release(&bad);
+    return result;
+}
+
+/* cascade_kinematic(t, xk, q, v, p_b, p_b_dot, cam, beta, terms, offset, B_perp, B_z,
+ *                   B_perp_dot, B_z_dot, par, gamma, out, n, p, q, flags, paper_sign)
+ * The ideal cascade's kinematic side in one call (CascadeRunner's compiled right-hand side):
+ * the law (7) features and area rate of the target at p_b (camera cam = [R row-major (9),
+ * centre (3), fa_x, fa_y, O_x, O_y], beta), the SumOfSines reference at t (terms, offset as
+ * in sum_of_sines), the kinematic regressor tensors (the paper 3R closed form when
+ * paper_sign != 0, else the B arrays given) and the indirect loop (par, gamma, flags as in
+ * indirect_ibvs).
+ * out (4n + ... ): [u (n), u_dot (n), xk_dot (2 + p + q), e_o (2), p_v (3), a_dot,
+ *                   p_d (3), p_d_dot (3), p_d_ddot (3)]
+ * returns (status, ratio, proj_perp, proj_z): status 0 ok, 1 singular J*_hat, 2 the target is
+ * not in front of the camera (the caller's Python path then raises the right stop).
+ */
+static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
+    Py_buffer bx, bq, bv, bp, bpd, bcam, bterms, boff, bbp, bbz, bbpd, bbzd, bpar, bgam, bout;
+    double t, beta, paper_sign;
+    int n, p, q, flags;
+    if (!PyArg_ParseTuple(args, "dy*y*y*y*y*y*dy*y*y*y*y*y*y*y*w*iiiid", &t, &bx, &bq, &bv, &bp,
+                          &bpd, &bcam, &beta, &bterms, &boff, &bbp, &bbz, &bbpd, &bbzd, &bpar,
+                          &bgam, &bout, &n, &p, &q, &flags, &paper_sign))
+        return NULL;
+    PyObject *result = NULL;
+    int m = p + q;
+    Py_ssize_t d = sizeof(double);
+    int paper = paper_sign != 0.0;
+    if (n < 3 || n > MAXN || m > MAXP || bx.len != (2 + m) * d || bq.len != n * d ||
+        bv.len != n * d || bp.len != 3 * d || bpd.len != 3 * d || bcam.len != 16 * d ||
+        bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != 17 * d ||
+        bgam.len != m * m * d || bout.len != (2 * n + 17 + m) * d ||
+        (paper && (n != 3 || p != 4 || q != 2)) ||
+        (!paper && (bbp.len != 2 * p * n * d || bbz.len != q * n * d || bbpd.len != bbp.len ||
+                    bbzd.len != bbz.len))) {
+        PyErr_SetString(PyExc_ValueError, "cascade_kinematic: buffer sizes do not match");
+        goto done;
+    }
+    const double *pb = bp.buf, *pbd = bpd.buf, *cam = bcam.buf;
+    double *out = bout.buf;
+    /* law (7): features and the measured area rate (Camera.measure) */
+    double dx = pb[0] - cam[9], dy = pb[1] - cam[10], dz = pb[2] - cam[11];
+    double zc = cam[6] * dx + cam[7] * dy + cam[8] * dz;
+    if (!(zc > 0.0)) {
+        result = Py_BuildValue("(idii)", 2, 0.0, 0, 0);
+        goto done;
+    }
+    double inv_bz = 1.0 / (beta * zc), a = inv_bz * inv_bz;
+    double a_dot = -2.0 * beta * a * inv_bz * (cam[6] * pbd[0] + cam[7] * pbd[1] + cam[8] * pbd[2]);
+    double pxy[2] = {cam[12] * (cam[0] * dx + cam[1] * dy + cam[2] * dz) / zc + cam[14],
+                     cam[13] * (cam[3] * dx + cam[4] * dy + cam[5] * dz) / zc + cam[15]};
+    double *pv = out + 2 * n + 4 + m;
+    pv[0] = pxy[0]; pv[1] = pxy[1]; pv[2] = a; pv[3] = a_dot;
+    /* the reference (SumOfSines) */
+    double *ref = pv + 4;
+    const double *terms = bterms.buf, *off = boff.buf;
+    for (int j = 0; j < 3; j++) { ref[j] = off[j]; ref[3 + j] = 0.0; ref[6 + j] = 0.0; }
+    for (Py_ssize_t i = 0; i < bterms.len / (4 * d); i++) {
+        int j = (int)terms[4 * i];
+        double amp = terms[4 * i + 1], omega = terms[4 * i + 2], arg = omega * t + terms[4 * i + 3];
+        double sv = amp * sin(arg);
+        ref[j] += sv;
+        ref[3 + j] += amp * omega * cos(arg);
+        ref[6 + j] -= omega * omega * sv;
+    }
+    /* the tensors and the loop */
+    const double *Bp = bbp.buf, *Bz = bbz.buf, *Bpd = bbpd.buf, *Bzd = bbzd.buf;
+    double T[60];
+    if (paper) {
+        paper3r_fill(bq.buf, bv.buf, paper_sign, T);
+        Bp = T; Bpd = T + 24; Bz = T + 48; Bzd = T + 54;
+    }
+    double ratio = 0.0;
+    int proj[2] = {0, 0};
+    int singular = ibvs_core(bx.buf, Bp, Bz, Bpd, Bzd, pxy, a, a_dot, ref, ref + 3, ref + 6,
+                             bv.buf, bpar.buf, bgam.buf, out, n, p, q, flags, &ratio, proj);
+    result = Py_BuildValue("(idii)", singular, ratio, proj[0], proj[1]);
+done:
+    PyBuffer_Release(&bx); PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bp);
+    PyBuffer_Release(&bpd); PyBuffer_Release(&bcam); PyBuffer_Release(&bterms);
+    PyBuffer_Release(&boff); PyBuffer_Release(&bbp); PyBuffer_Release(&bbz);
+    PyBuffer_Release(&bbpd); PyBuffer_Release(&bbzd); PyBuffer_Release(&bpar);
+    PyBuffer_Release(&bgam); PyBuffer_Release(&bout);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"cascade_kinematic", cascade_kinematic, METH_VARARGS,
+     "The ideal cascade's kinematic side in one call; see the C source."},
+    {"sum_of_sines", sum_of_sines, METH_VARARGS, "A SumOfSines reference; see the C source."},
+    {"paper3r_dynamic", paper3r_dynamic, METH_VARARGS,
+     "The paper 3R Slotine-Li regressor (3 x 6); see the C source."},
+    {"slotine_li", slotine_li, METH_VARARGS, "The Slotine-Li torque and update; see the C source."},
+    {"paper3r_tensors", paper3r_tensors, METH_VARARGS,
+     "The paper 3R kinematic regressor tensors (60 numbers); see the C source."},
+    {"indirect_ibvs", indirect_ibvs, METH_VARARGS,
+     "One evaluation of IndirectAdaptiveIBVS (standard options); see the C source."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernels",
+                                    "Compiled kernels of vservo's built-in controllers.", -1,
+                                    methods};
+
+PyMODINIT_FUNC PyInit__kernels(void) { return PyModule_Create(&module); }

@@ -1,0 +1,125 @@
+"""The ideal cascade's right-hand side through the compiled kernels (the integrators' hot path).
+
+For a :class:`~vservo.runner.CascadeRunner` (no realism option) whose kinematic loop is the
+built-in :class:`~vservo.controllers.indirect_ibvs.IndirectAdaptiveIBVS` with its standard
+options, with the law (7) camera and a :class:`~vservo.reference.SumOfSines` reference, one
+evaluation ``ẋ = f(t, x)`` makes four calls instead of some forty:
+
+1. Pinocchio: the target's position and velocity on the plant;
+2. ``_kernels.cascade_kinematic``: the features and area rate, the reference, the kinematic
+   regressor tensors (the paper 3R closed form in C; other parameterizations pass the tensors
+   their ``tensors`` computes) and the indirect loop with its closed-form u̇;
+3. the dynamic loop's ``compute`` (any dynamic loop; Slotine-Li runs its compiled kernel);
+4. Pinocchio: the plant's ABA.
+
+It computes the same equations as the runner's Python evaluation
+(``CascadeRunner._evaluate_full``), to rounding; ``tests/test_compiled.py`` holds them to 1e-9.
+Anything else (a plugin loop, an option outside the kernel, the realistic runner) uses the
+Python evaluation, unchanged. A state where the kernel reports a singular Ĵ* or a target not
+in front of the camera is re-evaluated by the Python path, which raises the stop with its
+usual reason.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vservo.camera import Camera
+from vservo.controllers.base import DynamicInput, VelocityReference
+from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
+from vservo.kernels import compiled as kernels
+from vservo.kinematic_regressors import Paper3R
+from vservo.reference import SumOfSines
+
+__all__ = ["CompiledRHS"]
+
+
+class CompiledRHS:
+    """``ẋ = f(t, x)`` of an eligible runner through the kernels (module docs).
+
+    Build it with :meth:`for_runner`, which returns None for a runner it cannot serve.
+    """
+
+    def __init__(self, runner: Any) -> None:
+        kin = runner.kinematic
+        cam = runner.camera
+        self.runner = runner
+        self.n = runner.plant.n
+        self.p, self.q = kin.regressor_.n_perp, kin.regressor_.n_z
+        self.m = self.p + self.q
+        self.cam = np.array([*cam._r, *cam._c, *cam._f])  # R, centre, fα, O (Camera.measure)
+        self.beta = float(runner.beta)
+        self.terms = np.ascontiguousarray(runner.reference._terms_array)
+        self.offset = np.ascontiguousarray(runner.reference.offset, float)
+        self.paper_sign = kin.regressor_._sign if type(kin.regressor_) is Paper3R else 0.0
+        self.none = np.zeros(0)
+        self.sk, self.sd = runner._sk, runner._sd
+
+    @classmethod
+    def for_runner(cls, runner: Any) -> CompiledRHS | None:
+        """The compiled right-hand side of ``runner``, or None when it does not apply."""
+        from vservo.runner import CascadeRunner
+
+        kin = runner.kinematic
+        eligible = (
+            kernels is not None
+            and type(runner) is CascadeRunner
+            and type(kin) is IndirectAdaptiveIBVS
+            and kin.kernel_ is not None
+            and type(runner.camera) is Camera
+            and type(runner.reference) is SumOfSines
+        )
+        return cls(runner) if eligible else None
+
+    def evaluate(self, t: float, x: np.ndarray):
+        """``(ẋ, (kin, p_v, p_d, ref, τ, kdiag, ddiag))`` at ``(t, x)``, as
+        ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
+        runner, n, m = self.runner, self.n, self.m
+        kin = runner.kinematic
+        q, v = x[:n], x[n : 2 * n]
+        target = runner.plant.target_kinematics(q, v, runner._data)
+        if self.paper_sign:
+            B = (self.none, self.none, self.none, self.none)
+        else:
+            B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
+        out = np.empty(2 * n + 17 + m)
+        status, ratio, proj_perp, proj_z = kernels.cascade_kinematic(
+            float(t),
+            x[self.sk],
+            q,
+            v,
+            target.p,
+            np.ascontiguousarray(target.p_dot),
+            self.cam,
+            self.beta,
+            self.terms,
+            self.offset,
+            *B,
+            kin.kernel_par_,
+            kin.gamma_,
+            out,
+            n,
+            self.p,
+            self.q,
+            kin.kernel_flags_,
+            self.paper_sign,
+        )
+        if status:  # singular Ĵ* or target not in view: the Python path raises the stop
+            return runner._evaluate_full(t, x)[:2]
+        ref = VelocityReference(out[:n], out[n : 2 * n])
+        tau, xd_dot, ddiag = runner.dynamic.compute(t, x[self.sd], DynamicInput(q, v, *ref))
+        x_dot = np.empty(x.size)
+        x_dot[:n] = v
+        x_dot[n : 2 * n] = runner.plant.forward_dynamics(q, v, tau, runner._data)
+        x_dot[self.sk] = out[2 * n : 2 * n + 2 + m]
+        x_dot[self.sd] = xd_dot
+        at = 2 * n + 2 + m  # e_o, then p_v and ȧ, then p_d
+        kdiag = {
+            "e_o": out[at : at + 2],
+            "jacobian_ratio": ratio,
+            "projection_perp": proj_perp,
+            "projection_z": proj_z,
+        }
+        return x_dot, (target, out[at + 2 : at + 5], out[at + 6 : at + 9], ref, tau, kdiag, ddiag)

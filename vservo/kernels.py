@@ -1,0 +1,26 @@
+"""The compiled kernels of the built-in controllers, camera and reference, or None.
+
+``vservo._kernels`` is a small C extension (``vservo/_kernels.c``, plain C on the Python API:
+no numpy headers, no Pinocchio headers) built by ``pip install`` when a C compiler is there.
+Each kernel has a Python reference beside it, the specification it is tested against to 1e-9
+(``tests/test_kernels.py``): ``IndirectAdaptiveIBVS.compute_reference``,
+``Paper3R.tensors_reference``, ``Paper3RDynamic.regressor_reference``,
+``SumOfSines.evaluate_reference``, and :mod:`vservo.compiled` against the runner's Python
+evaluation. Without the extension, or with the environment variable ``VSERVO_KERNELS=0``,
+every built-in runs its Python reference (slower, same results to rounding).
+"""
+
+from __future__ import annotations
+
+import os
+from types import ModuleType
+
+__all__ = ["compiled"]
+
+compiled: ModuleType | None
+try:
+    from vservo import _kernels as compiled
+except ImportError:  # pragma: no cover - depends on the install
+    compiled = None
+if os.environ.get("VSERVO_KERNELS", "1") == "0":
+    compiled = None
