@@ -110,3 +110,12 @@ def test_vservo_kernels_0_turns_the_kernels_off():
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
     )
     assert out.stdout.split() == ["True", "True", "True"]
+
+
+def test_a_strided_state_is_evaluated_as_its_values():
+    """solve_ivp hands out columns of its solution array: not contiguous."""
+    runner = _paper().runner()
+    x = runner.initial_state()
+    strided = np.repeat(x, 3)[::3]
+    assert not strided.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(runner.rhs(0.2, strided), runner.rhs(0.2, x))

@@ -198,3 +198,18 @@ def test_the_slotine_li_kernel_is_its_two_equations(source, regressor):
         np.testing.assert_allclose(tau, Y @ a_hat - K_D @ sigma, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(a_dot, -gamma @ (Y.T @ sigma), rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(diag["sigma"], sigma)
+
+
+def test_strided_and_integer_inputs_reach_the_kernels_as_float64():
+    """The kernels read raw float64 buffers: a strided view or an integer array must be
+    converted, never reinterpreted."""
+    ctrl, robot = _controller("paper_3r", "corrected", "measured", "euclidean", (None, None))
+    x, inp = _inputs(ctrl, robot, np.random.default_rng(5))
+    strided = np.repeat(x, 2)[::2]  # the same numbers, not contiguous
+    assert not strided.flags["C_CONTIGUOUS"]
+    ints = inp._replace(q=np.array([0, -1, 2]), p_d=np.array([200, -50, 100]))
+    for args in ((strided, inp), (x, ints)):
+        fast, fast_dot, _ = ctrl.compute(0.5, *args)
+        ref, ref_dot, _ = ctrl.compute_reference(0.5, *args)
+        np.testing.assert_allclose(fast.u, ref.u, rtol=1e-9)
+        np.testing.assert_allclose(fast_dot, ref_dot, rtol=1e-9, atol=1e-12)

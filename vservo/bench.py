@@ -26,6 +26,7 @@ from vservo.controllers import IndirectAdaptiveIBVS, SlotineLiAdaptive
 from vservo.dynamic_regressors import BaseParameters
 from vservo.experiment import load_experiment
 from vservo.integrators import make_integrator
+from vservo.kernels import compiled as kernels
 from vservo.kinematic_regressors import CameraOnly
 from vservo.provenance import provenance
 from vservo.reference import SumOfSines
@@ -155,6 +156,13 @@ def run_benchmarks(quick: bool = False, stream: TextIO | None = None) -> dict[st
         "(the rhs is bound by such call overheads; scale figures by it across machines)"
     )
 
+    state = (
+        "compiled (vservo._kernels)"
+        if kernels is not None
+        else "off: the Python reference (not built, or VSERVO_KERNELS=0)"
+    )
+    say(f"kernels: {state}")
+
     say("\n1. rhs cost (median µs per closed-loop derivative)")
     paper = load_experiment().runner()
     panda = panda_runner()
@@ -170,6 +178,7 @@ def run_benchmarks(quick: bool = False, stream: TextIO | None = None) -> dict[st
     for label, integrator in (
         ("rk4 1 ms", make_integrator("rk4", dt=1e-3)),
         ("adaptive (defaults)", make_integrator("adaptive")),
+        ("adaptive bs23", make_integrator("adaptive", method="bs23")),
     ):
         exp = load_experiment()
         exp.integrator = integrator

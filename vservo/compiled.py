@@ -78,6 +78,7 @@ class CompiledRHS:
         ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
         runner, n, m = self.runner, self.n, self.m
         kin = runner.kinematic
+        x = np.ascontiguousarray(x, dtype=float)  # the kernels read raw float64 buffers
         q, v = x[:n], x[n : 2 * n]
         target = runner.plant.target_kinematics(q, v, runner._data)
         if self.paper_sign:

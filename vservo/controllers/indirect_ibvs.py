@@ -84,6 +84,11 @@ NULLSPACE_TASKS = ("joint_centering",)
 SAFEGUARDS = ("damped", "hadamard")
 
 
+def _f64(a) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (no copy when it already is one)."""
+    return np.ascontiguousarray(a, dtype=float)
+
+
 def _S(r_o: np.ndarray, a: float) -> np.ndarray:
     """``S`` of (31) with ``r_o = p_xyo − O_c``: ``Ĵ* = S [Ĵ⊥; ĵ_z]``."""
     sa = a**0.5
@@ -354,19 +359,20 @@ class IndirectAdaptiveIBVS(KinematicController):
         n, p, m = self.n_, self.regressor_.n_perp, x.size - 2
         B_perp, B_z, B_perp_dot, B_z_dot = self.regressor_.tensors(inp.q, inp.v)
         out = np.empty(2 * n + 4 + m)
+        f64 = _f64  # the kernel reads raw C-contiguous float64 buffers
         singular, ratio, proj_perp, proj_z = self.kernel_(
-            x,
-            np.ascontiguousarray(B_perp),
-            np.ascontiguousarray(B_z),
-            np.ascontiguousarray(B_perp_dot),
-            np.ascontiguousarray(B_z_dot),
-            inp.p_xy,
+            f64(x),
+            f64(B_perp),
+            f64(B_z),
+            f64(B_perp_dot),
+            f64(B_z_dot),
+            f64(inp.p_xy),
             inp.a,
             inp.a_dot,
-            inp.p_d,
-            inp.p_d_dot,
-            inp.p_d_ddot,
-            inp.v,
+            f64(inp.p_d),
+            f64(inp.p_d_dot),
+            f64(inp.p_d_ddot),
+            f64(inp.v),
             self.kernel_par_,
             self.gamma_,
             out,

@@ -87,8 +87,8 @@ class SlotineLiAdaptive(DynamicController):
         self.regressor_ = build_regressor(self.regressor, ctx)
         d = self.regressor_.n_params
         self.a_d0_ = as_vector(self.a_d0, d, "a_d0")
-        self.K_D_ = as_spd_matrix(self.K_D, ctx.n, "K_D")
-        self.gamma_d_ = as_spd_matrix(self.gamma_d, d, "gamma_d")
+        self.K_D_ = np.ascontiguousarray(as_spd_matrix(self.K_D, ctx.n, "K_D"), dtype=float)
+        self.gamma_d_ = np.ascontiguousarray(as_spd_matrix(self.gamma_d, d, "gamma_d"), dtype=float)
         self.omega2_max_ = None
         if self.adaptation_bandwidth is not None:
             try:
@@ -122,7 +122,13 @@ class SlotineLiAdaptive(DynamicController):
         else:  # the same two lines, compiled
             tau, a_d_dot = np.empty(sigma.size), np.empty(x.size)
             kernels.slotine_li(
-                np.ascontiguousarray(Y), x, sigma, self.K_D_, self.gamma_d_, tau, a_d_dot
+                np.ascontiguousarray(Y, dtype=float),
+                np.ascontiguousarray(x, dtype=float),
+                np.ascontiguousarray(sigma, dtype=float),
+                self.K_D_,
+                self.gamma_d_,
+                tau,
+                a_d_dot,
             )
         diagnostics = {"sigma": sigma}
         if self.omega2_max_ is not None:
