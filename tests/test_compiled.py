@@ -74,7 +74,7 @@ def _paper(**changes):
             "kinematic_loop": {
                 "params": {
                     **_paper().config["kinematic_loop"]["params"],
-                    "safeguard": {"type": "damped", "lambda": 5.0},
+                    "safeguard": {"type": "hadamard", "min_ratio": 0.1},
                 }
             }
         },

@@ -23,7 +23,7 @@ kernels = pytest.importorskip("vservo._kernels", reason="the compiled kernels ar
 ROBOTS = {"paper_3r": ("paper_3r", {"type": "paper_3r"}), "ur5": ("ur5", "camera_only")}
 
 
-def _controller(robot_name, az_law, area_rate, projection, bounds):
+def _controller(robot_name, az_law, area_rate, projection, bounds, safeguard=None):
     source, parameterization = ROBOTS[robot_name]
     robot = Robot.load(source)
     reg = make_kinematic_regressor(parameterization, robot)
@@ -44,6 +44,7 @@ def _controller(robot_name, az_law, area_rate, projection, bounds):
         az_law=az_law,
         principal_point=[3.0, -2.0],
         area_rate=area_rate,
+        safeguard=safeguard,
     )
     ctrl.configure(ControllerContext(robot))
     return ctrl, robot
@@ -118,21 +119,36 @@ def test_a_singular_estimate_stops_in_both_paths_with_the_same_message():
     assert "singular at t = 1.2500 s" in messages[0]
 
 
+@pytest.mark.parametrize("robot_name", list(ROBOTS))
+def test_the_damped_inverse_kernel_is_the_reference(robot_name):
+    damped = {"type": "damped", "lambda": [20.0, 30.0, 50.0]}
+    ctrl, robot = _controller(
+        robot_name, "corrected", "measured", "euclidean", ([2.0, 4.0], [0.03, 0.06]), damped
+    )
+    assert ctrl.kernel_ is not None
+    rng = np.random.default_rng(12)
+    for _ in range(30):
+        x, inp = _inputs(ctrl, robot, rng)
+        ref, x_dot, diag = ctrl.compute_reference(0.5, x, inp)
+        fast, fast_dot, fast_diag = ctrl.compute(0.5, x, inp)
+        for got, want in ((fast.u, ref.u), (fast.u_dot, ref.u_dot), (fast_dot, x_dot)):
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+        assert fast_diag["jacobian_ratio"] == pytest.approx(diag["jacobian_ratio"], rel=1e-9)
+
+
 @pytest.mark.parametrize(
-    "option",
+    ("robot_name", "option"),
     [
-        {"safeguard": {"type": "damped", "lambda": 5.0}},
-        {"safeguard": {"type": "hadamard", "min_ratio": 0.1}},
+        ("ur5", {"nullspace": {"type": "joint_centering", "gain": 1.0}}),
+        ("paper_3r", {"safeguard": {"type": "hadamard", "min_ratio": 0.1}}),
     ],
 )
-def test_options_outside_the_kernel_run_the_reference(option):
-    robot = Robot.load("paper_3r")
+def test_options_outside_the_kernel_run_the_reference(robot_name, option):
+    source, parameterization = ROBOTS[robot_name]
+    robot = Robot.load(source)
+    reg = make_kinematic_regressor(parameterization, robot)
     ctrl = IndirectAdaptiveIBVS(
-        [-5.67, -4.35, 9.82, 7.53],
-        [0.027, 0.021],
-        {"type": "paper_3r"},
-        p_xyo0=[210.0, 0.0],
-        **option,
+        np.ones(reg.n_perp), np.full(reg.n_z, 0.03), reg, p_xyo0=[210.0, 0.0], **option
     )
     ctrl.configure(ControllerContext(robot))
     assert ctrl.kernel_ is None

@@ -115,10 +115,13 @@ static int ibvs_core(const double *x, const double *Bp, const double *Bz, const 
     double ex = px - pdx, ey = py - pdy, e_a = a - pda;
     double eox = xo - px, eoy = yo - py, exo = xo - pdx, eyo = yo - pdy;
     double nu[3] = {vdx - (k00 * exo + k01 * eyo), vdy - (k10 * exo + k11 * eyo), vda - ka * e_a};
+    /* the inverse: of J*_hat (n = 3), of J*_hat J*_hat^T (n > 3), or damped: of
+     * J*_hat J*_hat^T + Lambda^2 (any n; u = J*_hat^T w), the Hadamard ratio of the undamped */
+    const int damped = flags & 32, pinv = damped || n > 3;
     double F[9], inv[9], w[3], u[MAXN];
     for (int r = 0; r < 3; r++)
         for (int c = 0; c < 3; c++) {
-            if (n == 3) F[3 * r + c] = A[r][c];
+            if (!pinv) F[3 * r + c] = A[r][c];
             else {
                 double s = 0.0;
                 for (int j = 0; j < n; j++) s += A[r][j] * A[c][j];
@@ -126,10 +129,25 @@ static int ibvs_core(const double *x, const double *Bp, const double *Bz, const 
             }
         }
     int ok;
-    double ratio = inverse3(F, inv, &ok);
+    double ratio;
+    if (damped) {
+        double H[9], scratch[9];
+        for (int k = 0; k < 9; k++) H[k] = F[k];
+        if (n == 3)
+            for (int r = 0; r < 3; r++)
+                for (int c = 0; c < 3; c++) H[3 * r + c] = A[r][c];
+        ratio = inverse3(H, scratch, &ok);
+        for (int r = 0; r < 3; r++) F[4 * r] += par[16 + r];
+        double ratio_M = inverse3(F, inv, &ok);
+        *ratio_out = ratio_M;
+        if (!ok || !(ratio_M >= par[15])) return 1;
+    } else {
+        ratio = inverse3(F, inv, &ok);
+        *ratio_out = ratio;
+        if (!ok || !(ratio >= par[15])) return 1;
+    }
     *ratio_out = ratio;
-    if (!ok || !(ratio >= par[15])) return 1;
-    if (n == 3) matvec3(inv, nu, u);
+    if (!pinv) matvec3(inv, nu, u);
     else {
         matvec3(inv, nu, w);
         for (int j = 0; j < n; j++) u[j] = A[0][j] * w[0] + A[1][j] * w[1] + A[2][j] * w[2];
@@ -192,14 +210,14 @@ static int ibvs_core(const double *x, const double *Bp, const double *Bz, const 
                         ada - ka * (a_dot - vda)};
     double *u_dot = out + n;
     double rhs[3], sol[3];
-    if (n == 3) {
+    if (!pinv) {
         for (int r = 0; r < 3; r++) {
             double s = 0.0;
             for (int j = 0; j < n; j++) s += Ad[r][j] * u[j];
             rhs[r] = nu_dot[r] - s;
         }
         matvec3(inv, rhs, u_dot);
-    } else {
+    } else { /* w_dot = M^-1 (nu_dot - M_dot w), M_dot w = Ad u + A Ad^T w */
         double Adtw[MAXN];
         for (int j = 0; j < n; j++) Adtw[j] = Ad[0][j] * w[0] + Ad[1][j] * w[1] + Ad[2][j] * w[2];
         for (int r = 0; r < 3; r++) {
@@ -227,12 +245,13 @@ static int ibvs_core(const double *x, const double *Bp, const double *Bz, const 
  *   x      (2 + p + q)    [x_o, y_o, a_perp, a_z]
  *   B_perp (2, p, n), B_z (q, n) and their rates (kinematic regressor tensors)
  *   p_xy (2), a, a_dot, p_d, p_d_dot, p_d_ddot (3 each), v (n): the loop's inputs
- *   par    (17)           [K_k00, K_k01, K_k10, K_k11, k_a, K_o00, K_o01, K_o10, K_o11,
- *                          O_x, O_y, perp_lo, perp_hi, z_lo, z_hi, singular_tol, (unused)]
+ *   par    (20)           [K_k00, K_k01, K_k10, K_k11, k_a, K_o00, K_o01, K_o10, K_o11,
+ *                          O_x, O_y, perp_lo, perp_hi, z_lo, z_hi, singular_tol,
+ *                          lambda_x^2, lambda_y^2, lambda_a^2 (damped), (unused)]
  *   gamma  ((p+q)^2)      block-diagonal adaptation gain
  *   out    (2n + 2 + p + q + 2), written: [u, u_dot, x_dot, e_o]
  *   flags  bit 0 printed a_z law, bit 1 model area rate, bit 2 perp bounds, bit 3 z bounds,
- *          bit 4 Gamma-weighted projection
+ *          bit 4 Gamma-weighted projection, bit 5 damped inverse
  * returns (singular: bool, ratio, projection_perp, projection_z)
  */
 static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
@@ -249,7 +268,7 @@ static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
     if (n < 3 || n > MAXN || p < 0 || q < 0 || m > MAXP || bx.len != (2 + m) * d ||
         bbp.len != 2 * p * n * d || bbz.len != q * n * d || bbpd.len != bbp.len ||
         bbzd.len != bbz.len || bpxy.len != 2 * d || bpd.len != 3 * d || bpdd.len != 3 * d ||
-        bpddd.len != 3 * d || bv.len != n * d || bpar.len != 17 * d ||
+        bpddd.len != 3 * d || bv.len != n * d || bpar.len != 20 * d ||
         bgam.len != m * m * d || bout.len != (2 * n + 4 + m) * d) {
         PyErr_SetString(PyExc_ValueError, "indirect_ibvs: buffer sizes do not match n, p, q");
         goto done;
@@ -452,7 +471,7 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     int paper = paper_sign != 0.0;
     if (n < 3 || n > MAXN || m > MAXP || bx.len != (2 + m) * d || bq.len != n * d ||
         bv.len != n * d || bp.len != 3 * d || bpd.len != 3 * d || bcam.len != 16 * d ||
-        bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != 17 * d ||
+        bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != 20 * d ||
         bgam.len != m * m * d || bout.len != (2 * n + 17 + m) * d ||
         (paper && (n != 3 || p != 4 || q != 2)) ||
         (!paper && (bbp.len != 2 * p * n * d || bbz.len != q * n * d || bbpd.len != bbp.len ||

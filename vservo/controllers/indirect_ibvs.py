@@ -315,7 +315,7 @@ class IndirectAdaptiveIBVS(KinematicController):
         """Use the compiled kernel for the standard options (the reference otherwise)."""
         self.kernel_ = None
         m = self.regressor_.n_perp + self.regressor_.n_z
-        if kernels is None or self.extended_ or self.min_ratio_ is not None:
+        if kernels is None or self.ns_gain_ is not None or self.min_ratio_ is not None:
             return
         if self.n_ > 64 or m > 256:
             return
@@ -323,9 +323,11 @@ class IndirectAdaptiveIBVS(KinematicController):
         (o00, o01), (o10, o11) = self.K_o_floats_
         lo_p, hi_p = self.bounds_perp_ or (0.0, 0.0)
         lo_z, hi_z = self.bounds_z_ or (0.0, 0.0)
+        damped = self.damping_ is not None
+        lam2 = np.diag(self.damping_).tolist() if damped else [0.0, 0.0, 0.0]
         self.kernel_par_ = np.array(
             [k00, k01, k10, k11, k_a, o00, o01, o10, o11, *self.O_, lo_p, hi_p, lo_z, hi_z,
-             self.singular_tol_, 0.0]
+             self.singular_tol_, *lam2, 0.0]
         )  # fmt: skip
         self.kernel_flags_ = (
             int(self.printed_)
@@ -333,6 +335,7 @@ class IndirectAdaptiveIBVS(KinematicController):
             | 4 * int(self.bounds_perp_ is not None)
             | 8 * int(self.bounds_z_ is not None)
             | 16 * int(self.projection == "gamma")
+            | 32 * int(damped)
         )
         self.gamma_ = np.ascontiguousarray(self.gamma_)
         self.kernel_ = kernels.indirect_ibvs
