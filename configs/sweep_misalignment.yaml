@@ -9,8 +9,11 @@
 # (an ideal velocity-controlled robot, theta_dot = u); the indirect scheme also with its rank
 # safeguard (damped inverse; lambda in px/rad, px/rad, px^2/rad per row).
 #
-# Resolution: 15 deg steps, a 20 s horizon (window: the last 5 s) to keep the sweep to minutes
-# on a laptop; the paper runs 30 s.
+# Resolution: 15 deg steps, a 20 s horizon (window: the last 5 s) to keep the sweep to a minute
+# on 2 cores; the paper runs 30 s. The error-controlled integrator, as in the shipped runs: with
+# RK4 at 1 ms (the paper's) a diverging run may "run to the end" with absurd values, and whether
+# it does changes with the last bits of the arithmetic; the adaptive one stops it on step-size
+# underflow, the same way on every machine (verdicts unchanged by the compiled kernels).
 name: sweep_misalignment
 description: >-
   Convergence region over camera misalignment -180..180 deg (15 deg steps): indirect adaptive
@@ -18,7 +21,7 @@ description: >-
   kinematic loop alone.
 base: paper_3r.yaml
 overrides:
-  simulation: {duration: 20.0, metrics_window: 5.0, integrator: rk4, dt: 0.001}   # as the paper
+  simulation: {duration: 20.0, metrics_window: 5.0, integrator: adaptive}
 seed: 2024
 
 parameters:
