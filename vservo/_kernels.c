@@ -332,21 +332,9 @@ done:
     return result;
 }
 
-/* sum_of_sines(t, terms, offset, out): p_d, p_d_dot, p_d_ddot (out: 9) of
- * offset + sum_k A_k sin(w_k t + phi_k) per feature; terms: rows [feature, A, w, phi] */
-static PyObject *sum_of_sines(PyObject *self, PyObject *args) {
-    Py_buffer bterms, boff, bout;
-    double t;
-    if (!PyArg_ParseTuple(args, "dy*y*w*", &t, &bterms, &boff, &bout)) return NULL;
-    PyObject *result = NULL;
-    if (bterms.len % (4 * sizeof(double)) != 0 || boff.len != 3 * sizeof(double) ||
-        bout.len != 9 * sizeof(double)) {
-        PyErr_SetString(PyExc_ValueError, "sum_of_sines: terms (k, 4), offset (3), out (9)");
-        goto done;
-    }
-    const double *terms = bterms.buf, *off = boff.buf;
-    double *o = bout.buf;
-    Py_ssize_t k = bterms.len / (4 * sizeof(double));
+/* p_d, p_d_dot, p_d_ddot (out: 9) of offset + sum_k A_k sin(w_k t + phi_k) per feature, the
+ * k terms being rows [feature, A, w, phi] (SumOfSines.evaluate_reference) */
+static void sines_fill(double t, const double *terms, Py_ssize_t k, const double *off, double *o) {
     for (int j = 0; j < 3; j++) {
         o[j] = off[j];
         o[3 + j] = 0.0;
@@ -360,6 +348,21 @@ static PyObject *sum_of_sines(PyObject *self, PyObject *args) {
         o[3 + j] += amp * omega * cos(arg);
         o[6 + j] -= omega * omega * s;
     }
+}
+
+/* sum_of_sines(t, terms, offset, out): p_d, p_d_dot, p_d_ddot (out: 9) of
+ * offset + sum_k A_k sin(w_k t + phi_k) per feature; terms: rows [feature, A, w, phi] */
+static PyObject *sum_of_sines(PyObject *self, PyObject *args) {
+    Py_buffer bterms, boff, bout;
+    double t;
+    if (!PyArg_ParseTuple(args, "dy*y*w*", &t, &bterms, &boff, &bout)) return NULL;
+    PyObject *result = NULL;
+    if (bterms.len % (4 * sizeof(double)) != 0 || boff.len != 3 * sizeof(double) ||
+        bout.len != 9 * sizeof(double)) {
+        PyErr_SetString(PyExc_ValueError, "sum_of_sines: terms (k, 4), offset (3), out (9)");
+        goto done;
+    }
+    sines_fill(t, bterms.buf, bterms.len / (4 * (Py_ssize_t)sizeof(double)), boff.buf, bout.buf);
     Py_INCREF(Py_None);
     result = Py_None;
 done:
@@ -496,16 +499,7 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     pv[0] = pxy[0]; pv[1] = pxy[1]; pv[2] = a; pv[3] = a_dot;
     /* the reference (SumOfSines) */
     double *ref = pv + 4;
-    const double *terms = bterms.buf, *off = boff.buf;
-    for (int j = 0; j < 3; j++) { ref[j] = off[j]; ref[3 + j] = 0.0; ref[6 + j] = 0.0; }
-    for (Py_ssize_t i = 0; i < bterms.len / (4 * d); i++) {
-        int j = (int)terms[4 * i];
-        double amp = terms[4 * i + 1], omega = terms[4 * i + 2], arg = omega * t + terms[4 * i + 3];
-        double sv = amp * sin(arg);
-        ref[j] += sv;
-        ref[3 + j] += amp * omega * cos(arg);
-        ref[6 + j] -= omega * omega * sv;
-    }
+    sines_fill(t, bterms.buf, bterms.len / (4 * d), boff.buf, ref);
     /* the tensors and the loop */
     const double *Bp = bbp.buf, *Bz = bbz.buf, *Bpd = bbpd.buf, *Bzd = bbzd.buf;
     double T[60];
