@@ -214,6 +214,7 @@ def test_the_slotine_li_kernel_is_its_two_equations(source, regressor):
         np.testing.assert_allclose(tau, Y @ a_hat - K_D @ sigma, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(a_dot, -gamma @ (Y.T @ sigma), rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(diag["sigma"], sigma)
+    assert ctrl.paper3r_kernel_ == (regressor == "paper_3r")  # fused regressor + update
 
 
 def test_strided_and_integer_inputs_reach_the_kernels_as_float64():

@@ -370,20 +370,9 @@ done:
     return result;
 }
 
-/* paper3r_dynamic(q, v, v_r, a_r, out): the paper 3R Slotine-Li regressor Y_d (3 x 6) in the
- * layout of Paper3RDynamic.regressor_reference */
-static PyObject *paper3r_dynamic(PyObject *self, PyObject *args) {
-    Py_buffer bq, bv, bw, bb, bout;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*w*", &bq, &bv, &bw, &bb, &bout)) return NULL;
-    PyObject *result = NULL;
-    Py_ssize_t d3 = 3 * sizeof(double);
-    if (bq.len != d3 || bv.len != d3 || bw.len != d3 || bb.len != d3 ||
-        bout.len != 18 * (Py_ssize_t)sizeof(double)) {
-        PyErr_SetString(PyExc_ValueError, "paper3r_dynamic: 3-vectors in, 18 numbers out");
-        goto done;
-    }
-    const double *q = bq.buf, *vv = bv.buf, *w = bw.buf, *b = bb.buf;
-    double *o = bout.buf;
+/* the paper 3R Slotine-Li regressor Y_d(q, v, v_r = w, a_r = b) (3 x 6, row-major) */
+static void paper3r_dyn_fill(const double *q, const double *vv, const double *w, const double *b,
+                             double *o) {
     double q2 = q[1], q3 = q[2], v1 = vv[0], v2 = vv[1], v3 = vv[2];
     double w1 = w[0], w2 = w[1], w3 = w[2], b1 = b[0], b2 = b[1], b3 = b[2];
     double c2 = cos(q2), s2 = sin(q2), c3 = cos(q3), s3 = sin(q3);
@@ -399,6 +388,21 @@ static PyObject *paper3r_dynamic(PyObject *self, PyObject *args) {
         0.0, 0.0, b23 + cs23 * R, c3 * b2 + c2s23 * R + s3 * v2 * w2, 0.0, c23,
     };
     memcpy(o, vals, sizeof vals);
+}
+
+/* paper3r_dynamic(q, v, v_r, a_r, out): the paper 3R Slotine-Li regressor Y_d (3 x 6) in the
+ * layout of Paper3RDynamics.regressor_reference */
+static PyObject *paper3r_dynamic(PyObject *self, PyObject *args) {
+    Py_buffer bq, bv, bw, bb, bout;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*w*", &bq, &bv, &bw, &bb, &bout)) return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t d3 = 3 * sizeof(double);
+    if (bq.len != d3 || bv.len != d3 || bw.len != d3 || bb.len != d3 ||
+        bout.len != 18 * (Py_ssize_t)sizeof(double)) {
+        PyErr_SetString(PyExc_ValueError, "paper3r_dynamic: 3-vectors in, 18 numbers out");
+        goto done;
+    }
+    paper3r_dyn_fill(bq.buf, bv.buf, bw.buf, bb.buf, bout.buf);
     Py_INCREF(Py_None);
     result = Py_None;
 done:
@@ -407,21 +411,10 @@ done:
     return result;
 }
 
-/* slotine_li(Y, a_hat, sigma, K_D, gamma, tau, a_dot): tau = Y a_hat - K_D sigma,
- * a_dot = -gamma Y^T sigma (Y: n x d) */
-static PyObject *slotine_li(PyObject *self, PyObject *args) {
-    Py_buffer bY, ba, bs, bK, bG, bt, bad;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*w*w*", &bY, &ba, &bs, &bK, &bG, &bt, &bad))
-        return NULL;
-    PyObject *result = NULL;
-    Py_ssize_t dd = sizeof(double), n = bs.len / dd, d = ba.len / dd;
-    if (n < 1 || d < 1 || d > MAXP || bY.len != n * d * dd || bK.len != n * n * dd ||
-        bG.len != d * d * dd || bt.len != n * dd || bad.len != d * dd) {
-        PyErr_SetString(PyExc_ValueError, "slotine_li: buffer sizes do not match");
-        goto done;
-    }
-    const double *Y = bY.buf, *ah = ba.buf, *sg = bs.buf, *K = bK.buf, *G = bG.buf;
-    double *tau = bt.buf, *adot = bad.buf, phi[MAXP];
+/* tau = Y a_hat - K_D sigma, a_dot = -gamma Y^T sigma, Y: n x d (row-major) */
+static void slotine_core(const double *Y, const double *ah, const double *sg, const double *K,
+                         const double *G, Py_ssize_t n, Py_ssize_t d, double *tau, double *adot) {
+    double phi[MAXP];
     for (Py_ssize_t i = 0; i < n; i++) {
         double s = 0.0;
         for (Py_ssize_t k = 0; k < d; k++) s += Y[i * d + k] * ah[k];
@@ -438,6 +431,22 @@ static PyObject *slotine_li(PyObject *self, PyObject *args) {
         for (Py_ssize_t k = 0; k < d; k++) s += G[r * d + k] * phi[k];
         adot[r] = -s;
     }
+}
+
+/* slotine_li(Y, a_hat, sigma, K_D, gamma, tau, a_dot): tau = Y a_hat - K_D sigma,
+ * a_dot = -gamma Y^T sigma (Y: n x d) */
+static PyObject *slotine_li(PyObject *self, PyObject *args) {
+    Py_buffer bY, ba, bs, bK, bG, bt, bad;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*w*w*", &bY, &ba, &bs, &bK, &bG, &bt, &bad))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t dd = sizeof(double), n = bs.len / dd, d = ba.len / dd;
+    if (n < 1 || d < 1 || d > MAXP || bY.len != n * d * dd || bK.len != n * n * dd ||
+        bG.len != d * d * dd || bt.len != n * dd || bad.len != d * dd) {
+        PyErr_SetString(PyExc_ValueError, "slotine_li: buffer sizes do not match");
+        goto done;
+    }
+    slotine_core(bY.buf, ba.buf, bs.buf, bK.buf, bG.buf, n, d, bt.buf, bad.buf);
     Py_INCREF(Py_None);
     result = Py_None;
 done:
@@ -521,7 +530,37 @@ done:
     return result;
 }
 
+/* slotine_li_paper3r(q, v, u, u_dot, a_hat, K_D, gamma, tau, a_dot, sigma): the paper 3R
+ * regressor and Slotine-Li (21)-(22) in one call, sigma = v - u */
+static PyObject *slotine_li_paper3r(PyObject *self, PyObject *args) {
+    Py_buffer bq, bv, bu, bud, ba, bK, bG, bt, bad, bs;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*w*w*w*", &bq, &bv, &bu, &bud, &ba, &bK, &bG, &bt,
+                          &bad, &bs))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t d3 = 3 * sizeof(double), d6 = 6 * sizeof(double);
+    if (bq.len != d3 || bv.len != d3 || bu.len != d3 || bud.len != d3 || ba.len != d6 ||
+        bK.len != 3 * d3 || bG.len != 6 * d6 || bt.len != d3 || bad.len != d6 || bs.len != d3) {
+        PyErr_SetString(PyExc_ValueError, "slotine_li_paper3r: buffer sizes do not match");
+        goto done;
+    }
+    double Y[18], *sg = bs.buf;
+    const double *v = bv.buf, *u = bu.buf;
+    for (int i = 0; i < 3; i++) sg[i] = v[i] - u[i];
+    paper3r_dyn_fill(bq.buf, v, u, bud.buf, Y);
+    slotine_core(Y, ba.buf, sg, bK.buf, bG.buf, 3, 6, bt.buf, bad.buf);
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bu); PyBuffer_Release(&bud);
+    PyBuffer_Release(&ba); PyBuffer_Release(&bK); PyBuffer_Release(&bG); PyBuffer_Release(&bt);
+    PyBuffer_Release(&bad); PyBuffer_Release(&bs);
+    return result;
+}
+
 static PyMethodDef methods[] = {
+    {"slotine_li_paper3r", slotine_li_paper3r, METH_VARARGS,
+     "The paper 3R Slotine-Li regressor and update in one call; see the C source."},
     {"cascade_kinematic", cascade_kinematic, METH_VARARGS,
      "The ideal cascade's kinematic side in one call; see the C source."},
     {"sum_of_sines", sum_of_sines, METH_VARARGS, "A SumOfSines reference; see the C source."},

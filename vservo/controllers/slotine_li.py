@@ -44,6 +44,7 @@ from vservo.controllers.base import (
     StateBlock,
 )
 from vservo.controllers.gains import as_spd_matrix, as_vector
+from vservo.dynamic_regressors import Paper3RDynamics
 from vservo.kernels import compiled as kernels
 
 __all__ = ["SlotineLiAdaptive"]
@@ -89,6 +90,7 @@ class SlotineLiAdaptive(DynamicController):
         self.a_d0_ = as_vector(self.a_d0, d, "a_d0")
         self.K_D_ = np.ascontiguousarray(as_spd_matrix(self.K_D, ctx.n, "K_D"), dtype=float)
         self.gamma_d_ = np.ascontiguousarray(as_spd_matrix(self.gamma_d, d, "gamma_d"), dtype=float)
+        self.paper3r_kernel_ = kernels is not None and type(self.regressor_) is Paper3RDynamics
         self.omega2_max_ = None
         if self.adaptation_bandwidth is not None:
             try:
@@ -114,6 +116,22 @@ class SlotineLiAdaptive(DynamicController):
     def compute(
         self, t: float, x: np.ndarray, inp: DynamicInput
     ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+        if self.paper3r_kernel_ and self.omega2_max_ is None:  # regressor and (21)-(22) in C
+            tau, a_d_dot, sigma = np.empty(3), np.empty(6), np.empty(3)
+            f64 = np.ascontiguousarray
+            kernels.slotine_li_paper3r(
+                f64(inp.q, dtype=float),
+                f64(inp.v, dtype=float),
+                f64(inp.u, dtype=float),
+                f64(inp.u_dot, dtype=float),
+                f64(x, dtype=float),
+                self.K_D_,
+                self.gamma_d_,
+                tau,
+                a_d_dot,
+                sigma,
+            )
+            return tau, a_d_dot, {"sigma": sigma}
         sigma = inp.v - inp.u
         Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
         if kernels is None:
