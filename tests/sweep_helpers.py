@@ -12,7 +12,7 @@ import numpy as np
 
 from vservo.controllers.base import ControllerContext, DynamicController, DynamicInput, StateBlock
 
-__all__ = ["Exploding", "Overflowing", "tiny_base"]
+__all__ = ["Exploding", "Overflowing", "sweep_data", "tiny_base"]
 
 
 class Exploding(DynamicController):
@@ -57,3 +57,27 @@ def tiny_base(duration: float = 0.3) -> dict[str, Any]:
             "metrics_window": duration / 2,
         }
     }
+
+
+def sweep_data(duration: float = 0.3, **extra) -> dict:
+    """A tiny sweep: two variants, a grid of two misalignments and a random focal error."""
+    data = {
+        "name": "tiny",
+        "base": "paper_3r.yaml",
+        "overrides": tiny_base(duration),
+        "seed": 11,
+        "variants": {
+            "cascade": {},
+            "computed torque": {"dynamic_loop": {"type": "computed_torque"}},
+        },
+        "parameters": {
+            "misalignment": {
+                "values": [90.0, 120.0],
+                "effect": "paper_camera_angle",
+                "prior_angle": 120.0,
+            },
+            "focal_error": {"uniform": [-0.1, 0.1], "effect": "prior_focal_error"},
+        },
+    }
+    data.update(extra)
+    return data

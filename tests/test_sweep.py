@@ -1,4 +1,5 @@
-"""Tests of vservo.sweep: reproducibility across workers, resume after a kill, failures."""
+"""Tests of running a sweep (vservo.sweep.execution, .storage, .summary): reproducibility
+across workers, resume after a kill, failures, the summary."""
 
 from __future__ import annotations
 
@@ -8,49 +9,17 @@ import signal
 import subprocess
 import sys
 import time
-import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
-from sweep_helpers import tiny_base
+from sweep_helpers import sweep_data
 
 from vservo.cluster import local_cluster
 from vservo.config import ConfigError
-from vservo.sweep import (
-    build_run,
-    load_sweep,
-    read_index,
-    run_sweep,
-    run_task,
-    set_path,
-)
+from vservo.sweep import load_sweep, read_index, run_sweep
 
 TESTS = Path(__file__).parent
-
-
-def sweep_data(duration: float = 0.3, **extra) -> dict:
-    data = {
-        "name": "tiny",
-        "base": "paper_3r.yaml",
-        "overrides": tiny_base(duration),
-        "seed": 11,
-        "variants": {
-            "cascade": {},
-            "computed torque": {"dynamic_loop": {"type": "computed_torque"}},
-        },
-        "parameters": {
-            "misalignment": {
-                "values": [90.0, 120.0],
-                "effect": "paper_camera_angle",
-                "prior_angle": 120.0,
-            },
-            "focal_error": {"uniform": [-0.1, 0.1], "effect": "prior_focal_error"},
-        },
-    }
-    data.update(extra)
-    return data
 
 
 def records(out: Path, keep_host: bool = False) -> dict[str, dict]:
@@ -66,118 +35,9 @@ def records(out: Path, keep_host: bool = False) -> dict[str, dict]:
     return recs
 
 
-# ----------------------------------------------------------------------------- config
-def test_tasks_are_seeded_and_shared_across_variants() -> None:
-    sw = load_sweep(sweep_data(samples=3), "<t>")
-    tasks = list(sw.tasks())
-    assert len(tasks) == sw.n_runs() == 2 * 3 * 2
-    assert [t["index"] for t in tasks] == list(range(12))
-    again = list(load_sweep(sweep_data(samples=3), "<t>").tasks())
-    assert tasks == again
-    by_point: dict[int, list[dict]] = {}
-    for t in tasks:
-        by_point.setdefault(t["point"], []).append(t)
-    for group in by_point.values():  # common random numbers: same draws for every variant
-        assert len({json.dumps(t["params"]) for t in group}) == 1
-        assert len({t["seed"] for t in group}) == 1
-    draws = [g[0]["params"]["focal_error"] for g in by_point.values()]
-    assert len(set(draws)) == len(draws) and all(-0.1 <= d <= 0.1 for d in draws)
-    other = list(load_sweep(sweep_data(samples=3, seed=12), "<t>").tasks())
-    assert other[0]["params"]["focal_error"] != tasks[0]["params"]["focal_error"]
-
-
-def test_common_draws_share_the_samples_across_grid_points() -> None:
-    def draws(**extra) -> dict[tuple, tuple]:
-        tasks = load_sweep(sweep_data(samples=3, **extra), "<t>").tasks()
-        return {
-            (t["params"]["misalignment"], t["sample"]): (t["params"]["focal_error"], t["seed"])
-            for t in tasks
-        }
-
-    per_point, common = draws(), draws(common_draws=True)
-    for sample in range(3):  # sample k is the same draw (and noise seed) at 90 and at 120 deg
-        assert common[(90.0, sample)] == common[(120.0, sample)]
-        assert per_point[(90.0, sample)] != per_point[(120.0, sample)]
-    assert len({common[(90.0, k)] for k in range(3)}) == 3
-    assert per_point[(90.0, 0)] == common[(90.0, 0)]  # point 0 is sample 0 either way
-    with pytest.raises(ConfigError, match="common_draws: expected true or false, got 'yes'"):
-        load_sweep(sweep_data(common_draws="yes"), "<t>")
-
-
-@pytest.mark.parametrize(
-    ("param", "match"),
-    [
-        ({"values": [1], "effect": "nope"}, "unknown 'nope'"),
-        ({"effect": "mass_scale"}, "exactly one source"),
-        ({"values": [1], "uniform": [0, 1], "set": "a.b"}, "exactly one source"),
-        ({"values": [1]}, "exactly one target"),
-        ({"grid": {"start": 0, "stop": 1}, "set": "a"}, "grid"),
-        ({"uniform": [0], "set": "a"}, r"expected \[a, b\]"),
-        ({"values": [1], "set": "a[x]"}, "bad path"),
-        ({"values": [1], "effect": "mass_scale", "axis": "z"}, "unknown key 'axis'"),
-    ],
-)
-def test_parameter_errors(param, match) -> None:
-    with pytest.raises(ConfigError, match=match):
-        load_sweep(sweep_data(parameters={"p": param}), "<t>")
-
-
-def test_grid_and_paths() -> None:
-    data = sweep_data(
-        parameters={"g": {"grid": {"start": -180, "stop": 180, "step": 90}, "set": "x"}}
-    )
-    assert load_sweep(data, "<t>").parameters[0].grid_values() == [-180, -90, 0, 90, 180]
-    cfg = {"robot": {"q0": [1.0, 2.0, 3.0]}, "k": {"v": [1.0, 2.0]}}
-    set_path(cfg, "robot.q0[1]", 5.0)
-    set_path(cfg, "k.v", 2.0, "scale")
-    set_path(cfg, "new.key", 1)
-    assert cfg == {"robot": {"q0": [1.0, 5.0, 3.0]}, "k": {"v": [2.0, 4.0]}, "new": {"key": 1}}
-
-
-def test_effects_change_the_run() -> None:
-    data = sweep_data(
-        parameters={
-            "m": {"values": [0.0], "effect": "paper_camera_angle", "prior_angle": 120.0},
-            "r": {"values": [30.0], "effect": "prior_rotation"},
-            "s": {"values": [2.0], "effect": "mass_scale"},
-        }
-    )
-    sw = load_sweep(data, "<t>")
-    bundle = {"base_label": sw.base_label, "variants": sw.variants, "parameters": sw.parameters}
-    task = next(sw.tasks())
-    exp = build_run(bundle, task)
-    # true phi = 120 deg, theta1(0) = -120 deg; the image at t = 0 is the paper's
-    assert exp.q0[0] == pytest.approx(-np.radians(120.0))
-    runner = exp.runner()
-    a_perp = runner.true_parameters()["a_perp"]
-    assert np.degrees(np.arctan2(a_perp[2], a_perp[0])) == pytest.approx(120.0)
-    # the prior is the true camera rotated by 30 deg about its optical axis: phi_hat = 90 deg
-    prior = exp.config["kinematic_loop"]["params"]["a_perp0"]
-    assert np.degrees(np.arctan2(prior[2], prior[0])) == pytest.approx(90.0)
-    # the plant is twice as heavy, the controllers' nominal model is not
-    assert exp.plant.model.inertias[2].mass == pytest.approx(2 * exp.nominal.model.inertias[2].mass)
-
-
-@pytest.mark.parametrize("sensing", [{}, {"frame_rate": 1000.0}], ids=["continuous", "sampled"])
-def test_an_overflowing_run_is_a_record_with_its_stop_reason_and_no_numpy_warnings(
-    sensing: dict,
-) -> None:
-    data = sweep_data(duration=0.2, parameters={"s": {"values": [1.0], "effect": "mass_scale"}})
-    data["overrides"]["sensing"] = sensing
-    data["variants"] = {"overflows": {"dynamic_loop": {"type": "sweep_helpers:Overflowing"}}}
-    sw = load_sweep(data, "<t>")
-    bundle = {"base_label": sw.base_label, "variants": sw.variants, "parameters": sw.parameters}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        record = run_task(bundle, next(sw.tasks()))
-    assert record["status"] == "stopped"
-    assert record["message"].startswith("non-finite")
-    assert 0.03 <= record["metrics"]["t_end"] < 0.06  # stopped at t = 0.05 s
-    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]
-    assert 0 < record["metrics"]["cpu_time"] <= record["metrics"]["wall_time"] * 1.05
-
-
 # ----------------------------------------------------------------------------- execution
+
+
 def test_same_metrics_with_one_and_two_workers_and_worker_failures(
     tmp_path: Path, monkeypatch
 ) -> None:
@@ -290,14 +150,6 @@ def test_a_folder_that_holds_no_sweep_is_never_touched(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------ nothing lost, no one in
-def test_seeds_follow_the_documented_seed_sequence() -> None:
-    """Run seeds are SeedSequence(seed, spawn_key=(point,)) (or (sample,) with common_draws)."""
-    for common in (False, True):
-        sw = load_sweep(sweep_data(samples=3, common_draws=common), "<t>")
-        for task in sw.tasks():
-            key = task["sample"] if common else task["point"]
-            ss = np.random.SeedSequence(11, spawn_key=(key,))
-            assert task["seed"] == int(ss.generate_state(1, np.uint32)[0]), (common, task)
 
 
 def test_force_starts_over_but_keeps_a_users_other_files(tmp_path: Path) -> None:
@@ -358,24 +210,6 @@ def test_retry_failed_redoes_only_failed_runs(tmp_path: Path) -> None:
     assert retried.skipped == sw.n_runs() - n_failed
 
 
-@pytest.mark.parametrize(
-    ("grid", "match"),
-    [
-        ({"start": 0.0, "stop": 1.0, "step": "small"}, "expected a finite number"),
-        ({"start": 0.0, "stop": 1.0, "num": 2.5}, "whole number"),
-        ({"start": 1.0, "stop": 0.0, "step": 0.1}, "stop must be >= start"),
-        ({"start": 0.0, "stop": 360.0, "step": 1e-9}, "runs; the bound is"),
-    ],
-)
-def test_bad_or_huge_grids_are_refused_in_one_line_and_fast(grid, match) -> None:
-    data = sweep_data()
-    data["parameters"]["misalignment"] = {"grid": grid, "set": "robot.q0[0]"}
-    start = time.monotonic()
-    with pytest.raises(ConfigError, match=match):
-        load_sweep(data, "<t>")
-    assert time.monotonic() - start < 1.0
-
-
 def test_ctrl_c_stops_a_sequential_sweep_and_resume_redoes_the_interrupted_run(
     tmp_path: Path,
 ) -> None:
@@ -404,24 +238,3 @@ def test_ctrl_c_stops_a_sequential_sweep_and_resume_redoes_the_interrupted_run(
     resumed = run_sweep(load_sweep(cfg), out, workers=0, plot=False)
     assert resumed.skipped + resumed.ran == 8
     assert sorted(read_index(index_path)) == [f"{i:06d}" for i in range(8)]
-
-
-def test_an_unknown_parameter_key_is_named_with_a_suggestion() -> None:
-    data = sweep_data()
-    data["parameters"]["misalignment"] = {"valeus": [1.0, 2.0], "set": "robot.q0[0]"}
-    with pytest.raises(
-        ConfigError, match=r"parameters\.misalignment\.valeus: unknown key\. Did you mean 'values'"
-    ):
-        load_sweep(data, "<t>")
-
-
-def test_parameters_carry_their_units_for_the_plots() -> None:
-    sw = load_sweep(sweep_data(), "<t>")
-    assert {p.name: p.unit for p in sw.parameters} == {
-        "misalignment": "deg",
-        "focal_error": "relative",
-    }
-    data = sweep_data()
-    data["parameters"]["focal_error"]["unit"] = 3
-    with pytest.raises(ConfigError, match="unit: expected text"):
-        load_sweep(data, "<t>")
