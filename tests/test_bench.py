@@ -14,4 +14,5 @@ def test_panda_setup_is_the_generic_one_and_costs_are_measured():
     assert type(runner.dynamic.regressor_).__name__ == "BaseParameters"
     x = runner.initial_state()
     assert np.all(np.isfinite(runner.rhs(0.0, x)))
-    assert rhs_cost_us(runner, calls=20, repeats=2) > pinocchio_floor_us(runner, True, 20, 2) > 0
+    # medians of 5 batches, so that one scheduling hiccup cannot invert the order
+    assert rhs_cost_us(runner, calls=200, repeats=5) > pinocchio_floor_us(runner, True, 200, 5) > 0

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from vservo import integrators
 from vservo.controllers.base import StopSimulation
 from vservo.integrators import (
     RK4,
@@ -84,6 +85,17 @@ def end_error(integrator: Integrator) -> tuple[float, int]:
     return float(np.max(np.abs(rec.samples[0][1] - exact(T_END)))), rec.stats.evaluations
 
 
+@pytest.fixture(params=["compiled", "reference"])
+def loop(request, monkeypatch) -> str:
+    """Run an EmbeddedRK test with its compiled accepted-step loop and with the Python one."""
+    if request.param == "compiled":
+        if integrators.kernels is None:
+            pytest.skip("the C extension is not built")
+    else:
+        monkeypatch.setattr(integrators, "kernels", None)
+    return request.param
+
+
 # ------------------------------------------------------------------------------- RK4
 def test_rk4_is_fourth_order() -> None:
     errors = [end_error(RK4(dt))[0] for dt in (0.02, 0.01, 0.005)]
@@ -149,6 +161,7 @@ def test_rk4_rejects_bad_dt() -> None:
 
 
 # ------------------------------------------------------------------------ EmbeddedRK
+@pytest.mark.usefixtures("loop")
 @pytest.mark.parametrize(
     ("method", "rtol"),
     # bs23 is 3rd order: 1e-8 would need ~30k evaluations, so it stops at 1e-7.
@@ -169,6 +182,7 @@ def test_embedded_meets_its_tolerance(method: str, rtol: float) -> None:
     assert rec.stats.steps == len(step_times)
 
 
+@pytest.mark.usefixtures("loop")
 @pytest.mark.parametrize("method", METHODS)
 def test_embedded_error_decreases_with_tolerance(method: str) -> None:
     loose, le = end_error(EmbeddedRK(method, rtol=1e-4, atol=1e-6))
@@ -177,6 +191,7 @@ def test_embedded_error_decreases_with_tolerance(method: str) -> None:
     assert te > le
 
 
+@pytest.mark.usefixtures("loop")
 @pytest.mark.parametrize(("method", "stages"), [("dopri5", 6), ("bs23", 3)])
 def test_embedded_fsal_evaluation_count(method: str, stages: int) -> None:
     rec = integrate(EmbeddedRK(method, rtol=1e-6, atol=1e-8), [T_END])
@@ -186,6 +201,7 @@ def test_embedded_fsal_evaluation_count(method: str, stages: int) -> None:
     assert rec.stats.evaluations == 2 + stages * attempts
 
 
+@pytest.mark.usefixtures("loop")
 def test_dopri5_needs_far_fewer_evaluations_than_rk4_for_the_same_accuracy() -> None:
     err_a, evals_a = end_error(EmbeddedRK("dopri5", rtol=1e-8, atol=1e-10))
     # The largest RK4 step (halving from 10 ms) that is as accurate.
@@ -199,6 +215,7 @@ def test_dopri5_needs_far_fewer_evaluations_than_rk4_for_the_same_accuracy() -> 
     assert evals_a * 2.5 < evals_r, (err_a, evals_a, dt, err_r, evals_r)
 
 
+@pytest.mark.usefixtures("loop")
 @pytest.mark.parametrize(("method", "rtol"), [("dopri5", 1e-6), ("bs23", 1e-5)])
 def test_embedded_interpolates_between_steps(method: str, rtol: float) -> None:
     integ = EmbeddedRK(method, rtol=rtol, atol=rtol * 1e-2)
@@ -230,12 +247,14 @@ def test_embedded_interpolates_between_steps(method: str, rtol: float) -> None:
             np.testing.assert_array_equal(x, step_states[t])
 
 
+@pytest.mark.usefixtures("loop")
 def test_embedded_honours_h_max() -> None:
     rec = integrate(EmbeddedRK("dopri5", rtol=1e-3, atol=1e-5, h_max=0.01), [T_END])
     times = np.array([0.0] + [t for t, _ in rec.steps])
     assert np.max(np.diff(times)) <= 0.01 * (1 + 1e-12)
 
 
+@pytest.mark.usefixtures("loop")
 def test_embedded_step_size_underflow_stops() -> None:
     # ẋ = x², x(0) = 1 blows up at t = 1: the steps shrink without bound before it.
     integ = EmbeddedRK("dopri5", rtol=1e-8, atol=1e-10, h_min=1e-6)
@@ -244,6 +263,7 @@ def test_embedded_step_size_underflow_stops() -> None:
 
 
 # -------------------------------------------------------------------- stop conditions
+@pytest.mark.usefixtures("loop")
 @pytest.mark.parametrize(
     "integrator",
     [RK4(0.01), EmbeddedRK("dopri5", h_max=0.02), EmbeddedRK("bs23", h_max=0.02)],
@@ -273,6 +293,7 @@ def test_on_step_stop_simulation_keeps_earlier_samples(integrator: Integrator) -
         np.testing.assert_allclose(x, exact(t), atol=1e-4)
 
 
+@pytest.mark.usefixtures("loop")
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("bad", [float("nan"), float("inf")])
 def test_embedded_non_finite_derivative_stops_with_a_reason(method: str, bad: float) -> None:
@@ -291,10 +312,78 @@ def test_embedded_non_finite_derivative_stops_with_a_reason(method: str, bad: fl
     assert np.all(np.isfinite(rec.states))
 
 
+@pytest.mark.usefixtures("loop")
 @pytest.mark.parametrize("method", METHODS)
 def test_embedded_non_finite_initial_derivative_stops(method: str) -> None:
     with pytest.raises(StopSimulation, match=r"non-finite derivative at t = 0\.0000 s"):
         integrate(EmbeddedRK(method), [T_END], f=lambda t, x: np.full(2, np.nan))
+
+
+def _both_loops(monkeypatch, run):
+    """``run()`` with the compiled accepted-step loop, then with the Python reference."""
+    if integrators.kernels is None:
+        pytest.skip("the C extension is not built")
+    compiled = run()
+    with monkeypatch.context() as m:
+        m.setattr(integrators, "kernels", None)
+        reference = run()
+    return compiled, reference
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_compiled_loop_takes_the_reference_steps(method: str, monkeypatch) -> None:
+    integ = EmbeddedRK(method, rtol=1e-6, atol=1e-8)
+    times = np.linspace(0.0, T_END, 301)
+    compiled, reference = _both_loops(monkeypatch, lambda: integrate(integ, times))
+    assert compiled.stats == reference.stats
+    assert [t for t, _ in compiled.steps] == pytest.approx([t for t, _ in reference.steps])
+    np.testing.assert_allclose(compiled.states, reference.states, rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(compiled.times, times)
+
+
+def test_compiled_loop_agrees_on_the_paper_scenario(monkeypatch) -> None:
+    from vservo.experiment import load_experiment
+
+    exp = load_experiment("paper_3r.yaml")
+    exp.duration = 2.0
+    compiled, reference = _both_loops(monkeypatch, lambda: exp.run())
+    for key in ("steps", "rejected_steps", "rhs_evaluations"):
+        assert compiled.summary[key] == reference.summary[key], key
+    for name in ("q", "v", "a_perp", "a_z", "a_d", "tau"):
+        np.testing.assert_allclose(
+            compiled.signals[name], reference.signals[name], rtol=1e-9, atol=1e-9, err_msg=name
+        )
+
+
+def test_compiled_loop_keeps_its_counts_when_a_callback_stops_it() -> None:
+    if integrators.kernels is None:
+        pytest.skip("the C extension is not built")
+    rec = Recorder()
+
+    def on_step(t, x):
+        if t > 1.0:
+            raise StopSimulation("enough")
+
+    with pytest.raises(StopSimulation, match="enough"):
+        EmbeddedRK(h_max=0.05).integrate(
+            linear, 0.0, X0.copy(), T_END, np.array([T_END]), rec.on_sample, on_step, rec.stats
+        )
+    assert rec.stats.steps >= 20
+    assert rec.stats.evaluations == 2 + 6 * (rec.stats.steps + rec.stats.rejected)
+
+
+@pytest.mark.usefixtures("loop")
+def test_embedded_accepts_a_derivative_that_is_not_a_float64_array() -> None:
+    as_list = integrate(EmbeddedRK(), [T_END], f=lambda t, x: list(A @ x))
+    as_array = integrate(EmbeddedRK(), [T_END])
+    np.testing.assert_allclose(as_list.states, as_array.states, rtol=0, atol=1e-14)
+
+
+def test_compiled_loop_refuses_a_derivative_of_the_wrong_size() -> None:
+    if integrators.kernels is None:
+        pytest.skip("the C extension is not built")
+    with pytest.raises(ValueError, match="wrong size"):
+        integrate(EmbeddedRK(), [T_END], f=lambda t, x: A @ x if t < 0.1 else np.zeros(3))
 
 
 # ------------------------------------------------------------------------ factory

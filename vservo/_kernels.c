@@ -558,7 +558,213 @@ done:
     return result;
 }
 
+/* ------------------------------------------------------------------ the embedded RK loop
+ * erk_integrate(f, on_sample, on_step, empty, as_f64, t, x0, k0, t_end, samples, k, c, a, b, e,
+ *               order, rtol, atol, h, h_max, h_min, stats) -> (status, t, h)
+ *
+ * The accepted-step loop of vservo.integrators.EmbeddedRK (its Python loop,
+ * EmbeddedRK._loop_reference, is the specification; tests/test_integrators.py checks the two
+ * against each other): FSAL tableau (c, a row-major s x s, b, e), PI step control, error norm
+ * sqrt(mean((e_i / (atol + rtol max(|x0_i|, |x1_i|)))^2)), cubic Hermite output at the sample
+ * times from index k. f(t, x), on_step(t, x) and on_sample(t, x) are Python callables given
+ * fresh float64 arrays made by empty(n); an exception they raise propagates; f's result goes
+ * through as_f64 when it is not a float64 C-contiguous buffer. stats (float64
+ * [steps, rejected, evaluations]) is updated as the loop goes, so it survives an exception.
+ * status: 0 reached t_end, 1 step size underflow, 2 non-finite derivative (at the returned t). */
+#define MAXS 8
+
+static PyObject *new_array(PyObject *empty, PyObject *size, const double *src, Py_ssize_t n) {
+    PyObject *arr = PyObject_CallOneArg(empty, size);
+    if (arr == NULL) return NULL;
+    Py_buffer b;
+    if (PyObject_GetBuffer(arr, &b, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) {
+        Py_DECREF(arr);
+        return NULL;
+    }
+    if (b.len != (Py_ssize_t)(n * sizeof(double))) {
+        PyBuffer_Release(&b);
+        Py_DECREF(arr);
+        PyErr_SetString(PyExc_ValueError, "erk_integrate: empty(n) gave a wrong buffer");
+        return NULL;
+    }
+    memcpy(b.buf, src, n * sizeof(double));
+    PyBuffer_Release(&b);
+    return arr;
+}
+
+/* calls fn(t, x) with a fresh array holding x; returns its result (new reference) */
+static PyObject *call_tx(PyObject *fn, PyObject *empty, PyObject *size, double t, const double *x,
+                         Py_ssize_t n) {
+    PyObject *arr = new_array(empty, size, x, n);
+    if (arr == NULL) return NULL;
+    PyObject *tt = PyFloat_FromDouble(t);
+    if (tt == NULL) {
+        Py_DECREF(arr);
+        return NULL;
+    }
+    PyObject *args[2] = {tt, arr};
+    PyObject *r = PyObject_Vectorcall(fn, args, 2, NULL);
+    Py_DECREF(tt);
+    Py_DECREF(arr);
+    return r;
+}
+
+/* dst = f(t, x) (n); a result that is not a float64 C-contiguous buffer goes through
+ * as_f64 (numpy.ascontiguousarray(., float)) first; 0 on success */
+static int eval_f(PyObject *f, PyObject *empty, PyObject *as_f64, PyObject *size, double t,
+                  const double *x, Py_ssize_t n, double *dst) {
+    PyObject *r = call_tx(f, empty, size, t, x, n);
+    if (r == NULL) return -1;
+    for (int attempt = 0; attempt < 2; attempt++) {
+        Py_buffer b;
+        int ok = 0;
+        if (PyObject_GetBuffer(r, &b, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
+            ok = b.len == (Py_ssize_t)(n * sizeof(double)) && b.format != NULL &&
+                 strcmp(b.format, "d") == 0;
+            if (ok) memcpy(dst, b.buf, n * sizeof(double));
+            PyBuffer_Release(&b);
+        } else {
+            PyErr_Clear();
+        }
+        if (ok) {
+            Py_DECREF(r);
+            return 0;
+        }
+        if (attempt == 0) {
+            PyObject *conv = PyObject_CallOneArg(as_f64, r);
+            Py_DECREF(r);
+            if (conv == NULL) return -1;
+            r = conv;
+        }
+    }
+    Py_DECREF(r);
+    PyErr_SetString(PyExc_ValueError, "erk_integrate: f returned an array of the wrong size");
+    return -1;
+}
+
+static PyObject *erk_integrate(PyObject *self, PyObject *args) {
+    PyObject *f, *on_sample, *on_step, *empty, *as_f64;
+    double t, t_end, rtol, atol, h, h_max, h_min;
+    Py_ssize_t k;
+    int order;
+    Py_buffer bx, bk0, bs, bc, ba, bb, be, bst;
+    if (!PyArg_ParseTuple(args, "OOOOOdy*y*dy*ny*y*y*y*idddddw*", &f, &on_sample, &on_step,
+                          &empty, &as_f64, &t, &bx, &bk0, &t_end, &bs, &k, &bc, &ba, &bb, &be, &order,
+                          &rtol, &atol, &h, &h_max, &h_min, &bst))
+        return NULL;
+    Py_ssize_t n = bx.len / sizeof(double), ns = bs.len / sizeof(double);
+    int s = (int)(bc.len / sizeof(double));
+    PyObject *result = NULL, *size = NULL;
+    double *work = NULL;
+    if (bk0.len != bx.len || s < 2 || s > MAXS || ba.len != (Py_ssize_t)(s * s * sizeof(double)) ||
+        bb.len != bc.len || be.len != bc.len || bst.len != 3 * sizeof(double) || order < 1) {
+        PyErr_SetString(PyExc_ValueError, "erk_integrate: buffer sizes do not match");
+        goto done;
+    }
+    const double *samples = bs.buf, *c = bc.buf, *a = ba.buf, *bw = bb.buf, *ew = be.buf;
+    double *stats = bst.buf;
+    size = PyLong_FromSsize_t(n);
+    work = PyMem_Malloc((size_t)(s + 4) * n * sizeof(double));
+    if (size == NULL || work == NULL) {
+        if (work == NULL) PyErr_NoMemory();
+        goto done;
+    }
+    double *K = work, *x = work + s * n, *x1 = x + n, *xs = x1 + n, *xh = xs + n;
+    memcpy(x, bx.buf, n * sizeof(double));
+    memcpy(K, bk0.buf, n * sizeof(double));
+    double alpha = 0.7 / order, beta = 0.4 / order, err_prev = 1e-4;
+    int rejected_last = 0, status = 0;
+    while (t < t_end) {
+        int last = t + h >= t_end * (1 - 1e-15) - 1e-15;
+        if (last) h = t_end - t;
+        for (int i = 1; i < s; i++) {
+            for (Py_ssize_t j = 0; j < n; j++) {
+                double acc = 0.0;
+                for (int l = 0; l < i; l++) acc += a[i * s + l] * K[l * n + j];
+                xs[j] = x[j] + h * acc;
+            }
+            if (eval_f(f, empty, as_f64, size, t + c[i] * h, xs, n, K + i * n) < 0) goto done;
+            stats[2] += 1.0;
+        }
+        double sum = 0.0;
+        int finite_k = 1;
+        for (Py_ssize_t j = 0; j < n; j++) {
+            double acc = 0.0, eacc = 0.0;
+            for (int l = 0; l < s; l++) {
+                acc += bw[l] * K[l * n + j];
+                eacc += ew[l] * K[l * n + j];
+            }
+            x1[j] = x[j] + h * acc;
+            double m0 = fabs(x[j]), m1 = fabs(x1[j]);
+            double q = h * eacc / (atol + rtol * (m0 > m1 ? m0 : m1));
+            sum += q * q;
+        }
+        double err = sqrt(sum / n);
+        if (!isfinite(err)) {
+            for (Py_ssize_t j = 0; j < s * n; j++)
+                if (!isfinite(K[j])) finite_k = 0;
+            if (!finite_k) {
+                status = 2;
+                break;
+            }
+            err = 1e3;
+        }
+        if (err <= 1.0) {
+            double t1 = last ? t_end : t + h;
+            stats[0] += 1.0;
+            PyObject *r = call_tx(on_step, empty, size, t1, x1, n);
+            if (r == NULL) goto done;
+            Py_DECREF(r);
+            const double *f0 = K, *f1 = K + (s - 1) * n;
+            double hh = t1 - t;
+            while (k < ns && samples[k] <= t1 * (1 + 1e-14)) {
+                double ts = samples[k];
+                const double *out = x1;
+                if (ts < t1) {
+                    double u = (ts - t) / hh, u2 = u * u, u3 = u2 * u;
+                    double h00 = 2 * u3 - 3 * u2 + 1, h10 = (u3 - 2 * u2 + u) * hh,
+                           h01 = -2 * u3 + 3 * u2, h11 = (u3 - u2) * hh;
+                    for (Py_ssize_t j = 0; j < n; j++)
+                        xh[j] = h00 * x[j] + h10 * f0[j] + h01 * x1[j] + h11 * f1[j];
+                    out = xh;
+                }
+                r = call_tx(on_sample, empty, size, ts, out, n);
+                if (r == NULL) goto done;
+                Py_DECREF(r);
+                k++;
+            }
+            t = t1;
+            memcpy(x, x1, n * sizeof(double));
+            memcpy(K, f1, n * sizeof(double));
+            double fac = err > 0 ? 0.9 * pow(err, -alpha) * pow(err_prev, beta) : 5.0;
+            fac = fac < 0.2 ? 0.2 : (fac > 5.0 ? 5.0 : fac);
+            if (rejected_last && fac > 1.0) fac = 1.0;
+            h = h * fac < h_max ? h * fac : h_max;
+            err_prev = err > 1e-4 ? err : 1e-4;
+            rejected_last = 0;
+        } else {
+            stats[1] += 1.0;
+            double fac = 0.9 * pow(err, -1.0 / order);
+            h *= fac > 0.2 ? fac : 0.2;
+            rejected_last = 1;
+        }
+        if (h < h_min && t < t_end) {
+            status = 1;
+            break;
+        }
+    }
+    result = Py_BuildValue("idd", status, t, h);
+done:
+    Py_XDECREF(size);
+    PyMem_Free(work);
+    PyBuffer_Release(&bx); PyBuffer_Release(&bk0); PyBuffer_Release(&bs); PyBuffer_Release(&bc);
+    PyBuffer_Release(&ba); PyBuffer_Release(&bb); PyBuffer_Release(&be); PyBuffer_Release(&bst);
+    return result;
+}
+
 static PyMethodDef methods[] = {
+    {"erk_integrate", erk_integrate, METH_VARARGS,
+     "The accepted-step loop of EmbeddedRK; see the C source."},
     {"slotine_li_paper3r", slotine_li_paper3r, METH_VARARGS,
      "The paper 3R Slotine-Li regressor and update in one call; see the C source."},
     {"cascade_kinematic", cascade_kinematic, METH_VARARGS,

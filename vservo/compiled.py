@@ -25,6 +25,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from vservo.camera import Camera
 from vservo.controllers.base import DynamicInput, VelocityReference
@@ -32,8 +33,11 @@ from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
 from vservo.kernels import compiled as kernels
 from vservo.kinematic_regressors import Paper3R
 from vservo.reference import SumOfSines
+from vservo.robot import TargetKinematics
 
 __all__ = ["CompiledRHS"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 class CompiledRHS:
@@ -54,8 +58,12 @@ class CompiledRHS:
         self.terms = np.ascontiguousarray(runner.reference._terms_array)
         self.offset = np.ascontiguousarray(runner.reference.offset, float)
         self.paper_sign = kin.regressor_._sign if type(kin.regressor_) is Paper3R else 0.0
-        self.none = np.zeros(0)
+        none = np.zeros(0)
+        self.tensors = (none, none, none, none)  # the paper 3R's are computed in the kernel
         self.sk, self.sd = runner._sk, runner._sd
+        self.model, self.data = runner.plant.model, runner._data
+        self.fid = runner.plant.target_frame_id
+        self.out = np.empty(2 * self.n + 17 + self.m)
 
     @classmethod
     def for_runner(cls, runner: Any) -> CompiledRHS | None:
@@ -73,26 +81,27 @@ class CompiledRHS:
         )
         return cls(runner) if eligible else None
 
-    def evaluate(self, t: float, x: np.ndarray):
-        """``(ẋ, (kin, p_v, p_d, ref, τ, kdiag, ddiag))`` at ``(t, x)``, as
-        ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
-        runner, n, m = self.runner, self.n, self.m
-        kin = runner.kinematic
+    def _kinematic(self, t: float, x: np.ndarray):
+        """The plant's target kinematics and the kernel's kinematic side at ``(t, x)``:
+        ``(x, status, ratio, proj_perp, proj_z, p, p_dot)``, the kernel's outputs in
+        ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d)."""
+        n = self.n
         x = np.ascontiguousarray(x, dtype=float)  # the kernels read raw float64 buffers
         q, v = x[:n], x[n : 2 * n]
-        target = runner.plant.target_kinematics(q, v, runner._data)
-        if self.paper_sign:
-            B = (self.none, self.none, self.none, self.none)
-        else:
-            B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
-        out = np.empty(2 * n + 17 + m)
+        model, data, fid = self.model, self.data, self.fid
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacement(model, data, fid)
+        p = data.oMf[fid].translation
+        p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
+        kin = self.runner.kinematic
+        B = self.tensors if self.paper_sign else kin.regressor_.tensors(q, v)
         status, ratio, proj_perp, proj_z = kernels.cascade_kinematic(
             float(t),
             x[self.sk],
             q,
             v,
-            target.p,
-            np.ascontiguousarray(target.p_dot),
+            p,
+            p_dot,
             self.cam,
             self.beta,
             self.terms,
@@ -100,23 +109,49 @@ class CompiledRHS:
             *B,
             kin.kernel_par_,
             kin.gamma_,
-            out,
+            self.out,
             n,
             self.p,
             self.q,
             kin.kernel_flags_,
             self.paper_sign,
         )
-        if status:  # singular Ĵ* or target not in view: the Python path raises the stop
-            return runner._evaluate_full(t, x)[:2]
-        ref = VelocityReference(out[:n], out[n : 2 * n])
-        tau, xd_dot, ddiag = runner.dynamic.compute(t, x[self.sd], DynamicInput(q, v, *ref))
+        return x, status, ratio, proj_perp, proj_z, p, p_dot
+
+    def _dynamic(self, t: float, x: np.ndarray, out: np.ndarray):
+        """The dynamic loop on the kernel's ``(u, u̇)`` and the plant's ABA: ``(ẋ, τ,
+        ddiag)``."""
+        n = self.n
+        q, v = x[:n], x[n : 2 * n]
+        inp = DynamicInput(q, v, out[:n], out[n : 2 * n])
+        tau, xd_dot, ddiag = self.runner.dynamic.compute(t, x[self.sd], inp)
         x_dot = np.empty(x.size)
         x_dot[:n] = v
-        x_dot[n : 2 * n] = runner.plant.forward_dynamics(q, v, tau, runner._data)
-        x_dot[self.sk] = out[2 * n : 2 * n + 2 + m]
+        x_dot[n : 2 * n] = pin.aba(self.model, self.data, q, v, tau)
+        x_dot[self.sk] = out[2 * n : 2 * n + 2 + self.m]
         x_dot[self.sd] = xd_dot
-        at = 2 * n + 2 + m  # e_o, then p_v and ȧ, then p_d
+        return x_dot, tau, ddiag
+
+    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        """``ẋ = f(t, x)`` alone (the integrators' hot path: no diagnostics)."""
+        x, status = self._kinematic(t, x)[:2]
+        if status:  # singular Ĵ* or target not in view: the Python path raises the stop
+            return self.runner._evaluate_full(t, x)[0]
+        out = self.out.copy()  # the dynamic loop may keep its inputs (u, u̇ views)
+        return self._dynamic(t, x, out)[0]
+
+    def evaluate(self, t: float, x: np.ndarray):
+        """``(ẋ, (kin, p_v, p_d, ref, τ, kdiag, ddiag))`` at ``(t, x)``, as
+        ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
+        x, status, ratio, proj_perp, proj_z, p, p_dot = self._kinematic(t, x)
+        if status:  # singular Ĵ* or target not in view: the Python path raises the stop
+            return self.runner._evaluate_full(t, x)[:2]
+        out = self.out.copy()
+        x_dot, tau, ddiag = self._dynamic(t, x, out)
+        n = self.n
+        ref = VelocityReference(out[:n], out[n : 2 * n])
+        target = TargetKinematics(x[:n], x[n : 2 * n], p.copy(), p_dot, None, None, self.data)
+        at = 2 * n + 2 + self.m  # e_o, then p_v and ȧ, then p_d
         kdiag = {
             "e_o": out[at : at + 2],
             "jacobian_ratio": ratio,

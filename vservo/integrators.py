@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vservo.controllers.base import StopSimulation
+from vservo.kernels import compiled as kernels
 
 __all__ = ["RK4", "EmbeddedRK", "IntegrationStats", "Integrator", "make_integrator"]
 
@@ -36,6 +37,10 @@ class IntegrationStats:
     steps: int = 0
     rejected: int = 0
     evaluations: int = 0
+
+
+def _as_float64(value) -> np.ndarray:
+    return np.ascontiguousarray(value, dtype=float)
 
 
 def _hermite(t0, x0, f0, t1, x1, f1, t):
@@ -129,6 +134,14 @@ class _Tableau:
     e: np.ndarray  # b - b_hat (error weights)
     order: int  # order of the error estimator + 1 (for the step-size exponent)
 
+    @property
+    def a_square(self) -> np.ndarray:
+        """``a`` as the strictly lower-triangular s × s matrix (the compiled loop's form)."""
+        out = np.zeros((len(self.c), len(self.c)))
+        for i, row in enumerate(self.a):
+            out[i, : len(row)] = row
+        return out
+
 
 _DOPRI5 = _Tableau(
     c=np.array([0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1, 1]),
@@ -155,6 +168,7 @@ _BS23 = _Tableau(
 )
 
 _TABLEAUS = {"dopri5": _DOPRI5, "bs23": _BS23}
+_UNDERFLOW, _NON_FINITE = 1, 2  # why an accepted-step loop stopped before t_end
 
 
 class EmbeddedRK(Integrator):
@@ -220,8 +234,7 @@ class EmbeddedRK(Integrator):
         return min(100 * h, h1, span)
 
     def integrate(self, f, t0, x0, t_end, sample_times, on_sample, on_step, stats) -> None:
-        tab = self._tab
-        n_stages = len(tab.c)
+        n_stages = len(self._tab.c)
         span = t_end - t0
         h_max = span if self.h_max is None else min(self.h_max, span)
         t, x = t0, x0
@@ -234,6 +247,61 @@ class EmbeddedRK(Integrator):
         stats.evaluations += 1
         h = self.h0 or self._initial_step(f, t, x, K[0], span, stats)
         h = min(h, h_max)
+        if kernels is None:
+            t, h, status = self._loop_reference(
+                f, t, x, K, t_end, sample_times, k, on_sample, on_step, stats, h, h_max
+            )
+        else:
+            t, h, status = self._loop_compiled(
+                f, t, x, K, t_end, sample_times, k, on_sample, on_step, stats, h, h_max
+            )
+        if status == _NON_FINITE:
+            raise StopSimulation(f"non-finite derivative at t = {t:.4f} s")
+        if status == _UNDERFLOW:
+            raise StopSimulation(f"step size underflow (h = {h:.1e} s) at t = {t:.4f} s")
+
+    def _loop_compiled(self, f, t, x, K, t_end, samples, k, on_sample, on_step, stats, h, h_max):
+        """:meth:`_loop_reference` in C (``_kernels.erk_integrate``): the same steps, to
+        rounding, without numpy's per-call cost on every stage (≈ 30 µs per step)."""
+        tab = self._tab
+        counts = np.zeros(3)  # steps, rejected, evaluations: kept if a callback raises
+        try:
+            status, t, h = kernels.erk_integrate(
+                f,
+                on_sample,
+                on_step,
+                np.empty,
+                _as_float64,
+                float(t),
+                np.ascontiguousarray(x, dtype=float),
+                np.ascontiguousarray(K[0]),
+                float(t_end),
+                np.ascontiguousarray(samples, dtype=float),
+                k,
+                tab.c,
+                tab.a_square,
+                tab.b,
+                tab.e,
+                tab.order,
+                self.rtol,
+                self.atol,
+                float(h),
+                float(h_max),
+                self.h_min,
+                counts,
+            )
+        finally:
+            stats.steps += int(counts[0])
+            stats.rejected += int(counts[1])
+            stats.evaluations += int(counts[2])
+        return t, h, status
+
+    def _loop_reference(self, f, t, x, K, t_end, samples, k, on_sample, on_step, stats, h, h_max):
+        """The accepted-step loop from ``(t, x)`` with ``K[0] = f(t, x)`` and a first step
+        ``h``: ``(t, h, status)`` where it ends (status 0 at ``t_end``, else why it stopped).
+        The specification of :meth:`_loop_compiled`."""
+        tab = self._tab
+        n_stages = len(tab.c)
         alpha = 0.7 / tab.order
         beta = 0.4 / tab.order
         err_prev = 1e-4
@@ -244,12 +312,12 @@ class EmbeddedRK(Integrator):
                 h = t_end - t
             for i in range(1, n_stages):
                 K[i] = f(t + tab.c[i] * h, x + h * (tab.a[i] @ K[:i]))
-            stats.evaluations += n_stages - 1
+                stats.evaluations += 1
             x1 = x + h * (tab.b @ K)
             err = self._norm(h * (tab.e @ K), x, x1)
             if not np.isfinite(err):
                 if not np.all(np.isfinite(K)):
-                    raise StopSimulation(f"non-finite derivative at t = {t:.4f} s")
+                    return t, h, _NON_FINITE
                 err = 1e3
             if err <= 1.0:
                 t1 = t_end if last else t + h
@@ -257,7 +325,7 @@ class EmbeddedRK(Integrator):
                 on_step(t1, x1)
                 # FSAL: the last stage was evaluated at (t + h, x1).
                 f1 = K[n_stages - 1].copy()
-                k = self._emit(sample_times, k, t, x, K[0], t1, x1, f1, on_sample)
+                k = self._emit(samples, k, t, x, K[0], t1, x1, f1, on_sample)
                 t, x = t1, x1
                 K[0] = f1
                 fac = 0.9 * err**-alpha * err_prev**beta if err > 0 else 5.0
@@ -272,7 +340,8 @@ class EmbeddedRK(Integrator):
                 h *= max(0.2, 0.9 * err ** (-1.0 / tab.order))
                 rejected_last = True
             if h < self.h_min and t < t_end:
-                raise StopSimulation(f"step size underflow (h = {h:.1e} s) at t = {t:.4f} s")
+                return t, h, _UNDERFLOW
+        return t, h, 0
 
 
 def make_integrator(name: str, **options) -> Integrator:

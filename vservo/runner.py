@@ -301,7 +301,9 @@ class CascadeRunner:
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         """Closed-loop derivative ``ẋ = f(t, x)`` (the integrators' hot path)."""
-        return self._evaluate(t, x)[0]
+        if self._compiled is not None:
+            return self._compiled.rhs(t, x)
+        return self._evaluate_full(t, x)[0]
 
     def signals(self, t: float, x: np.ndarray) -> dict[str, Any]:
         """All named signals at ``(t, x)``: what the runner records."""
@@ -372,7 +374,7 @@ class CascadeRunner:
         start = time.perf_counter()
         with RunStop() as stop, np.errstate(all="ignore"):  # non-finite values are reported
             integrator.integrate(
-                self.rhs,
+                self.rhs if self._compiled is None else self._compiled.rhs,
                 0.0,
                 self.initial_state(),
                 duration,
