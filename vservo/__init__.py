@@ -4,6 +4,8 @@ The public API, one concept per module:
 
 * :class:`Robot` (:mod:`vservo.robot`) — Pinocchio model + target point.
 * :class:`Camera`, :class:`SphereTarget` (:mod:`vservo.camera`) — features, J*, visibility.
+* :class:`CameraMount`, :class:`TargetMount`, :class:`View` (:mod:`vservo.mounts`) — camera
+  and target fixed in the world or on a robot frame (eye-to-hand, eye-in-hand).
 * Kinematic parameterizations (:mod:`vservo.kinematic_regressors`) and dynamic regressors
   (:mod:`vservo.dynamic_regressors`).
 * The controller plugin API and built-ins (:mod:`vservo.controllers`), resolved by name
@@ -68,6 +70,7 @@ from vservo.kinematic_regressors import (
     make_kinematic_regressor,
 )
 from vservo.metrics import run_metrics
+from vservo.mounts import CameraMount, TargetMount, View, ViewKinematics
 from vservo.overview import overview
 from vservo.provenance import provenance
 from vservo.reference import SumOfSines
@@ -89,6 +92,7 @@ __all__ = [
     "Camera",
     "CameraError",
     "CameraGeometry",
+    "CameraMount",
     "CameraOnly",
     "CascadeRunner",
     "Command",
@@ -130,10 +134,13 @@ __all__ = [
     "SumOfSines",
     "Sweep",
     "TargetKinematics",
+    "TargetMount",
     "VSRelayAdaptive",
     "VariableStructureIBVS",
     "VelocityReference",
     "VelocityServo",
+    "View",
+    "ViewKinematics",
     "available_robots",
     "dask_client",
     "experiment_from_dict",
