@@ -88,6 +88,25 @@ def test_velocities_and_jacobian_match_finite_differences(ur5: Robot, kind: str)
             np.testing.assert_allclose(kin.dP_dq[:, k], col, rtol=0, atol=1e-8)
 
 
+@pytest.mark.parametrize("kind", VIEWS)
+def test_twist_moves_every_point_as_a_camera_before_a_static_target(ur5: Robot, kind) -> None:
+    """Ṗ_i = −v_c − ω_c × P_i with [v_c; ω_c] = T θ̇, for every point, both mounts."""
+    view = VIEWS[kind](ur5)
+    rng = np.random.default_rng(21)
+    data = ur5.new_data()
+    for _ in range(5):
+        q, v = Q0 + rng.uniform(-0.3, 0.3, 6), rng.normal(size=6)
+        kin = view.kinematics(q, v, data, jacobian=True)
+        v_c, w_c = kin.twist[:3] @ v, kin.twist[3:] @ v
+        np.testing.assert_allclose(kin.P_dot, -v_c - np.cross(w_c, kin.P), rtol=0, atol=1e-12)
+    if kind == "eye_to_hand":  # a fixed camera: the relative rotation is the target's, reversed
+        J = pin.getFrameJacobian(
+            ur5.model, data, ur5.model.getFrameId("tool0"), pin.LOCAL_WORLD_ALIGNED
+        )
+        R_c, _ = view.camera_pose(data)
+        np.testing.assert_allclose(kin.twist[3:], -R_c @ J[3:], atol=1e-13)
+
+
 def test_a_world_mount_is_the_fixed_camera(ur5: Robot) -> None:
     camera = Camera(
         focal=[600.0, 600.0],

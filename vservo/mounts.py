@@ -25,8 +25,15 @@ Pinocchio pass::
     ∂P_i/∂θ = R_c (J_i − J_c + [p_i − c]_× J_ω,c)
 
 with ``J_i = J_v,t − [p_i − o_t]_× J_ω,t`` and ``J_c = J_v,f − [R_f c_f]_× J_ω,f`` from the
-frames' world-aligned Jacobians. A feature model (:mod:`vservo.features`) turns the points
-into image features: ``s = s(P)``, ``ṡ = (∂s/∂P) Ṗ``, ``J_s = (∂s/∂P)(∂P/∂θ)``.
+frames' world-aligned Jacobians. Equivalently, the relative motion is the twist of a camera in
+front of a static target, ``Ṗ_i = −v_c − ω_c × P_i`` with (camera frame)::
+
+    v_c = R_c (ċ − ṗ_o − (o_t − c) × ω_t),   ω_c = R_c (ω_c^w − ω_t)
+
+(``ṗ_o``, ``ω_t`` the target frame's origin velocity and angular velocity), which is the
+twist the classical interaction matrix multiplies: ``[v_c; ω_c] = T(θ) θ̇``. A feature model
+(:mod:`vservo.features`) turns the points into image features: ``s = s(P)``,
+``ṡ = (∂s/∂P) Ṗ``, ``J_s = (∂s/∂P)(∂P/∂θ) = L T``.
 """
 
 from __future__ import annotations
@@ -143,11 +150,17 @@ class ViewKinematics:
         Their velocities in the camera frame [m/s] (the camera's own motion included).
     dP_dq : (3N, n) ndarray or None
         ``∂vec(P)/∂θ`` (row-major ``vec``: ``[X_0, Y_0, Z_0, X_1, ...]``) [m/rad], when asked.
+    twist : (6, n) ndarray or None
+        ``T(θ)``: the camera's motion relative to the target as the twist ``[v_c; ω_c] = T θ̇``
+        of a camera moving in front of a static target (camera frame), so that every point
+        obeys ``Ṗ_i = −v_c − ω_c × P_i`` — the convention of the interaction matrix
+        (:meth:`vservo.features.FeatureModel.interaction_matrix`), ``J_s = L T``. When asked.
     """
 
     P: np.ndarray
     P_dot: np.ndarray
     dP_dq: np.ndarray | None
+    twist: np.ndarray | None = None
 
 
 class View:
@@ -219,13 +232,15 @@ class View:
         d = p - c
         P = d @ R_c.T
         P_dot = (p_dot - c_dot - np.cross(w_c, d)) @ R_c.T
-        dP_dq = None
+        dP_dq = twist = None
         if jacobian:
             J_cam = pin.getFrameJacobian(model, data, self.camera_fid, _LWA)
             J_tgt = pin.getFrameJacobian(model, data, self.target_fid, _LWA)
             J_c = J_cam[:3] - _skew(arm_c) @ J_cam[3:]
+            twist = np.empty((6, model.nv))
+            twist[:3] = R_c @ (J_c - J_tgt[:3] - _skew(tgt.translation - c) @ J_tgt[3:])
+            twist[3:] = R_c @ (J_cam[3:] - J_tgt[3:])
             dP_dq = np.empty((3 * self.n_points, model.nv))
-            for i in range(self.n_points):
-                J_i = J_tgt[:3] - _skew(arms_t[i]) @ J_tgt[3:]
-                dP_dq[3 * i : 3 * i + 3] = R_c @ (J_i - J_c + _skew(d[i]) @ J_cam[3:])
-        return ViewKinematics(P, P_dot, dP_dq)
+            for i in range(self.n_points):  # Ṗ_i = −v_c − ω_c × P_i
+                dP_dq[3 * i : 3 * i + 3] = _skew(P[i]) @ twist[3:] - twist[:3]
+        return ViewKinematics(P, P_dot, dP_dq, twist)
