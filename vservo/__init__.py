@@ -4,6 +4,8 @@ The public API, one concept per module:
 
 * :class:`Robot` (:mod:`vservo.robot`) — Pinocchio model + target point.
 * :class:`Camera`, :class:`SphereTarget` (:mod:`vservo.camera`) — features, J*, visibility.
+* Feature models of camera-frame points, :class:`SphereFeatures`, :class:`ImagePoints`
+  (:mod:`vservo.features`) — features, point Jacobian, interaction matrix.
 * Kinematic parameterizations (:mod:`vservo.kinematic_regressors`) and dynamic regressors
   (:mod:`vservo.dynamic_regressors`).
 * The controller plugin API and built-ins (:mod:`vservo.controllers`), resolved by name
@@ -59,6 +61,7 @@ from vservo.dynamic_regressors import (
     make_dynamic_regressor,
 )
 from vservo.experiment import Experiment, experiment_from_dict, load_experiment
+from vservo.features import FeatureModel, ImagePoints, SphereFeatures, rigid_motion_map
 from vservo.integrators import RK4, EmbeddedRK, Integrator, make_integrator
 from vservo.kinematic_regressors import (
     CameraGeometry,
@@ -104,8 +107,10 @@ __all__ = [
     "DynamicRegressor",
     "EmbeddedRK",
     "Experiment",
+    "FeatureModel",
     "FeatureSensor",
     "FullInertial",
+    "ImagePoints",
     "IndirectAdaptiveIBVS",
     "Integrator",
     "KinematicController",
@@ -124,6 +129,7 @@ __all__ = [
     "SingularJacobianError",
     "SlidingMode",
     "SlotineLiAdaptive",
+    "SphereFeatures",
     "SphereTarget",
     "StateBlock",
     "StopSimulation",
@@ -151,6 +157,7 @@ __all__ = [
     "provenance",
     "rate_along_known_rates",
     "register",
+    "rigid_motion_map",
     "rotation_from_sequence",
     "run_comparison",
     "run_metrics",
