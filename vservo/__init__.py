@@ -6,6 +6,8 @@ The public API, one concept per module:
 * :class:`Camera`, :class:`SphereTarget` (:mod:`vservo.camera`) — features, J*, visibility.
 * :class:`CameraMount`, :class:`TargetMount`, :class:`View` (:mod:`vservo.mounts`) — camera
   and target fixed in the world or on a robot frame (eye-to-hand, eye-in-hand).
+* Feature models of camera-frame points, :class:`SphereFeatures`, :class:`ImagePoints`
+  (:mod:`vservo.features`) — features, point Jacobian, interaction matrix.
 * Kinematic parameterizations (:mod:`vservo.kinematic_regressors`) and dynamic regressors
   (:mod:`vservo.dynamic_regressors`).
 * The controller plugin API and built-ins (:mod:`vservo.controllers`), resolved by name
@@ -61,6 +63,7 @@ from vservo.dynamic_regressors import (
     make_dynamic_regressor,
 )
 from vservo.experiment import Experiment, experiment_from_dict, load_experiment
+from vservo.features import FeatureModel, ImagePoints, SphereFeatures, rigid_motion_map
 from vservo.integrators import RK4, EmbeddedRK, Integrator, make_integrator
 from vservo.kinematic_regressors import (
     CameraGeometry,
@@ -108,8 +111,10 @@ __all__ = [
     "DynamicRegressor",
     "EmbeddedRK",
     "Experiment",
+    "FeatureModel",
     "FeatureSensor",
     "FullInertial",
+    "ImagePoints",
     "IndirectAdaptiveIBVS",
     "Integrator",
     "KinematicController",
@@ -128,6 +133,7 @@ __all__ = [
     "SingularJacobianError",
     "SlidingMode",
     "SlotineLiAdaptive",
+    "SphereFeatures",
     "SphereTarget",
     "StateBlock",
     "StopSimulation",
@@ -158,6 +164,7 @@ __all__ = [
     "provenance",
     "rate_along_known_rates",
     "register",
+    "rigid_motion_map",
     "rotation_from_sequence",
     "run_comparison",
     "run_metrics",
