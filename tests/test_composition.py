@@ -1,8 +1,9 @@
 """Composition: every registered kinematic loop with every registered dynamic loop runs through
-the same runner (paper 3R scene, 0.1 s horizon): no exception, finite signals.
+the same runner (0.1 s horizon): no exception, finite signals.
 
-Kinematic-loop parameters come from the shipped paper-3R configs (one per kinematic type);
-a kinematic loop without such a config is reported as missing rather than skipped silently.
+Sphere loops run the paper 3R scene, with their parameters from the shipped paper-3R configs
+(one per kinematic type); image-point loops run the shipped UR5 point scene. A kinematic loop
+without such a config is reported as missing rather than skipped silently.
 """
 
 from __future__ import annotations
@@ -14,8 +15,9 @@ import numpy as np
 import pytest
 import yaml
 
+from vservo.config import load_yaml
 from vservo.experiment import experiment_from_dict
-from vservo.registry import available
+from vservo.registry import available, resolve
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 PAPER_A_D0 = [0.166, 0.302, 0.011, 0.0114, 10.36, 0.4136]
@@ -44,6 +46,13 @@ PAPER = _paper_configs()
 BUILTIN_KINEMATIC = sorted(
     n for n, c in available("kinematic").items() if c.__module__.startswith("vservo.")
 )
+POINT_LOOPS = [k for k in BUILTIN_KINEMATIC if resolve("kinematic", k).features == "points"]
+POINT_SCENE = "ur5_eye_to_hand_points.yaml"
+UR5_DYNAMIC = {  # the UR5's own priors (36 base parameters) for the adaptive loops
+    "slotine_li": {"prior": {"from": "nominal", "scale": 1.25}, "params": {"regressor": "base"}},
+    "sliding_mode": {"prior": {"from": "nominal", "scale": 1.25}, "params": {"regressor": "base"}},
+    "pd_gravity": {"params": {"K_D": 5.0}},
+}
 BUILTIN_DYNAMIC = sorted(
     n for n, c in available("dynamic").items() if c.__module__.startswith("vservo.")
 )
@@ -51,7 +60,7 @@ BUILTIN_DYNAMIC = sorted(
 
 def test_every_builtin_has_a_scene():
     assert set(BUILTIN_DYNAMIC) <= set(DYNAMIC_PARAMS), "add the new dynamic loop to DYNAMIC_PARAMS"
-    missing = [k for k in BUILTIN_KINEMATIC if k not in PAPER]
+    missing = [k for k in BUILTIN_KINEMATIC if k not in PAPER and k not in POINT_LOOPS]
     assert not missing, f"no configs/paper_3r*.yaml uses kinematic loop(s) {missing}"
 
 
@@ -65,4 +74,20 @@ def test_pair_runs(kinematic, dynamic):
     assert result.stop_reason is None
     assert result.t[-1] == pytest.approx(0.1)
     for name in ("q", "v", "u", "u_dot", "tau", "p_v"):
+        assert np.all(np.isfinite(result[name])), name
+
+
+@pytest.mark.parametrize("dynamic", BUILTIN_DYNAMIC)
+@pytest.mark.parametrize("kinematic", POINT_LOOPS)
+def test_point_pair_runs(kinematic, dynamic):
+    data = copy.deepcopy(load_yaml(POINT_SCENE)[0])
+    data["kinematic_loop"] = {"type": kinematic}
+    data["dynamic_loop"] = {"type": dynamic, **UR5_DYNAMIC.get(dynamic, {})}
+    if dynamic == "vs_relay":
+        pytest.skip("vs_relay needs a bound vector of the arm's parameters (paper 3R only)")
+    data["simulation"] = {"duration": 0.1, "integrator": "rk4", "dt": 1e-3, "record_dt": 0.01}
+    result = experiment_from_dict(data, f"<{kinematic} + {dynamic}>").run()
+    assert result.stop_reason is None
+    assert result.t[-1] == pytest.approx(0.1)
+    for name in ("q", "v", "u", "u_dot", "tau", "s", "e_s"):
         assert np.all(np.isfinite(result[name])), name

@@ -43,6 +43,8 @@ from vservo.controllers import (
     KinematicInput,
     ParameterError,
     PDGravity,
+    PointIBVS,
+    PointInput,
     SingularJacobianError,
     SlidingMode,
     SlotineLiAdaptive,
@@ -76,13 +78,14 @@ from vservo.metrics import run_metrics
 from vservo.mounts import CameraMount, TargetMount, View, ViewKinematics
 from vservo.overview import overview
 from vservo.provenance import provenance
-from vservo.reference import SumOfSines
+from vservo.reference import ConstantFeatures, SumOfSines
 from vservo.registry import make_controller, register
 from vservo.results import Result
 from vservo.robot import Robot, RobotError, TargetKinematics, available_robots
 from vservo.robustness import perturbed, verdict
 from vservo.runner import CascadeRunner
 from vservo.sampled import SampledCascadeRunner
+from vservo.scene import PointMeasurement, PointScene
 from vservo.sensing import ActuationOptions, FeatureSensor, SensingOptions
 from vservo.sweep import Sweep, load_sweep, run_sweep
 
@@ -102,6 +105,7 @@ __all__ = [
     "Comparison",
     "ComputedTorque",
     "ConfigError",
+    "ConstantFeatures",
     "Controller",
     "ControllerContext",
     "DigitalController",
@@ -125,6 +129,10 @@ __all__ = [
     "Paper3R",
     "Paper3RDynamics",
     "ParameterError",
+    "PointIBVS",
+    "PointInput",
+    "PointMeasurement",
+    "PointScene",
     "Result",
     "Robot",
     "RobotError",

@@ -82,13 +82,22 @@ def summary_rows(result: Result) -> list[tuple[str, str]]:
     span = f"last {w:g} s"
     if s.get("stop_reason"):  # the metrics describe what ran, not the planned run
         span = f"last {w:g} s of the partial run (to t = {s.get('t_end', 0.0):.3f} s)"
-    rows = [
-        (f"RMS |e_xy| over {span}", f"{s['rms_exy_window']:.3f} px"),
-        (f"RMS |e_a|  over {span}", f"{s['rms_ea_window']:.3f} px²"),
-    ]
-    if "rms_eo_window" in s:
-        rows.append((f"RMS |e_o|  over {span}", f"{s['rms_eo_window']:.3f} px"))
-    rows += [("peak |e_xy|", f"{s['peak_exy']:.2f} px"), ("peak |e_a|", f"{s['peak_ea']:.2f} px²")]
+    if "rms_es_window" in s:  # image points
+        rows = [
+            (f"RMS point error over {span}", f"{s['rms_es_window']:.3f} px"),
+            ("peak RMS point error", f"{s['peak_es']:.2f} px"),
+        ]
+    else:
+        rows = [
+            (f"RMS |e_xy| over {span}", f"{s['rms_exy_window']:.3f} px"),
+            (f"RMS |e_a|  over {span}", f"{s['rms_ea_window']:.3f} px²"),
+        ]
+        if "rms_eo_window" in s:
+            rows.append((f"RMS |e_o|  over {span}", f"{s['rms_eo_window']:.3f} px"))
+        rows += [
+            ("peak |e_xy|", f"{s['peak_exy']:.2f} px"),
+            ("peak |e_a|", f"{s['peak_ea']:.2f} px²"),
+        ]
     if "peak_tau" in s:
         rows.append(("peak |tau| per joint", ", ".join(f"{v:.2f}" for v in s["peak_tau"]) + " N m"))
     for joint, (peak, limit) in (s.get("over_effort_limit") or {}).items():

@@ -32,8 +32,11 @@ from vservo.camera import (
     look_at_rotation,
     rotation_from_sequence,
 )
-from vservo.reference import SumOfSines
+from vservo.features import ImagePoints
+from vservo.mounts import WORLD_FRAME, CameraMount, TargetMount
+from vservo.reference import ConstantFeatures, SumOfSines
 from vservo.robot import Robot, RobotError
+from vservo.scene import PointScene
 from vservo.sensing import (
     AREA_RATES,
     ON_TARGET_LOST,
@@ -353,9 +356,140 @@ def parse_camera(sec: Section, target_position: np.ndarray | None = None) -> Cam
         raise sec.error(exc.key or "rotation", str(exc)) from None
 
 
+def _rotation_value(sec: Section, key: str) -> np.ndarray:
+    """``sec[key]``: ``[[axis, degrees], ...]`` (composed left to right) or a 3×3 matrix."""
+    rot = sec.get(key)
+    try:
+        if (
+            isinstance(rot, list)
+            and rot
+            and all(isinstance(r, list) and len(r) == 2 and isinstance(r[0], str) for r in rot)
+        ):
+            return rotation_from_sequence([(str(a), float(d)) for a, d in rot], degrees=True)
+        R = np.asarray(rot, dtype=float)
+        if R.shape != (3, 3):
+            raise ValueError(f"expected [[axis, degrees], ...] or a 3x3 matrix, got {rot!r}")
+        return R
+    except (TypeError, ValueError) as exc:
+        raise sec.error(key, str(exc)) from None
+
+
+TARGET_TYPES = ("sphere", "points")
+_IDENTITY = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+
+
+def target_type(sec: Section) -> str:
+    """``target.type``: ``sphere`` (default) or ``points``."""
+    return sec.choice("type", TARGET_TYPES, default="sphere")
+
+
+def parse_point_scene(camera: Section, target: Section, robot: Robot) -> PointScene:
+    """``camera:`` and ``target: {type: points}`` → a :class:`~vservo.scene.PointScene` on
+    ``robot``.
+
+    ``camera``: ``focal``, ``principal_point``, ``image_bounds`` and either ``rotation`` and
+    ``position`` (fixed in the world, as for the sphere) or ``mount: {frame, rotation,
+    position}`` (on a robot frame: ``rotation`` frame → camera, ``position`` the optical centre
+    in the frame). ``target``: ``square: side`` [m] or ``points: [[x, y, z], ...]`` (≥ 4
+    coplanar, target frame) and ``mount: {frame, rotation, offset}`` (``rotation`` target →
+    frame; default the world frame).
+    """
+    camera.check_keys(
+        ("focal",), ("principal_point", "image_bounds", "rotation", "position", "mount")
+    )
+    focal = camera.vector("focal", 2)
+    principal = camera.vector("principal_point", 2, default=[0.0, 0.0])
+    if "mount" in camera.data:
+        for key in ("rotation", "position"):
+            if key in camera.data:
+                raise camera.error(
+                    key, "give the camera's pose under mount: (frame, rotation, position)"
+                )
+        msec = camera.section("mount")
+        msec.check_keys(("frame",), ("rotation", "position"))
+        frame = msec.get("frame")
+        R = _rotation_value(msec, "rotation") if "rotation" in msec.data else np.eye(3)
+        position = msec.vector("position", 3, default=[0.0, 0.0, 0.0])
+        where = msec
+    else:
+        if "rotation" not in camera.data or "position" not in camera.data:
+            raise camera.error(
+                "mount", "give mount: {frame, rotation, position} or rotation and position (fixed)"
+            )
+        frame, R, position, where = (
+            WORLD_FRAME,
+            _rotation_value(camera, "rotation"),
+            camera.vector("position", 3),
+            camera,
+        )
+    if not isinstance(frame, str):
+        raise where.error("frame", f"expected a frame name, got {frame!r}")
+    try:
+        cam_mount = CameraMount(frame, R, position)
+    except CameraError as exc:
+        raise where.error(exc.key or "rotation", str(exc)) from None
+    target.check_keys(("type",), ("square", "points", "mount"))
+    if ("square" in target.data) == ("points" in target.data):
+        raise target.error(
+            "points", "give exactly one of square: side [m] or points: [[x, y, z], ...]"
+        )
+    tsec = target.section("mount", default={})
+    tsec.check_keys((), ("frame", "rotation", "offset"))
+    t_frame = tsec.get("frame", WORLD_FRAME)
+    if not isinstance(t_frame, str):
+        raise tsec.error("frame", f"expected a frame name, got {t_frame!r}")
+    try:
+        t_mount = TargetMount(
+            t_frame,
+            _rotation_value(tsec, "rotation") if "rotation" in tsec.data else _IDENTITY,
+            tsec.vector("offset", 3, default=[0.0, 0.0, 0.0]),
+        )
+    except CameraError as exc:
+        raise tsec.error(exc.key or "rotation", str(exc)) from None
+    try:
+        if "square" in target.data:
+            features = ImagePoints.square(target.number("square", positive=True), focal, principal)
+        else:
+            features = ImagePoints(target.get("points"), focal, principal)
+    except CameraError as exc:
+        key = (
+            exc.key
+            if exc.key in ("focal", "principal_point")
+            else ("square" if "square" in target.data else "points")
+        )
+        sec = camera if key in ("focal", "principal_point") else target
+        raise sec.error(key, str(exc)) from None
+    try:
+        return PointScene(robot, cam_mount, t_mount, features, camera.get("image_bounds"))
+    except CameraError as exc:
+        if exc.key == "frame":
+            sec = where if str(exc).startswith("camera") else tsec
+            raise sec.error("frame", str(exc)) from None
+        raise camera.error(exc.key or "image_bounds", str(exc)) from None
+
+
+def parse_set_point(sec: Section, scene: PointScene) -> ConstantFeatures:
+    """``reference: {type: set_point, configuration: [θ*]}`` (the image the plant's camera sees
+    at θ*: "teach by showing") or ``{type: set_point, features: [u_0, v_0, ...]}`` [px]."""
+    sec.check_keys(("type",), ("configuration", "features"))
+    sec.choice("type", ("set_point",))
+    if ("configuration" in sec.data) == ("features" in sec.data):
+        raise sec.error(
+            "configuration", "give exactly one of configuration: [θ*] or features: [...]"
+        )
+    if "features" in sec.data:
+        return ConstantFeatures(sec.vector("features", scene.size))
+    q = sec.vector("configuration", scene.robot.n)
+    try:
+        scene.check_visible(q, "the set-point configuration")
+        return ConstantFeatures(scene.features_at(q))
+    except CameraError as exc:
+        raise sec.error("configuration", str(exc)) from None
+
+
 def parse_target(sec: Section) -> SphereTarget:
     """``target:`` → SphereTarget (exactly one of ``beta`` or ``radius`` [m])."""
-    sec.check_keys((), ("beta", "radius"))
+    sec.check_keys((), ("type", "beta", "radius"))
     if ("beta" in sec.data) == ("radius" in sec.data):
         raise ConfigError(f"{sec.file}: {sec.path}: give exactly one of beta or radius")
     if "beta" in sec.data:

@@ -24,21 +24,25 @@ from vservo.config import (
     load_yaml,
     parse_actuation,
     parse_camera,
+    parse_point_scene,
     parse_reference,
     parse_robot,
     parse_sensing,
+    parse_set_point,
     parse_target,
+    target_type,
 )
 from vservo.controllers.base import Controller, ParameterError, StopSimulation
 from vservo.integrators import Integrator, make_integrator
 from vservo.metrics import DEFAULT_WINDOW
 from vservo.priors import resolve_loop_vectors
-from vservo.reference import SumOfSines
+from vservo.reference import ConstantFeatures, SumOfSines
 from vservo.registry import RegistryError, make_controller, resolve
 from vservo.results import Result
 from vservo.robot import Robot
 from vservo.runner import CascadeRunner
 from vservo.sampled import CONTROLLER_INTEGRATIONS, FRAME_PREDICTIONS, SampledCascadeRunner
+from vservo.scene import PointScene
 from vservo.sensing import ActuationOptions, SensingError, SensingOptions
 
 __all__ = ["Experiment", "experiment_from_dict", "load_experiment"]
@@ -56,9 +60,9 @@ class Experiment:
     description: str
     plant: Robot
     nominal: Robot
-    camera: Camera
-    target: SphereTarget
-    reference: SumOfSines
+    camera: Camera | None
+    target: SphereTarget | None
+    reference: SumOfSines | ConstantFeatures
     kinematic: Controller
     dynamic: Controller
     q0: np.ndarray
@@ -75,6 +79,8 @@ class Experiment:
     controller_integration: str = "euler"
     frame_prediction: str = "none"
     kinematic_lag: float = 0.0
+    scene: PointScene | None = None
+    """The image-point scene (then ``camera`` and ``target`` are None), or None: the sphere."""
 
     @property
     def realistic(self) -> bool:
@@ -102,6 +108,8 @@ class Experiment:
             self.v0,
             self.nominal,
         )
+        if self.scene is not None:
+            return CascadeRunner(*args, scene=self.scene)
         if self.realistic:
             return SampledCascadeRunner(
                 *args,
@@ -234,6 +242,26 @@ def _realism(
     return sensing, actuation, rate, integration, prediction, lag
 
 
+def _check_point_options(
+    top: Section, realism: tuple, kinematic: Controller, ksec: Section
+) -> None:
+    """An image-point experiment: the ideal runner only, and a loop that consumes points."""
+    sensing, actuation, rate = realism[:3]
+    for key, on in (("sensing", sensing), ("actuation", actuation)):
+        if on is not None:
+            raise top.error(key, "is for the sphere target only so far (target: {type: points})")
+    if rate is not None:
+        raise top.section("simulation").error(
+            "controller_rate", "is for the sphere target only so far (target: {type: points})"
+        )
+    if getattr(kinematic, "features", "sphere") != "points":
+        raise ksec.error(
+            "type",
+            f"{type(kinematic).__name__} servoes on a sphere's centroid and area; an image-point "
+            "target needs a point loop, e.g. point_ibvs",
+        )
+
+
 def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experiment:
     """Validate a config mapping and build the experiment (see :mod:`vservo.config`)."""
     top = Section(data, "", source)
@@ -262,15 +290,23 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
         nominal = load_robot(nsec)
     else:
         nominal = plant
-    camera = parse_camera(top.section("camera"), plant.target_position(q0))
-    target = parse_target(top.section("target"))
-    reference = parse_reference(
-        top.section("reference"), _initial_features(top, plant, q0, camera, target)
-    )
+    scene = None
+    if target_type(top.section("target")) == "points":
+        scene = parse_point_scene(top.section("camera"), top.section("target"), plant)
+        camera = target = None
+        reference = parse_set_point(top.section("reference"), scene)
+    else:
+        camera = parse_camera(top.section("camera"), plant.target_position(q0))
+        target = parse_target(top.section("target"))
+        reference = parse_reference(
+            top.section("reference"), _initial_features(top, plant, q0, camera, target)
+        )
     kinematic, ksec = _controller(top, "kinematic_loop", "kinematic", nominal, camera, target)
     dynamic, dsec = _controller(top, "dynamic_loop", "dynamic", nominal, camera, target)
     duration, integrator, record_dt, window = _simulation(top)
     realism = _realism(top, plant)
+    if scene is not None:
+        _check_point_options(top, realism, kinematic, ksec)
     sensing, actuation, controller_rate, controller_integration = realism[:4]
     frame_prediction, kinematic_lag = realism[4:]
     name = data.get("name") or Path(source).stem.strip("<>")
@@ -298,6 +334,7 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
         controller_integration=controller_integration,
         frame_prediction=frame_prediction,
         kinematic_lag=kinematic_lag,
+        scene=scene,
     )
     try:  # configure once now, so parameter errors surface before any run
         runner = exp.runner()

@@ -6,7 +6,10 @@ included when the kinematic loop reports it. "Window" metrics are RMS values ove
 ``window`` seconds (default 10 s); "peak" metrics are maxima over the whole run.
 
 A run **converged** when it reached its final time (no stop reason) and its window RMS errors
-are at most :data:`CONVERGED_EXY` px (centroid) and :data:`CONVERGED_EA` px² (area).
+are at most :data:`CONVERGED_EXY` px (centroid) and :data:`CONVERGED_EA` px² (area). With
+image points the error is the RMS point error ``‖e_s‖ = sqrt(Σ_i ‖s_i − s_di‖² / N)``
+(:func:`point_error`, metrics ``*_es*``), and a run converged when its window RMS is at most
+CONVERGED_EXY px.
 
 :func:`run_metrics` is the larger set used by ``vservo compare`` and ``vservo sweep`` (RMS/max
 over the window and overall, ITAE, settling time, per-joint torque, control energy, chattering,
@@ -26,6 +29,7 @@ __all__ = [
     "DEFAULT_WINDOW",
     "SETTLE_EA",
     "SETTLE_EXY",
+    "point_error",
     "run_metrics",
     "summarize",
 ]
@@ -48,17 +52,22 @@ def summarize(
 ) -> dict[str, Any]:
     """Metrics of a run from its recorded signals (see module docstring)."""
     t = signals["t"]
-    exy = np.linalg.norm(signals["e_xy"], axis=1) if "e_xy" in signals else np.zeros(0)
-    ea = signals["e_a"] if "e_a" in signals else np.zeros(0)
     in_window = t >= (t[-1] - window) if t.size else np.zeros(0, bool)
-    out: dict[str, Any] = {
-        "t_end": float(t[-1]) if t.size else 0.0,
-        "window": window,
-        "rms_exy_window": _rms(exy[in_window]),
-        "rms_ea_window": _rms(ea[in_window]),
-        "peak_exy": _peak(exy),
-        "peak_ea": _peak(ea),
-    }
+    out: dict[str, Any] = {"t_end": float(t[-1]) if t.size else 0.0, "window": window}
+    if "e_s" in signals:  # image points: the RMS point error
+        es = point_error(signals["e_s"])
+        out.update(rms_es_window=_rms(es[in_window]), peak_es=_peak(es))
+        converged = out["rms_es_window"] <= CONVERGED_EXY
+    else:
+        exy = np.linalg.norm(signals["e_xy"], axis=1) if "e_xy" in signals else np.zeros(0)
+        ea = signals["e_a"] if "e_a" in signals else np.zeros(0)
+        out.update(
+            rms_exy_window=_rms(exy[in_window]),
+            rms_ea_window=_rms(ea[in_window]),
+            peak_exy=_peak(exy),
+            peak_ea=_peak(ea),
+        )
+        converged = out["rms_exy_window"] <= CONVERGED_EXY and out["rms_ea_window"] <= CONVERGED_EA
     if "e_o" in signals:
         eo = np.linalg.norm(signals["e_o"], axis=1)
         out["rms_eo_window"] = _rms(eo[in_window])
@@ -67,12 +76,15 @@ def summarize(
         out["peak_tau"] = np.max(np.abs(signals["tau"]), axis=0).tolist()
     if "jacobian_ratio" in signals and signals["jacobian_ratio"].size:
         out["min_jacobian_ratio"] = float(np.min(signals["jacobian_ratio"]))
-    out["converged"] = bool(
-        stop_reason is None
-        and out["rms_exy_window"] <= CONVERGED_EXY
-        and out["rms_ea_window"] <= CONVERGED_EA
-    )
+    out["converged"] = bool(stop_reason is None and converged)
     return out
+
+
+def point_error(e_s: np.ndarray) -> np.ndarray:
+    """Per sample, the RMS image error of the points, ``sqrt(Σ_i ‖e_i‖² / N)`` [px], from the
+    recorded ``e_s = s − s_d`` ((samples, 2N): ``[e_u0, e_v0, e_u1, ...]``)."""
+    e = _as2d(e_s)
+    return np.sqrt(np.sum(e * e, axis=1) / (e.shape[1] // 2)) if e.shape[1] else np.zeros(len(e))
 
 
 # ---------------------------------------------------------------------------- run metrics
@@ -81,7 +93,8 @@ def summarize(
 # the trapezoidal rule. ``e_v`` norms are in px, torques in N·m, times in s.
 #
 # ``rms_<e>`` / ``max_<e>``                  over the whole run, for e = exy (‖e_xy‖), ea (|e_a|)
-#                                           and eo (‖e_o‖, when the kinematic loop reports it);
+#                                           and eo (‖e_o‖, when the kinematic loop reports it),
+#                                           or es (the RMS point error, image points);
 # ``rms_<e>_window`` / ``max_<e>_window``    over the last ``window`` seconds of the record
 #                                           (t ≥ t_end − window; t_end = last sample);
 # ``itae_exy``, ``itae_ea``                  ITAE ∫ t ‖e_xy‖ dt [px·s²] and ∫ t |e_a| dt [px²·s²];
@@ -161,7 +174,7 @@ def _run_metrics(result: Any, window: float | None, duration: float | None) -> d
     stop_reason = summary.get("stop_reason")
     t = np.asarray(signals["t"], float)
     finite = np.ones(t.size, bool)
-    for name in ("e_xy", "e_a", "e_o", "tau"):
+    for name in ("e_xy", "e_a", "e_o", "e_s", "tau"):
         if name in signals and np.size(signals[name]):
             finite &= np.all(np.isfinite(_as2d(signals[name])), axis=1)
     if not finite.all():  # a diverged run's last samples: the metrics use the finite ones
@@ -171,6 +184,8 @@ def _run_metrics(result: Any, window: float | None, duration: float | None) -> d
     in_window = t >= (t[-1] - window - 1e-12) if t.size else np.zeros(0, bool)
 
     errors: dict[str, np.ndarray] = {}
+    if "e_s" in signals:
+        errors["es"] = point_error(signals["e_s"])
     if "e_xy" in signals:
         errors["exy"] = np.linalg.norm(_as2d(signals["e_xy"]), axis=1)
     if "e_a" in signals:
@@ -182,15 +197,18 @@ def _run_metrics(result: Any, window: float | None, duration: float | None) -> d
         out[f"max_{name}"] = _max(e)
         out[f"rms_{name}_window"] = _rms(e[in_window])
         out[f"max_{name}_window"] = _max(e[in_window])
-    for name in ("exy", "ea"):
+    for name in ("exy", "ea", "es"):
         if name in errors:
             out[f"itae_{name}"] = _trapz(t * errors[name], t)
 
     reached_end = stop_reason is None and (
         duration is None or not t.size or t[-1] >= float(duration) - 1e-9 - 0.5 * _step(t)
     )
-    if "exy" in errors and "ea" in errors and t.size:
-        bad = np.flatnonzero((errors["exy"] > SETTLE_EXY) | (errors["ea"] > SETTLE_EA))
+    if (("exy" in errors and "ea" in errors) or "es" in errors) and t.size:
+        if "es" in errors:
+            bad = np.flatnonzero(errors["es"] > SETTLE_EXY)
+        else:
+            bad = np.flatnonzero((errors["exy"] > SETTLE_EXY) | (errors["ea"] > SETTLE_EA))
         if not bad.size:
             out["settling_time"] = 0.0
         elif bad[-1] == t.size - 1 or not reached_end:
@@ -213,11 +231,14 @@ def _run_metrics(result: Any, window: float | None, duration: float | None) -> d
             active = np.any(flags != 0.0, axis=1)
             out[f"{name}_active"] = float(np.mean(active)) if t.size else float("nan")
 
-    out["success"] = bool(
-        reached_end
-        and out.get("rms_exy_window", float("nan")) <= CONVERGED_EXY
-        and out.get("rms_ea_window", float("nan")) <= CONVERGED_EA
-    )
+    if "es" in errors:
+        small = out["rms_es_window"] <= CONVERGED_EXY
+    else:
+        small = (
+            out.get("rms_exy_window", float("nan")) <= CONVERGED_EXY
+            and out.get("rms_ea_window", float("nan")) <= CONVERGED_EA
+        )
+    out["success"] = bool(reached_end and small)
     out["stop_reason"] = stop_reason
     wall = summary.get("wall_time")
     out["wall_time"] = float(wall) if wall is not None else None

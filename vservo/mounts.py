@@ -224,14 +224,15 @@ class View:
         arm_c = cam.rotation @ self.camera.position  # camera centre − frame origin (world)
         vel_c = pin.getFrameVelocity(model, data, self.camera_fid, _LWA)
         w_c = vel_c.angular
-        c_dot = vel_c.linear + np.cross(w_c, arm_c)
+        W_c = _skew(w_c)  # w_c × · (np.cross costs ~15 µs a call)
+        c_dot = vel_c.linear + W_c @ arm_c
         arms_t = self.points_in_frame @ tgt.rotation.T  # p_i − o_t (world)
         p = tgt.translation + arms_t
         vel_t = pin.getFrameVelocity(model, data, self.target_fid, _LWA)
-        p_dot = vel_t.linear + np.cross(vel_t.angular, arms_t)
+        p_dot = vel_t.linear + arms_t @ _skew(vel_t.angular).T
         d = p - c
         P = d @ R_c.T
-        P_dot = (p_dot - c_dot - np.cross(w_c, d)) @ R_c.T
+        P_dot = (p_dot - c_dot - d @ W_c.T) @ R_c.T
         dP_dq = twist = None
         if jacobian:
             J_cam = pin.getFrameJacobian(model, data, self.camera_fid, _LWA)

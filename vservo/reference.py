@@ -1,4 +1,5 @@
-"""Reference feature trajectories ``p_d(t) = [x_d, y_d, a_d]`` with two derivatives."""
+"""Reference feature trajectories with two derivatives: ``p_d(t) = [x_d, y_d, a_d]`` of the
+sphere (:class:`SumOfSines`), or a set-point of any features (:class:`ConstantFeatures`)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from vservo.kernels import compiled as kernels
 
-__all__ = ["ReferenceError", "SumOfSines"]
+__all__ = ["ConstantFeatures", "ReferenceError", "SumOfSines"]
 
 
 class ReferenceError(ValueError):
@@ -93,3 +94,31 @@ class SumOfSines:
             dp[j] += amp * omega * math.cos(arg)
             ddp[j] -= omega * omega * s
         return np.array(p), np.array(dp), np.array(ddp)
+
+
+@dataclass(frozen=True, eq=False)
+class ConstantFeatures:
+    """A set-point in feature space: ``s_d(t) = s*``, ``ṡ_d = s̈_d = 0`` (regulation, the
+    classical visual-servoing task; e.g. ``s*`` = the image seen at a desired pose).
+
+    Parameters
+    ----------
+    features : (m,) array_like
+        ``s*`` [px] (any number of features).
+    """
+
+    features: np.ndarray
+
+    def __post_init__(self) -> None:
+        s = np.array(self.features, dtype=float).reshape(-1)
+        if s.size == 0 or not np.all(np.isfinite(s)):
+            raise ReferenceError(
+                f"set-point features must be finite numbers, got {self.features!r}"
+            )
+        s.setflags(write=False)
+        object.__setattr__(self, "features", s)
+        object.__setattr__(self, "_zero", np.zeros(s.size))
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(s*, 0, 0)`` at any time ``t`` [s]."""
+        return self.features, self._zero, self._zero

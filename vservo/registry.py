@@ -36,6 +36,7 @@ from vservo.controllers.base import (
 )
 from vservo.controllers.calibrated_ibvs import CalibratedIBVS
 from vservo.controllers.direct_mrac_ibvs import DirectMRACIBVS
+from vservo.controllers.point_ibvs import PointIBVS
 from vservo.controllers.variable_structure_ibvs import VariableStructureIBVS
 
 __all__ = ["RegistryError", "available", "make_controller", "register", "resolve"]
@@ -133,3 +134,4 @@ register("velocity_servo", VelocityServo)
 register("calibrated_ibvs", CalibratedIBVS)
 register("direct_mrac_ibvs", DirectMRACIBVS)
 register("variable_structure_ibvs", VariableStructureIBVS)
+register("point_ibvs", PointIBVS)

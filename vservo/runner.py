@@ -36,6 +36,7 @@ from vservo.controllers.base import (
     KinematicController,
     KinematicInput,
     ParameterError,
+    PointInput,
     StopSimulation,
 )
 from vservo.integrators import IntegrationStats, Integrator
@@ -44,11 +45,13 @@ from vservo.provenance import provenance
 from vservo.reference import SumOfSines
 from vservo.results import Result
 from vservo.robot import Robot
+from vservo.scene import PointScene
 
 __all__ = ["CascadeRunner", "Recorder", "record_times"]
 
 Progress = Callable[[float, float], None]
 RESERVED = ("t", "q", "v", "p", "p_v", "p_d", "e_xy", "e_a", "u", "u_dot", "tau")
+RESERVED_POINTS = ("t", "q", "v", "s", "s_d", "e_s", "u", "u_dot", "tau")
 
 
 class RunStop:
@@ -143,6 +146,7 @@ class CascadeRunner:
         q0,
         v0=None,
         nominal: Robot | None = None,
+        scene: PointScene | None = None,
     ) -> None:
         self.plant = plant
         self.nominal = nominal or plant
@@ -150,8 +154,15 @@ class CascadeRunner:
             raise ValueError(
                 f"nominal robot has {self.nominal.n} joints, the plant {plant.n}: they must match"
             )
+        self.scene = scene
+        wanted = "sphere" if scene is None else "points"
+        if kinematic.features != wanted:
+            raise ValueError(
+                f"kinematic loop {type(kinematic).__name__} consumes {kinematic.features} "
+                f"features but the target gives {wanted}"
+            )
         self.camera = camera
-        self.beta = target.beta_for(camera)
+        self.beta = None if scene is not None else target.beta_for(camera)
         self.reference = reference
         self.kinematic = kinematic
         self.dynamic = dynamic
@@ -163,12 +174,19 @@ class CascadeRunner:
                 f"initial q and v need {n} entries each, got {self.q0.size} and {self.v0.size}"
             )
         self._data = plant.new_data()
-        kin0 = plant.target_kinematics(self.q0, self.v0, self._data)
-        reason = camera.visibility(kin0.p)
-        if reason is not None:
-            raise ValueError(f"initial configuration: {reason}")
-        p_v0, _ = camera.measure(kin0.p, kin0.p_dot, self.beta)
-        ctx = ControllerContext(self.nominal, initial_features=p_v0)
+        if scene is None:
+            kin0 = plant.target_kinematics(self.q0, self.v0, self._data)
+            reason = camera.visibility(kin0.p)
+            if reason is not None:
+                raise ValueError(f"initial configuration: {reason}")
+            p_v0, _ = camera.measure(kin0.p, kin0.p_dot, self.beta)
+            ctx = ControllerContext(self.nominal, initial_features=p_v0)
+        else:
+            reason = scene.visibility(self.q0, self._data)
+            if reason is not None:
+                raise ValueError(f"initial configuration: {reason}")
+            s0 = scene.measure(self.q0, self.v0, self._data).s
+            ctx = ControllerContext(self.nominal, initial_features=s0, scene=scene.on(self.nominal))
         for ctrl in (kinematic, dynamic):
             try:
                 ctrl.configure(ctx)
@@ -185,20 +203,27 @@ class CascadeRunner:
         q, v = x0[self._sq], x0[self._sv]
         try:  # the loops alone, at t = 0 (a subclass's measurement may not be set up yet)
             with np.errstate(all="ignore"):
-                kin = self.plant.target_kinematics(q, v, self._data)
-                p_v, a_dot = self.camera.measure(kin.p, kin.p_dot, self.beta)
+                if self.scene is None:
+                    kin = self.plant.target_kinematics(q, v, self._data)
+                    p_v, a_dot = self.camera.measure(kin.p, kin.p_dot, self.beta)
+                else:
+                    p_v, a_dot = self.scene.measure(q, v, self._data).s, None
                 *_, kdiag, ddiag = self._loops(0.0, q, v, p_v, a_dot, x0[self._sk], x0[self._sd])
         except (StopSimulation, CameraError):
             return  # e.g. a singular initial estimate: run() reports it at t = 0
-        used = set(RESERVED) | set(self.state_slices)
+        used = set(self._reserved()) | set(self.state_slices)
         for diag in (kdiag, ddiag):
             for name in diag:
                 if name in used:
                     raise ValueError(f"diagnostic {name!r} clashes with a recorded signal")
                 used.add(name)
 
+    def _reserved(self) -> tuple[str, ...]:
+        """The names of the runner's own signals (sphere or image points)."""
+        return RESERVED if self.scene is None else RESERVED_POINTS
+
     def _layout(self, n: int) -> None:
-        names = list(RESERVED)
+        names = list(self._reserved())
         slices: dict[str, slice] = {}
         offset = 2 * n
         for ctrl in (self.kinematic, self.dynamic):
@@ -227,6 +252,15 @@ class CascadeRunner:
         )
 
     # ------------------------------------------------------------------ evaluation
+    def _measure(self, q: np.ndarray, v: np.ndarray):
+        """``(features, ȧ_c or None, target kinematics or None)`` of the plant at ``(q, v)``:
+        the sphere's ``[x, y, a]`` and area rate, or the image points' ``s``."""
+        if self.scene is not None:
+            return self.scene.measure(q, v, self._data).s, None, None
+        kin = self.plant.target_kinematics(q, v, self._data)
+        p_v, a_dot = self._features(kin.p, kin.p_dot)
+        return p_v, a_dot, kin
+
     def _features(self, p: np.ndarray, p_dot: np.ndarray) -> tuple[np.ndarray, float]:
         """Features ``[x, y, a]`` and area rate of the target at ``p`` (law 7 here; the
         realistic runner may use the exact projection)."""
@@ -254,7 +288,10 @@ class CascadeRunner:
         """The kinematic loop at time ``t`` [s] on joints ``q, v`` and features ``p_v``
         ``[x, y, a]`` (area rate ``a_dot``), state ``xk``: ``(ref, ẋ_k, p_d, diagnostics)``."""
         p_d, p_d_dot, p_d_ddot = self.reference(t)
-        kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), a_dot, p_d, p_d_dot, p_d_ddot)
+        if self.scene is not None:
+            kin_in = PointInput(q, v, p_v, p_d, p_d_dot, p_d_ddot)
+        else:
+            kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), a_dot, p_d, p_d_dot, p_d_ddot)
         ref, xk_dot, kdiag = self.kinematic.compute(t, xk, kin_in)
         return ref, xk_dot, p_d, kdiag
 
@@ -273,9 +310,8 @@ class CascadeRunner:
     def _evaluate_full(self, t: float, x: np.ndarray):
         """``(ẋ, (kin, p_v, p_d, ref, τ applied, kdiag, ddiag), τ commanded)`` at ``(t, x)``."""
         q, v = x[self._sq], x[self._sv]
-        kin = self.plant.target_kinematics(q, v, self._data)
         try:
-            p_v, a_dot = self._features(kin.p, kin.p_dot)
+            p_v, a_dot, kin = self._measure(q, v)
         except CameraError as exc:
             if not np.all(np.isfinite(x)):
                 raise StopSimulation(f"non-finite state at t = {t:.4f} s") from None
@@ -308,19 +344,12 @@ class CascadeRunner:
     def signals(self, t: float, x: np.ndarray) -> dict[str, Any]:
         """All named signals at ``(t, x)``: what the runner records."""
         _, (kin, p_v, p_d, ref, tau, kdiag, ddiag) = self._evaluate(t, x)
-        out: dict[str, Any] = {
-            "t": t,
-            "q": x[self._sq],
-            "v": x[self._sv],
-            "p": kin.p,
-            "p_v": p_v,
-            "p_d": p_d,
-            "e_xy": p_v[:2] - p_d[:2],
-            "e_a": p_v[2] - p_d[2],
-            "u": ref.u,
-            "u_dot": ref.u_dot,
-            "tau": tau,
-        }
+        out: dict[str, Any] = {"t": t, "q": x[self._sq], "v": x[self._sv]}
+        if self.scene is None:
+            out.update(p=kin.p, p_v=p_v, p_d=p_d, e_xy=p_v[:2] - p_d[:2], e_a=p_v[2] - p_d[2])
+        else:
+            out.update(s=p_v, s_d=p_d, e_s=p_v - p_d)
+        out.update(u=ref.u, u_dot=ref.u_dot, tau=tau)
         for name, sl in self.state_slices.items():
             out[name] = x[sl]
         for diag in (kdiag, ddiag):
@@ -333,8 +362,11 @@ class CascadeRunner:
     def _check(self, t: float, x: np.ndarray) -> None:
         if not np.all(np.isfinite(x)):
             raise StopSimulation(f"non-finite state at t = {t:.4f} s")
-        p = self.plant.target_kinematics(x[self._sq], x[self._sv], self._data).p
-        reason = self.camera.visibility(p)
+        if self.scene is not None:
+            reason = self.scene.visibility(x[self._sq], self._data)
+        else:
+            p = self.plant.target_kinematics(x[self._sq], x[self._sv], self._data).p
+            reason = self.camera.visibility(p)
         if reason is not None:
             raise StopSimulation(f"{reason} at t = {t:.4f} s")
 

@@ -47,7 +47,9 @@ whose message starts with ``check_controller[<check>]``):
 Random valid inputs: joint positions near a nominal configuration (the paper's
 ``[0, −π/4, π/2]`` for a 3-joint arm, else a seeded random one), random joint velocities,
 features measured by a camera 1 m above the target looking down (``R = R_x(π)``, the paper's
-placement) and a reference a few pixels away with random derivatives.
+placement) and a reference a few pixels away with random derivatives. An image-point loop
+(``features = "points"``) sees the four corners of a 10 cm square on the target frame through
+the same camera, and is configured with that scene.
 """
 
 from __future__ import annotations
@@ -68,11 +70,15 @@ from vservo.controllers.base import (
     DynamicInput,
     KinematicController,
     KinematicInput,
+    PointInput,
     StateBlock,
     rate_along_known_rates,
 )
-from vservo.robot import Robot
-from vservo.runner import RESERVED
+from vservo.features import ImagePoints
+from vservo.mounts import WORLD_FRAME, CameraMount, TargetMount
+from vservo.robot import TARGET_FRAME, Robot
+from vservo.runner import RESERVED, RESERVED_POINTS
+from vservo.scene import PointScene
 
 __all__ = ["check_controller"]
 
@@ -169,6 +175,32 @@ class _Harness:
         )
         self.data = robot.new_data()
         self.initial_features = self.features(self.q_nom, np.zeros(self.n))[0]
+        # image points: a 10 cm square on the target frame, seen by the same camera
+        self.scene = PointScene(
+            robot,
+            CameraMount(WORLD_FRAME, self.camera.rotation, self.camera.position),
+            TargetMount(TARGET_FRAME),
+            ImagePoints.square(0.1, self.camera.focal, self.camera.principal_point),
+        )
+        self.initial_points = self.scene.measure(self.q_nom, np.zeros(self.n), self.data).s
+
+    def context(self, points: bool) -> ControllerContext:
+        """What a controller is configured with (a points loop also gets the scene)."""
+        if points:
+            return ControllerContext(
+                self.robot, initial_features=self.initial_points.copy(), scene=self.scene
+            )
+        return ControllerContext(self.robot, initial_features=self.initial_features.copy())
+
+    def point_input(self) -> tuple[float, PointInput]:
+        rng = self.rng
+        q = self.q_nom + 0.05 * rng.standard_normal(self.n)
+        v = 0.3 * rng.standard_normal(self.n)
+        s = self.scene.measure(q, v, self.data).s
+        m = s.size
+        s_d = s + 5.0 * rng.standard_normal(m)
+        s_d_dot, s_d_ddot = 10.0 * rng.standard_normal(m), 10.0 * rng.standard_normal(m)
+        return float(rng.uniform(0.0, 10.0)), PointInput(q, v, s, s_d, s_d_dot, s_d_ddot)
 
     def features(self, q, v):
         kin = self.robot.target_kinematics(q, v, self.data)
@@ -277,7 +309,7 @@ def _check_params(ctrl: Controller) -> None:
 
 
 def _configure(ctrl: Controller, harness: _Harness) -> ControllerContext:
-    ctx = ControllerContext(harness.robot, initial_features=harness.initial_features.copy())
+    ctx = harness.context(getattr(ctrl, "features", "sphere") == "points")
     try:
         ctrl.configure(ctx)
     except Exception as exc:
@@ -298,7 +330,7 @@ def _check_state_spec(ctrl: Controller, reference_blocks: list[StateBlock] | Non
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise _fail("state_spec", f"{name}: duplicate state block names {dup}")
-    clash = sorted(set(names) & set(RESERVED))
+    clash = sorted(set(names) & (set(RESERVED) | set(RESERVED_POINTS)))
     if clash:
         raise _fail("state_spec", f"{name}: state block names {clash} are reserved by the runner")
     x0 = ctrl.initial_state()
@@ -366,7 +398,7 @@ def _check_outputs(ctrl: Controller, out, x: np.ndarray, n: int) -> None:
             )
     if not isinstance(diag, dict) or not all(isinstance(k, str) for k in diag):
         raise _fail("dimensions", f"{name}: diagnostics must be a dict with str keys")
-    used = set(RESERVED) | {b.name for b in ctrl.state_blocks()}
+    used = set(RESERVED) | set(RESERVED_POINTS) | {b.name for b in ctrl.state_blocks()}
     clash = sorted(set(diag) & used)
     if clash:
         raise _fail("dimensions", f"{name}: diagnostics {clash} clash with recorded signals")
@@ -477,8 +509,12 @@ def check_controller(
 
     kinematic = expected == "kinematic"
     samples = []
+    points = kinematic and cls.features == "points"
     for _ in range(max(1, n_samples)):
-        t, inp = harness.kinematic_input() if kinematic else harness.dynamic_input()
+        if kinematic:
+            t, inp = harness.point_input() if points else harness.kinematic_input()
+        else:
+            t, inp = harness.dynamic_input()
         samples.append((t, harness.state(ctrl), inp))
 
     # dimensions + finite, with read-only inputs (purity: no writes)

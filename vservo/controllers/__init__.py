@@ -8,6 +8,7 @@ from vservo.controllers.base import (
     KinematicController,
     KinematicInput,
     ParameterError,
+    PointInput,
     SingularJacobianError,
     StateBlock,
     StopSimulation,
@@ -19,6 +20,7 @@ from vservo.controllers.computed_torque import ComputedTorque
 from vservo.controllers.direct_mrac_ibvs import DirectMRACIBVS
 from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
 from vservo.controllers.pd_gravity import PDGravity
+from vservo.controllers.point_ibvs import PointIBVS
 from vservo.controllers.sliding_mode import SlidingMode
 from vservo.controllers.slotine_li import SlotineLiAdaptive
 from vservo.controllers.variable_structure_ibvs import VariableStructureIBVS
@@ -38,6 +40,8 @@ __all__ = [
     "KinematicInput",
     "PDGravity",
     "ParameterError",
+    "PointIBVS",
+    "PointInput",
     "SingularJacobianError",
     "SlidingMode",
     "SlotineLiAdaptive",

@@ -39,6 +39,7 @@ __all__ = [
     "KinematicController",
     "KinematicInput",
     "ParameterError",
+    "PointInput",
     "SingularJacobianError",
     "StateBlock",
     "StopSimulation",
@@ -106,12 +107,17 @@ class ControllerContext:
     ----------
     robot : Robot
         The **nominal** robot model (what the controller believes), never the plant.
-    initial_features : (3,) np.ndarray, optional
-        The measured features ``[x_c, y_c, a_c]`` at t = 0 (e.g. to start an observer there).
+    initial_features : np.ndarray, optional
+        The measured features at t = 0 (e.g. to start an observer there): ``[x_c, y_c, a_c]``
+        for the sphere, ``[u_0, v_0, ...]`` for image points.
+    scene : PointScene, optional
+        For image-point loops: the camera mounts, intrinsics and target points as the
+        controller believes them, on the nominal robot (:class:`~vservo.scene.PointScene`).
     """
 
     robot: Robot
     initial_features: np.ndarray | None = None
+    scene: Any = None
 
     @property
     def n(self) -> int:
@@ -135,6 +141,22 @@ class KinematicInput(NamedTuple):
     p_d: np.ndarray
     p_d_dot: np.ndarray
     p_d_ddot: np.ndarray
+
+
+class PointInput(NamedTuple):
+    """Inputs of an image-point kinematic loop (``features = "points"``) at time ``t``.
+
+    ``s`` [px] are the measured features ``[u_0, v_0, u_1, ...]``; ``s_d``, ``s_d_dot``,
+    ``s_d_ddot`` the reference features and their first two derivatives; ``q`` [rad] and
+    ``v`` [rad/s] the measured joints. No image velocity ``ṡ`` is ever given.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    s: np.ndarray
+    s_d: np.ndarray
+    s_d_dot: np.ndarray
+    s_d_ddot: np.ndarray
 
 
 class VelocityReference(NamedTuple):
@@ -226,8 +248,10 @@ def rate_along_known_rates(
 
     ``[u(s + h ṡ) − u(s − h ṡ)] / 2h`` with ``s = (t, q, x, a, p_d, ṗ_d)`` moving along
     ``ṡ = (1, θ̇, ẋ, ȧ_c, ṗ_d, p̈_d)``; the measured centroid is held (its rate is the image
-    velocity, which a kinematic loop never gets). Exact to O(h²) for a ``u`` that depends on
-    the centroid only through the controller's own state (an observer, a filter).
+    velocity, which a kinematic loop never gets). For a :class:`PointInput`, ``s = (t, q, x,
+    s_d, ṡ_d)`` along ``(1, θ̇, ẋ, ṡ_d, s̈_d)``, the measured points held. Exact to O(h²)
+    for a ``u`` that depends on the centroid only through the controller's own state (an
+    observer, a filter).
 
     Parameters
     ----------
@@ -244,12 +268,19 @@ def rate_along_known_rates(
     us = []
     for sign in (1.0, -1.0):
         e = sign * h
-        shifted = inp._replace(
-            q=inp.q + e * inp.v,
-            a=inp.a + e * inp.a_dot,
-            p_d=inp.p_d + e * inp.p_d_dot + 0.5 * e * e * inp.p_d_ddot,
-            p_d_dot=inp.p_d_dot + e * inp.p_d_ddot,
-        )
+        if isinstance(inp, PointInput):  # image points: s is held (its rate is not measured)
+            shifted = inp._replace(
+                q=inp.q + e * inp.v,
+                s_d=inp.s_d + e * inp.s_d_dot + 0.5 * e * e * inp.s_d_ddot,
+                s_d_dot=inp.s_d_dot + e * inp.s_d_ddot,
+            )
+        else:
+            shifted = inp._replace(
+                q=inp.q + e * inp.v,
+                a=inp.a + e * inp.a_dot,
+                p_d=inp.p_d + e * inp.p_d_dot + 0.5 * e * e * inp.p_d_ddot,
+                p_d_dot=inp.p_d_dot + e * inp.p_d_ddot,
+            )
         us.append(np.asarray(u_of(t + e, x + e * x_dot, shifted), float))
     return (us[0] - us[1]) / (2.0 * h)
 
@@ -267,6 +298,10 @@ class KinematicController(Controller):
     """
 
     loop = "kinematic"
+    features: ClassVar[str] = "sphere"
+    """What the loop consumes: ``"sphere"`` (:class:`KinematicInput`, the centroid and area of
+    a sphere) or ``"points"`` (:class:`PointInput`, image points); the runner refuses a loop
+    whose features the experiment's target does not give."""
     u_dot_exact: ClassVar[bool] = True
     """``u̇`` is the exact rate of ``u`` along the known rates (checked by check_controller)."""
 

@@ -1,0 +1,181 @@
+"""Classical image-based visual servoing on image points, in joint space.
+
+The baseline every visual-servoing user knows (Chaumette & Hutchinson, "Visual servo
+control, Part I", IEEE RAM 2006), for a camera on the hand (eye-in-hand) or watching the
+hand (eye-to-hand): with the features ``s = [u_0, v_0, ...]`` of N points, the interaction
+matrix ``L(s, Z)`` (``ṡ = L [v_c; ω_c]``, :meth:`vservo.features.ImagePoints.interaction_matrix`)
+and the relative camera twist Jacobian ``T(θ)`` of the nominal arm and mounts
+(:mod:`vservo.mounts`), the feature Jacobian is ``Ĵ_s = L̂ T(θ)`` (2N × n) and
+
+    ν = ṡ_d − K_k (s − s_d),     u = Ĵ_s⁺ ν          (least squares, Moore-Penrose)
+
+with ``L̂`` evaluated at
+
+* ``"current"``: ``L(s, Ẑ)`` — the measured features;
+* ``"desired"``: ``L(s_d, Ẑ)`` — the reference features;
+* ``"mean"``:    ``½ (L(s, Ẑ) + L(s_d, Ẑ))`` (Malis 2004);
+
+and the depths ``Ẑ`` either from the believed scene at the current θ (``depth: model``: the
+true depths when the model is exact) or one constant for every point (``depth: 0.8``).
+
+With the true model, ``"current"`` and ``e = s − s_d`` in the range of ``J_s``, the closed loop
+``θ̇ = u`` gives ``ė = −K_k e``: every point moves on a straight image line to its goal, and
+‖e‖ decays as ``exp(−K_k t)``. Away from that (other forms, wrong depths, e outside the range
+of ``J_s`` for N > 3 points) it converges only locally — the textbook behaviour,
+tests/test_point_ibvs.py checks both.
+
+**u̇ without image velocity.** ``u`` depends on the measured ``s``, whose rate is not measured;
+the controller uses its own model ``ŝ̇ = Ĵ_s θ̇`` and differentiates ``u`` along
+``(t, θ, s, s_d, ṡ_d)`` moving at ``(1, θ̇, ŝ̇, ṡ_d, s̈_d)`` by a central difference. Exact
+when the model is (so ``u_dot_exact = False``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vservo.controllers.base import (
+    ControllerContext,
+    KinematicController,
+    ParameterError,
+    PointInput,
+    SingularJacobianError,
+    StateBlock,
+    VelocityReference,
+)
+from vservo.controllers.gains import as_spd_matrix
+from vservo.features import ImagePoints
+
+__all__ = ["INTERACTIONS", "PointIBVS"]
+
+INTERACTIONS = ("current", "desired", "mean")
+_H = 1e-6  # step [s] of the u̇ difference
+
+
+class PointIBVS(KinematicController):
+    """Classical point IBVS, eye-in-hand or eye-to-hand (module docs).
+
+    Parameters
+    ----------
+    K_k : gain (2N × 2N)
+        Feature gain [1/s] (a number: ``K_k I``).
+    interaction : {"current", "desired", "mean"}
+        Features at which the interaction matrix is evaluated.
+    depth : "model" or float
+        Point depths ``Ẑ``: from the believed scene at the current θ, or one constant [m].
+    focal, principal_point : (2,) array_like, optional
+        Believed intrinsics ``[fα_x, fα_y]``, ``O`` [px]; default the scene's (calibrated).
+    singular_tol : float
+        Stop the run when ``σ_min / σ_max`` of ``Ĵ_s`` drops below this.
+    """
+
+    features = "points"
+    u_dot_exact = False
+    """u depends on the measured features; its u̇ uses the modelled image velocity Ĵ_s θ̇."""
+
+    def __init__(
+        self,
+        K_k=1.0,
+        interaction: str = "current",
+        depth="model",
+        focal=None,
+        principal_point=None,
+        singular_tol: float = 1e-6,
+    ) -> None:
+        self.K_k = K_k
+        self.interaction = interaction
+        self.depth = depth
+        self.focal = focal
+        self.principal_point = principal_point
+        self.singular_tol = singular_tol
+
+    def configure(self, ctx: ControllerContext) -> None:
+        scene = ctx.scene
+        if scene is None:
+            raise ParameterError(
+                "features", "PointIBVS needs an image-point target (target: {type: points})"
+            )
+        if self.interaction not in INTERACTIONS:
+            raise ParameterError(
+                "interaction", f"unknown {self.interaction!r}; valid: {', '.join(INTERACTIONS)}"
+            )
+        if self.depth == "model":
+            self.depth_ = None
+        else:
+            try:
+                depth = float(self.depth)
+            except (TypeError, ValueError):
+                depth = float("nan")
+            if not (np.isfinite(depth) and depth > 0):
+                raise ParameterError(
+                    "depth", f"expected 'model' or a depth > 0 m, got {self.depth!r}"
+                )
+            self.depth_ = depth
+        truth = scene.features
+        focal = truth.focal if self.focal is None else self.focal
+        centre = truth.principal_point if self.principal_point is None else self.principal_point
+        try:
+            self.features_ = ImagePoints(truth.points, focal, centre)
+        except ValueError as exc:
+            key = "principal_point" if "principal" in str(exc) else "focal"
+            raise ParameterError(key, str(exc)) from None
+        self.m_ = truth.size
+        self.K_k_ = as_spd_matrix(self.K_k, self.m_, "K_k")
+        tol = float(self.singular_tol)
+        if not 0.0 <= tol < 1.0:
+            raise ParameterError("singular_tol", f"must be in [0, 1), got {tol}")
+        self.singular_tol_ = tol
+        self.view_ = scene.view
+        self.data_ = ctx.robot.new_data()
+        self.zero_v_ = np.zeros(ctx.n)
+
+    def state_blocks(self) -> list[StateBlock]:
+        return []
+
+    def _interaction_at(self, s: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """``L(s, Ẑ)``: the points back-projected at depths ``Ẑ`` through the believed
+        intrinsics, ``P̂_i = Ẑ_i [(u_i − O_x)/fα_x, (v_i − O_y)/fα_y, 1]``."""
+        f, c = self.features_.focal, self.features_.principal_point
+        uv = s.reshape(-1, 2)
+        P = np.column_stack([(uv - c) / f, np.ones(len(uv))]) * Z[:, None]
+        return self.features_.interaction_matrix(P)
+
+    def _law(self, t, q, s, s_d, s_d_dot) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(u, Ĵ_s, σ_max/σ_min)`` at one point of the known-rate path."""
+        kin = self.view_.kinematics(q, self.zero_v_, self.data_, jacobian=True)
+        Z = kin.P[:, 2] if self.depth_ is None else np.full(kin.P.shape[0], self.depth_)
+        if self.interaction == "current":
+            L = self._interaction_at(s, Z)
+        elif self.interaction == "desired":
+            L = self._interaction_at(s_d, Z)
+        else:
+            L = 0.5 * (self._interaction_at(s, Z) + self._interaction_at(s_d, Z))
+        J = L @ kin.twist
+        U, sv, Vt = np.linalg.svd(J, full_matrices=False)
+        if not sv[-1] > self.singular_tol_ * sv[0]:
+            raise SingularJacobianError(
+                f"point-feature Jacobian singular (σ_min/σ_max = {sv[-1] / sv[0]:.2e}) at "
+                f"t = {t:.4f} s"
+            )
+        nu = s_d_dot - self.K_k_ @ (s - s_d)
+        u = Vt.T @ ((U.T @ nu) / sv)
+        return u, J, float(sv[0] / sv[-1])
+
+    def compute(
+        self, t: float, x: np.ndarray, inp: PointInput
+    ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
+        q, v = inp.q, inp.v
+        u, J, cond = self._law(t, q, inp.s, inp.s_d, inp.s_d_dot)
+        s_dot = J @ v  # the model's image velocity (ṡ is not measured)
+        us = []
+        for e in (_H, -_H):
+            s_d = inp.s_d + e * inp.s_d_dot + 0.5 * e * e * inp.s_d_ddot
+            us.append(
+                self._law(t + e, q + e * v, inp.s + e * s_dot, s_d, inp.s_d_dot + e * inp.s_d_ddot)[
+                    0
+                ]
+            )
+        u_dot = (us[0] - us[1]) / (2.0 * _H)
+        return VelocityReference(u, u_dot), np.zeros(0), {"jacobian_cond": cond}
