@@ -160,9 +160,18 @@ def base_config() -> dict:
 
 
 BAD = [  # (section, what to set or None to delete, the message's pattern)
-    ("kinematic_loop", {"type": "calibrated_ibvs", "params": {}}, "needs a point loop"),
+    (
+        "kinematic_loop",
+        {"type": "calibrated_ibvs", "params": {}},
+        "kinematic_loop.type: CalibratedIBVS servoes on sphere features; an image-point target "
+        "needs a point loop",
+    ),
     ("camera.mount", {"frame": "hand"}, r"camera\.mount\.frame: camera mount: .*no frame 'hand'"),
-    ("target", {"square": None, "points": [[0, 0, 0]] * 4}, "target.square"),
+    (
+        "target",
+        {"square": ..., "points": [[0, 0, 0]] * 4},
+        "target.points: image points: points 0 and 1 coincide",
+    ),
     ("target", {"square": ...}, "give exactly one of square"),
     (
         "reference",

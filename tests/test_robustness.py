@@ -68,8 +68,11 @@ def _run(job: tuple[tuple[str, str], int | None]) -> dict:
         safeguards = [safeguards]
     return {
         "verdict": verdict(summary),
-        "rms_exy": summary["rms_exy_window"],
-        "rms_ea": summary["rms_ea_window"],
+        "errors": {  # the sphere's centroid and area errors, or the image points' error
+            key: summary[key]
+            for key in ("rms_exy_window", "rms_ea_window", "rms_es_window")
+            if key in summary
+        },
         "min_ratio": summary.get("min_jacobian_ratio"),
         "damped": any(s.get("type") == "damped" for s in safeguards),
     }
@@ -98,8 +101,9 @@ def test_verdict_and_errors_survive_roundoff_perturbations(reruns, case):
     for seed, other in zip(SEEDS, others, strict=True):
         assert other["verdict"] == base["verdict"], (seed, other["verdict"], base["verdict"])
         if not base["verdict"].startswith("stopped"):
-            for key in ("rms_exy", "rms_ea"):
-                assert other[key] == pytest.approx(base[key], rel=0.25), (seed, key)
+            assert other["errors"].keys() == base["errors"].keys()
+            for key, value in base["errors"].items():
+                assert other["errors"][key] == pytest.approx(value, rel=0.25), (seed, key)
     if not base["verdict"].startswith("stopped") and not base["damped"]:
         ratios = [r["min_ratio"] for r in (base, *others) if r["min_ratio"] is not None]
         assert all(ratio >= 0.05 for ratio in ratios), ratios

@@ -25,8 +25,9 @@ Variants run one after another in this process unless ``workers``/``scheduler`` 
 Dask (:mod:`vservo.cluster`).
 
 Output folder: ``comparison.md`` (Markdown table), ``metrics.csv`` and ``metrics.json`` (every
-metric of :func:`vservo.metrics.run_metrics`), ``overlay.png`` (‖e_xy‖, |e_a|, ‖τ‖ of all
-variants on shared axes, log scales) and ``runs/<variant>/`` (each run's result).
+metric of :func:`vservo.metrics.run_metrics`), ``overlay.png`` (‖e_xy‖ — or the RMS point error
+of an image-point variant —, |e_a|, ‖τ‖ of all variants on shared axes, log scales) and
+``runs/<variant>/`` (each run's result).
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ import numpy as np
 
 from vservo.config import ConfigError, Section, load_yaml
 from vservo.experiment import Experiment, experiment_from_dict
-from vservo.metrics import run_metrics
+from vservo.metrics import point_error, run_metrics
 from vservo.output import safe_name
 from vservo.results import Result, _jsonable
 
@@ -356,6 +357,7 @@ TABLE_COLUMNS: list[tuple[str, str, str]] = [
     # (metric key, header, format)
     ("rms_exy_window", "RMS ‖e_xy‖ win [px]", ".3g"),
     ("rms_ea_window", "RMS |e_a| win [px²]", ".3g"),
+    ("rms_es_window", "RMS point err win [px]", ".3g"),
     ("max_exy", "max ‖e_xy‖ [px]", ".3g"),
     ("settling_time", "settle [s]", ".3g"),
     ("itae_exy", "ITAE ‖e_xy‖", ".3g"),
@@ -385,8 +387,13 @@ def _peak_tau(metrics: dict[str, Any]) -> float | None:
 
 
 def markdown_table(outcomes: list[VariantOutcome]) -> str:
-    """The comparison as a Markdown table (one row per variant)."""
-    header = ["variant", "success", *[h for _, h, _ in TABLE_COLUMNS], "stop reason / error"]
+    """The comparison as a Markdown table (one row per variant; a feature's error columns
+    only when some variant has them: sphere centroid and area, image points)."""
+    optional = {"rms_exy_window", "rms_ea_window", "max_exy", "itae_exy", "rms_es_window"}
+    columns = [
+        c for c in TABLE_COLUMNS if c[0] not in optional or any(c[0] in o.metrics for o in outcomes)
+    ]
+    header = ["variant", "success", *[h for _, h, _ in columns], "stop reason / error"]
     header = [h.replace("|", "\\|") for h in header]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for o in outcomes:
@@ -395,7 +402,7 @@ def markdown_table(outcomes: list[VariantOutcome]) -> str:
             o.name.replace("|", "\\|"),
             "failed" if o.status == "failed" else _fmt(m.get("success"), ""),
         ]
-        for key, _, spec in TABLE_COLUMNS:
+        for key, _, spec in columns:
             value = _peak_tau(m) if key == "peak_tau" else m.get(key)
             cells.append(_fmt(value, spec))
         msg = (o.message or "").replace("|", "\\|").replace("\n", " ")
@@ -462,14 +469,18 @@ def plot_overlay(outcomes: list[VariantOutcome], path: Path, title: str = "") ->
         r = Result.load(folder)
         t = r.t
         style = {"color": colors[k % len(colors)], "ls": styles[(k // 10) % 4], "lw": 1.1}
-        axes[0].semilogy(t, np.maximum(np.linalg.norm(r["e_xy"], axis=1), 1e-6), **style)
-        axes[1].semilogy(t, np.maximum(np.abs(r["e_a"]), 1e-6), **style)
+        if "e_s" in r:  # image points: the RMS point error; no area
+            axes[0].semilogy(t, np.maximum(point_error(r["e_s"]), 1e-6), **style)
+            axes[1].plot([], [], **style)
+        else:
+            axes[0].semilogy(t, np.maximum(np.linalg.norm(r["e_xy"], axis=1), 1e-6), **style)
+            axes[1].semilogy(t, np.maximum(np.abs(r["e_a"]), 1e-6), **style)
         tau = np.maximum(np.linalg.norm(r["tau"], axis=1), 1e-6)
         axes[2].semilogy(t, tau, label=name, **style)
         if r.stop_reason:
             for ax in axes:
                 ax.plot(t[-1], ax.get_lines()[-1].get_ydata()[-1], "x", color=style["color"])
-    axes[0].set_ylabel("‖e_xy‖ [px]")
+    axes[0].set_ylabel("‖e_xy‖ or RMS point error [px]")
     axes[1].set_ylabel("|e_a| [px²]")
     axes[2].set_ylabel("‖τ‖ [N m]")
     axes[2].set_xlabel("t [s]")
@@ -499,9 +510,13 @@ def print_table(outcomes: list[VariantOutcome], stream: TextIO) -> None:
             continue
         stream.write(
             f"  {o.name:<{width}}  success={_fmt(m.get('success'), '')}  "
-            f"rms|e_xy|={_fmt(m.get('rms_exy_window'), '.3g')} px  "
-            f"rms|e_a|={_fmt(m.get('rms_ea_window'), '.3g')} px²  "
-            f"wall={_fmt(m.get('wall_time'), '.1f')} s"
+            + (
+                f"rms point err={_fmt(m.get('rms_es_window'), '.3g')} px  "
+                if "rms_es_window" in m
+                else f"rms|e_xy|={_fmt(m.get('rms_exy_window'), '.3g')} px  "
+                f"rms|e_a|={_fmt(m.get('rms_ea_window'), '.3g')} px²  "
+            )
+            + f"wall={_fmt(m.get('wall_time'), '.1f')} s"
             + (f"  stopped: {o.message}" if o.message else "")
             + "\n"
         )

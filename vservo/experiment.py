@@ -132,7 +132,12 @@ class Experiment:
 
 
 def _controller(
-    top: Section, key: str, loop: str, nominal: Robot, camera: Camera, target: SphereTarget
+    top: Section,
+    key: str,
+    loop: str,
+    nominal: Robot,
+    camera: Camera | None,
+    target: SphereTarget | None,
 ) -> tuple[Controller, Section]:
     sec = top.section(key)
     sec.check_keys(("type",), ("params", "prior", "basis"))
@@ -144,6 +149,8 @@ def _controller(
         raise sec.error("params", "expected a mapping of parameter names to values")
     try:
         cls = resolve(loop, name)
+        if loop == "kinematic":
+            _check_features(sec, cls, "sphere" if camera is not None else "points")
         params = resolve_loop_vectors(sec, loop, cls, params, nominal, camera, target)
         return make_controller(loop, name, params), sec
     except ParameterError as exc:
@@ -242,10 +249,19 @@ def _realism(
     return sensing, actuation, rate, integration, prediction, lag
 
 
-def _check_point_options(
-    top: Section, realism: tuple, kinematic: Controller, ksec: Section
-) -> None:
-    """An image-point experiment: the ideal runner only, and a loop that consumes points."""
+def _check_features(sec: Section, cls: type, target: str) -> None:
+    """The kinematic loop consumes what the target gives (sphere or image points)."""
+    if cls.features == target:
+        return
+    if target == "points":
+        need = "an image-point target needs a point loop, e.g. point_ibvs"
+    else:
+        need = "a sphere target needs a sphere loop, e.g. indirect_adaptive_ibvs"
+    raise sec.error("type", f"{cls.__name__} servoes on {cls.features} features; {need}")
+
+
+def _check_point_options(top: Section, realism: tuple) -> None:
+    """An image-point experiment runs the ideal runner only (so far)."""
     sensing, actuation, rate = realism[:3]
     for key, on in (("sensing", sensing), ("actuation", actuation)):
         if on is not None:
@@ -253,12 +269,6 @@ def _check_point_options(
     if rate is not None:
         raise top.section("simulation").error(
             "controller_rate", "is for the sphere target only so far (target: {type: points})"
-        )
-    if getattr(kinematic, "features", "sphere") != "points":
-        raise ksec.error(
-            "type",
-            f"{type(kinematic).__name__} servoes on a sphere's centroid and area; an image-point "
-            "target needs a point loop, e.g. point_ibvs",
         )
 
 
@@ -306,7 +316,7 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     duration, integrator, record_dt, window = _simulation(top)
     realism = _realism(top, plant)
     if scene is not None:
-        _check_point_options(top, realism, kinematic, ksec)
+        _check_point_options(top, realism)
     sensing, actuation, controller_rate, controller_integration = realism[:4]
     frame_prediction, kinematic_lag = realism[4:]
     name = data.get("name") or Path(source).stem.strip("<>")

@@ -148,8 +148,6 @@ class ViewKinematics:
         Points in the camera frame [m] (z along the optical axis).
     P_dot : (N, 3) ndarray
         Their velocities in the camera frame [m/s] (the camera's own motion included).
-    dP_dq : (3N, n) ndarray or None
-        ``∂vec(P)/∂θ`` (row-major ``vec``: ``[X_0, Y_0, Z_0, X_1, ...]``) [m/rad], when asked.
     twist : (6, n) ndarray or None
         ``T(θ)``: the camera's motion relative to the target as the twist ``[v_c; ω_c] = T θ̇``
         of a camera moving in front of a static target (camera frame), so that every point
@@ -159,8 +157,19 @@ class ViewKinematics:
 
     P: np.ndarray
     P_dot: np.ndarray
-    dP_dq: np.ndarray | None
     twist: np.ndarray | None = None
+
+    @property
+    def dP_dq(self) -> np.ndarray | None:
+        """``∂vec(P)/∂θ`` (3N × n, row-major ``vec``: ``[X_0, Y_0, Z_0, X_1, ...]``) [m/rad]:
+        ``[P_i]_× T_ω − T_v`` per point; None without the twist."""
+        T = self.twist
+        if T is None:
+            return None
+        out = np.empty((3 * len(self.P), T.shape[1]))
+        for i, P_i in enumerate(self.P):
+            out[3 * i : 3 * i + 3] = _skew(P_i) @ T[3:] - T[:3]
+        return out
 
 
 class View:
@@ -233,7 +242,7 @@ class View:
         d = p - c
         P = d @ R_c.T
         P_dot = (p_dot - c_dot - d @ W_c.T) @ R_c.T
-        dP_dq = twist = None
+        twist = None
         if jacobian:
             J_cam = pin.getFrameJacobian(model, data, self.camera_fid, _LWA)
             J_tgt = pin.getFrameJacobian(model, data, self.target_fid, _LWA)
@@ -241,7 +250,4 @@ class View:
             twist = np.empty((6, model.nv))
             twist[:3] = R_c @ (J_c - J_tgt[:3] - _skew(tgt.translation - c) @ J_tgt[3:])
             twist[3:] = R_c @ (J_cam[3:] - J_tgt[3:])
-            dP_dq = np.empty((3 * self.n_points, model.nv))
-            for i in range(self.n_points):  # Ṗ_i = −v_c − ω_c × P_i
-                dP_dq[3 * i : 3 * i + 3] = _skew(P[i]) @ twist[3:] - twist[:3]
-        return ViewKinematics(P, P_dot, dP_dq, twist)
+        return ViewKinematics(P, P_dot, twist)

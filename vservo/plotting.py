@@ -11,6 +11,9 @@
 * Fig. 5 — Ĵ* health (Hadamard ratio, log scale) and when each projection was active
   (written when the kinematic loop reports them).
 
+An image-point run gets its own Figs. 1-2 (the points' image paths; point errors) and the same
+Fig. 4 (:func:`plot_point_figures`).
+
 Plots read a :class:`~vservo.results.Result`, never the live loop; a signal a controller does
 not report (e.g. no observer) is simply left out of its panel.
 """
@@ -26,9 +29,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from vservo.metrics import point_error
 from vservo.results import Result
 
-__all__ = ["plot_paper_figures"]
+__all__ = ["plot_paper_figures", "plot_point_figures"]
 
 
 def _kinematic_units(result: Result) -> tuple[str, str]:
@@ -65,9 +69,12 @@ def _positive(x: np.ndarray) -> np.ndarray:
 
 def plot_paper_figures(result: Result, folder: str | Path) -> list[Path]:
     """Write ``fig1_image_plane.png`` … ``fig4_torques.png`` (and ``fig5_jacobian_health.png``
-    when Ĵ* health is recorded) into ``folder``; return their paths."""
+    when Ĵ* health is recorded) into ``folder``; return their paths. An image-point run gets
+    :func:`plot_point_figures` instead."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    if "e_s" in result:  # image points
+        return plot_point_figures(result, folder)
     t = result.t
     p_v, p_d = result["p_v"], result["p_d"]
     paths = []
@@ -133,6 +140,30 @@ def plot_paper_figures(result: Result, folder: str | Path) -> list[Path]:
             row[1].grid(alpha=0.3)
         paths.append(_save(fig, folder / "fig3_kinematic_estimates.png"))
 
+    paths.append(_torque_figure(result, folder))
+
+    if "jacobian_ratio" in result:
+        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        axes[0].semilogy(t, _positive(result["jacobian_ratio"]))
+        axes[0].set(
+            ylabel="Hadamard ratio of Ĵ*", title="Ĵ* health (1: orthogonal rows, 0: singular)"
+        )
+        lanes = [n for n in ("projection_perp", "projection_z") if n in result]
+        for k, name in enumerate(lanes):
+            active = np.asarray(result[name], float) != 0
+            axes[1].fill_between(t, k, k + 0.8 * active, step="post", alpha=0.6)
+        axes[1].set(xlabel="t [s]", title="norm projection active (filled)")
+        axes[1].set_yticks([k + 0.4 for k in range(len(lanes))], lanes)
+        for ax in axes:
+            ax.grid(alpha=0.3)
+        paths.append(_save(fig, folder / "fig5_jacobian_health.png"))
+    return paths
+
+
+def _torque_figure(result: Result, folder: Path) -> Path:
+    """Fig. 4: torques per joint (URDF effort limit dotted where in range) and the dynamic
+    estimates."""
+    t = result.t
     tau = result["tau"]
     n = tau.shape[1]
     cols = 2 if n > 3 else 1
@@ -165,23 +196,39 @@ def plot_paper_figures(result: Result, folder: str | Path) -> list[Path]:
                 title=f"Dynamic estimates: relative error of all {len(truth)} parameters",
             )
             ax.grid(alpha=0.3)
-    paths.append(_save(fig, folder / "fig4_torques.png"))
+    return _save(fig, folder / "fig4_torques.png")
 
-    if "jacobian_ratio" in result:
-        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-        axes[0].semilogy(t, _positive(result["jacobian_ratio"]))
-        axes[0].set(
-            ylabel="Hadamard ratio of Ĵ*", title="Ĵ* health (1: orthogonal rows, 0: singular)"
-        )
-        lanes = [n for n in ("projection_perp", "projection_z") if n in result]
-        for k, name in enumerate(lanes):
-            active = np.asarray(result[name], float) != 0
-            axes[1].fill_between(t, k, k + 0.8 * active, step="post", alpha=0.6)
-        axes[1].set(xlabel="t [s]", title="norm projection active (filled)")
-        axes[1].set_yticks([k + 0.4 for k in range(len(lanes))], lanes)
-        for ax in axes:
-            ax.grid(alpha=0.3)
-        paths.append(_save(fig, folder / "fig5_jacobian_health.png"))
+
+def plot_point_figures(result: Result, folder: Path) -> list[Path]:
+    """An image-point run: ``fig1_image_plane.png`` (every point's image path to its goal),
+    ``fig2_errors.png`` (point errors, and the RMS point error on a log scale) and
+    ``fig4_torques.png``."""
+    t, s, s_d = result.t, result["s"], result["s_d"]
+    paths = []
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    for i in range(s.shape[1] // 2):
+        (line,) = ax.plot(s[:, 2 * i], s[:, 2 * i + 1], lw=1.2, label=f"point {i}")
+        ax.plot(s[0, 2 * i], s[0, 2 * i + 1], "o", ms=4, color=line.get_color())
+        ax.plot(s_d[-1, 2 * i], s_d[-1, 2 * i + 1], "x", ms=7, color=line.get_color())
+    ax.set(xlabel="u [px]", ylabel="v [px]", title="Image-plane paths (o start, x goal)")
+    ax.invert_yaxis()
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    paths.append(_save(fig, folder / "fig1_image_plane.png"))
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    e = result["e_s"]
+    for i in range(e.shape[1]):
+        axes[0].plot(t, e[:, i], lw=0.9, label=("$e_u$" if i % 2 == 0 else "$e_v$") + f"{i // 2}")
+    axes[0].set(ylabel="point errors [px]")
+    axes[0].legend(fontsize=7, ncol=4)
+    axes[1].semilogy(t, _positive(point_error(e)))
+    axes[1].set(ylabel="RMS point error [px] (log)", xlabel="t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    paths.append(_save(fig, folder / "fig2_errors.png"))
+    paths.append(_torque_figure(result, folder))
     return paths
 
 

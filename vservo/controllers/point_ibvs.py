@@ -26,8 +26,9 @@ tests/test_point_ibvs.py checks both.
 
 **u̇ without image velocity.** ``u`` depends on the measured ``s``, whose rate is not measured;
 the controller uses its own model ``ŝ̇ = Ĵ_s θ̇`` and differentiates ``u`` along
-``(t, θ, s, s_d, ṡ_d)`` moving at ``(1, θ̇, ŝ̇, ṡ_d, s̈_d)`` by a central difference. Exact
-when the model is (so ``u_dot_exact = False``).
+``(t, θ, s, s_d, ṡ_d)`` moving at ``(1, θ̇, ŝ̇, ṡ_d, s̈_d)`` by a forward difference (one
+extra evaluation of the law; relative error ≈ 1e-7). Exact when the model is (so
+``u_dot_exact = False``).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ from vservo.features import ImagePoints
 __all__ = ["INTERACTIONS", "PointIBVS"]
 
 INTERACTIONS = ("current", "desired", "mean")
-_H = 1e-6  # step [s] of the u̇ difference
+_H = 1e-7  # step [s] of the u̇ forward difference (error ≈ h|ü| + ε|u|/h: 1e-7 relative)
 
 
 class PointIBVS(KinematicController):
@@ -169,13 +170,9 @@ class PointIBVS(KinematicController):
         q, v = inp.q, inp.v
         u, J, cond = self._law(t, q, inp.s, inp.s_d, inp.s_d_dot)
         s_dot = J @ v  # the model's image velocity (ṡ is not measured)
-        us = []
-        for e in (_H, -_H):
-            s_d = inp.s_d + e * inp.s_d_dot + 0.5 * e * e * inp.s_d_ddot
-            us.append(
-                self._law(t + e, q + e * v, inp.s + e * s_dot, s_d, inp.s_d_dot + e * inp.s_d_ddot)[
-                    0
-                ]
-            )
-        u_dot = (us[0] - us[1]) / (2.0 * _H)
+        h = _H
+        s_d = inp.s_d + h * inp.s_d_dot + 0.5 * h * h * inp.s_d_ddot
+        s_d_dot = inp.s_d_dot + h * inp.s_d_ddot
+        u_ahead = self._law(t + h, q + h * v, inp.s + h * s_dot, s_d, s_d_dot)[0]
+        u_dot = (u_ahead - u) / h
         return VelocityReference(u, u_dot), np.zeros(0), {"jacobian_cond": cond}

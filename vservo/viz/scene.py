@@ -227,6 +227,11 @@ def sample_frames(result: Result, camera: Camera, fps: float = DEFAULT_FPS) -> F
     """
     if not (math.isfinite(fps) and fps > 0):
         raise VizError(f"fps must be > 0, got {fps!r}")
+    if "e_s" in result:
+        raise VizError(
+            "the 3-D viewer replays sphere scenes only so far; for an image-point run use "
+            "--plot (image paths, errors, torques)"
+        )
     for name in ("q", "p", "p_v", "p_d"):
         if name not in result:
             raise VizError(f"the result has no signal {name!r}; it cannot be replayed")
