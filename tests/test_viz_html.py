@@ -303,3 +303,13 @@ def test_cli_replay_writes_html(paper_result, tmp_path, capsys):
     assert "replay:" in capsys.readouterr().out
     assert main(["replay", str(folder)]) == 2  # neither --viz nor --html
     assert main(["replay", str(tmp_path / "missing"), "--html", str(out)]) == 2
+
+
+def test_an_image_point_run_is_refused_with_a_pointer_to_the_figures():
+    from vservo.viz.scene import VizError
+
+    exp = load_experiment("ur5_eye_to_hand_points.yaml")
+    exp.duration = 0.05
+    result = exp.run()
+    with pytest.raises(VizError, match=r"sphere scenes only so far.*--plot"):
+        sample_frames(result, exp.camera)

@@ -31,6 +31,7 @@ from vservo.cluster import dask_client
 from vservo.compare import Comparison, load_comparison, run_comparison
 from vservo.config import ConfigError
 from vservo.controllers import (
+    AdaptivePointIBVS,
     CalibratedIBVS,
     ComputedTorque,
     Controller,
@@ -92,6 +93,7 @@ from vservo.sweep import Sweep, load_sweep, run_sweep
 __all__ = [
     "RK4",
     "ActuationOptions",
+    "AdaptivePointIBVS",
     "BaseParameters",
     "BasisError",
     "CalibratedIBVS",

@@ -28,6 +28,7 @@ from vservo.controllers import (
     VelocityServo,
     VSRelayAdaptive,
 )
+from vservo.controllers.adaptive_point_ibvs import AdaptivePointIBVS
 from vservo.controllers.base import (
     Controller,
     DynamicController,
@@ -135,3 +136,4 @@ register("calibrated_ibvs", CalibratedIBVS)
 register("direct_mrac_ibvs", DirectMRACIBVS)
 register("variable_structure_ibvs", VariableStructureIBVS)
 register("point_ibvs", PointIBVS)
+register("adaptive_point_ibvs", AdaptivePointIBVS)

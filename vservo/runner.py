@@ -186,7 +186,9 @@ class CascadeRunner:
             if reason is not None:
                 raise ValueError(f"initial configuration: {reason}")
             s0 = scene.measure(self.q0, self.v0, self._data).s
-            ctx = ControllerContext(self.nominal, initial_features=s0, scene=scene.on(self.nominal))
+            ctx = ControllerContext(
+                self.nominal, initial_features=s0, scene=scene.on(self.nominal), q0=self.q0
+            )
         for ctrl in (kinematic, dynamic):
             try:
                 ctrl.configure(ctx)
@@ -375,7 +377,8 @@ class CascadeRunner:
         out = {}
         for ctrl in (self.kinematic, self.dynamic):
             try:
-                values = ctrl.true_state(self.plant, self.camera, self.beta)
+                truth = self.camera if self.scene is None else self.scene
+                values = ctrl.true_state(self.plant, truth, self.beta)
             except ValueError:  # no true value in this model (e.g. a camera outside the
                 continue  # parameterization's form): report none rather than lose the run
             for name, value in values.items():

@@ -188,7 +188,10 @@ class _Harness:
         """What a controller is configured with (a points loop also gets the scene)."""
         if points:
             return ControllerContext(
-                self.robot, initial_features=self.initial_points.copy(), scene=self.scene
+                self.robot,
+                initial_features=self.initial_points.copy(),
+                scene=self.scene,
+                q0=self.q_nom.copy(),
             )
         return ControllerContext(self.robot, initial_features=self.initial_features.copy())
 
@@ -593,7 +596,10 @@ def check_controller(
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # e.g. "camera not of the assumed form"
-            truth = ctrl.true_state(robot, harness.camera, _BETA)
+            if getattr(ctrl, "features", "sphere") == "points":
+                truth = ctrl.true_state(robot, harness.scene, None)
+            else:
+                truth = ctrl.true_state(robot, harness.camera, _BETA)
     except ValueError:
         truth = {}
     sizes = {b.name: b.size for b in ctrl.state_blocks()}

@@ -1,5 +1,6 @@
 """Controllers: the kinematic-loop and dynamic-loop plugin interfaces and built-ins."""
 
+from vservo.controllers.adaptive_point_ibvs import AdaptivePointIBVS
 from vservo.controllers.base import (
     Controller,
     ControllerContext,
@@ -28,6 +29,7 @@ from vservo.controllers.velocity_servo import VelocityServo
 from vservo.controllers.vs_relay import VSRelayAdaptive
 
 __all__ = [
+    "AdaptivePointIBVS",
     "CalibratedIBVS",
     "ComputedTorque",
     "Controller",

@@ -113,11 +113,14 @@ class ControllerContext:
     scene : PointScene, optional
         For image-point loops: the camera mounts, intrinsics and target points as the
         controller believes them, on the nominal robot (:class:`~vservo.scene.PointScene`).
+    q0 : np.ndarray, optional
+        The measured joint positions at t = 0 [rad].
     """
 
     robot: Robot
     initial_features: np.ndarray | None = None
     scene: Any = None
+    q0: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -223,6 +226,9 @@ class Controller(ABC):
 
     def true_state(self, plant: Robot, camera: Any, beta: float) -> dict[str, np.ndarray]:
         """True values of state blocks that estimate physical parameters, for reporting.
+
+        ``camera`` is the true :class:`~vservo.camera.Camera`, or for an image-point loop the
+        true :class:`~vservo.scene.PointScene` (``beta`` is then None).
 
         Called by the runner after configuration to record what the estimates should
         converge to; never used by the control law. Default: nothing to report.
