@@ -7,15 +7,18 @@
 # - four points of a 10 cm square, classical IBVS (calibrated, interaction matrix at the
 #   current features, model depths), regulating to the image seen at the base's q0 from a
 #   start 0.1-0.2 rad away: the square on the tool watched by a fixed camera (eye-to-hand), or
-#   on the floor watched by a camera on the flange (eye-in-hand).
+#   on the floor watched by a camera on the flange (eye-in-hand);
+# - the eye-in-hand points with the uncalibrated adaptive scheme (adaptive_point_ibvs: wrong
+#   intrinsics and hand-eye rotation, as ur5_eye_in_hand_points.yaml).
 #
 # The tasks differ (tracking vs regulation), so compare like with like: the point variants
 # against each other, and the table's error columns per feature (sphere: e_xy and e_a; points:
 # the RMS point error). Run: vservo compare compare_features.yaml
 name: compare_features
 description: >-
-  UR5: the sphere with indirect adaptive IBVS, and four image points with classical IBVS,
-  eye-to-hand and eye-in-hand, all in cascade with adaptive Slotine-Li.
+  UR5: the sphere with indirect adaptive IBVS, four image points with classical IBVS
+  (eye-to-hand and eye-in-hand) and with uncalibrated adaptive IBVS (eye-in-hand), all in
+  cascade with adaptive Slotine-Li.
 base: ur5_camera_only.yaml
 
 variants:
@@ -59,3 +62,29 @@ variants:
       type: set_point
       configuration: [0.0, -1.2, 1.6, -1.97, -1.57, 0.0]
     kinematic_loop: {type: point_ibvs, params: {K_k: 1.0}}
+
+  points, eye-in-hand, adaptive (uncalibrated):   # = ur5_eye_in_hand_points.yaml
+    robot: {q0: [0.1, -1.28, 1.7, -1.87, -1.67, 0.2]}
+    camera:
+      __replace__: true
+      focal: [600.0, 600.0]
+      principal_point: [320.0, 240.0]
+      image_bounds: [[0, 640], [0, 480]]
+      mount: {frame: tool0, rotation: [[z, 0]], position: [0.0, 0.0, 0.05]}
+    target:
+      __replace__: true
+      type: points
+      square: 0.1
+      mount: {frame: universe, rotation: [[x, 180]], offset: [0.61, 0.11, -0.3]}
+    reference:
+      __replace__: true
+      type: set_point
+      configuration: [0.0, -1.2, 1.6, -1.97, -1.57, 0.0]
+    kinematic_loop:
+      type: adaptive_point_ibvs
+      params:                    # intrinsics and hand-eye rotation wrong
+        focal: [720.0, 690.0]
+        principal_point: [300.0, 255.0]
+        rotation: [[z, 15], [x, 5]]
+        position: [0.0, 0.0, 0.03]
+        K_k: 3.0

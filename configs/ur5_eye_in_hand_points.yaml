@@ -10,9 +10,13 @@
 # The task is the scene of ur5_eye_in_hand_point_ibvs.yaml: the image seen at the desired
 # configuration, from 0.1-0.2 rad away in every joint (147 px RMS point error).
 #
-# Measured (20 s): 147 px -> about 0.7 px RMS over the last 5 s, the relative error of M from
-# 1.0 to 0.65; the image error stalls there because with 4 points on 6 joints the law's
-# equilibrium set g = 0 contains e != 0 unless M is exact (docs/math.md §9).
+# Measured (20 s, adaptive dopri5): 147 px -> 0.218 px RMS point error over the last 5 s, peak
+# torques within the URDF limits (46 N m on the shoulder), the relative error of M from 1.03
+# to 0.52: better, not exact (a set-point task does not excite every entry). K_k is the rate
+# near the start of the preconditioned law; 2-5 converge too (0.26-0.07 px). With 4 points on 6
+# joints the law's equilibrium set g = 0 contains e != 0 unless M is exact, so convergence is
+# local (docs/math.md §9). Checked by tests/test_adaptive_point_ibvs.py and, for margin, by
+# tests/test_robustness.py.
 name: ur5_eye_in_hand_points
 description: >-
   UR5, eye-in-hand uncalibrated camera (wrong intrinsics and hand-eye rotation), four image
@@ -46,7 +50,7 @@ kinematic_loop:
     rotation: [[z, 15], [x, 5]]  # hand -> camera
     position: [0.0, 0.0, 0.03]   # optical centre in tool0 [m]
     K_k: 3.0                     # 1/s: about the rate near the start (preconditioned, §9)
-    gamma: [10, 10, 10, 10, 10, 10, 10, 10, 2.8e-5, 2.8e-5, 2.8e-5]   # [g]*8 + [g/600^2]*3
+    gamma: 10.0                  # the balanced diagonal [10]*8 + [10 / (720 * 690)]*3
     K_p: 1.0
 
 dynamic_loop:

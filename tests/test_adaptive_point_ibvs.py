@@ -138,7 +138,7 @@ def test_shipped_eye_in_hand_config_converges_from_the_wrong_camera() -> None:
     result = load_experiment("ur5_eye_in_hand_points.yaml").run()
     s = result.summary
     assert s["stop_reason"] is None and s["converged"]
-    assert s["rms_es_window"] < 0.5  # measured 0.215 px (147 px at t = 0)
+    assert s["rms_es_window"] < 0.5  # measured 0.218 px (147 px at t = 0)
     assert not s["over_effort_limit"]
     truth = np.array(s["true_parameters"]["m_hat"])
     m = result.signals["m_hat"]

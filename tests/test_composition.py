@@ -48,6 +48,14 @@ BUILTIN_KINEMATIC = sorted(
 )
 POINT_LOOPS = [k for k in BUILTIN_KINEMATIC if resolve("kinematic", k).features == "points"]
 POINT_SCENE = "ur5_eye_to_hand_points.yaml"
+POINT_PARAMS = {  # the adaptive loop needs its prior camera (world -> camera, eye-to-hand)
+    "adaptive_point_ibvs": {
+        "focal": [720.0, 690.0],
+        "rotation": [["x", 180.0], ["z", 15.0]],
+        "position": [0.55, 0.15, 0.95],
+        "principal_point": [300.0, 255.0],
+    },
+}
 UR5_DYNAMIC = {  # the UR5's own priors (36 base parameters) for the adaptive loops
     "slotine_li": {"prior": {"from": "nominal", "scale": 1.25}, "params": {"regressor": "base"}},
     "sliding_mode": {"prior": {"from": "nominal", "scale": 1.25}, "params": {"regressor": "base"}},
@@ -81,7 +89,7 @@ def test_pair_runs(kinematic, dynamic):
 @pytest.mark.parametrize("kinematic", POINT_LOOPS)
 def test_point_pair_runs(kinematic, dynamic):
     data = copy.deepcopy(load_yaml(POINT_SCENE)[0])
-    data["kinematic_loop"] = {"type": kinematic}
+    data["kinematic_loop"] = {"type": kinematic, "params": POINT_PARAMS.get(kinematic, {})}
     data["dynamic_loop"] = {"type": dynamic, **UR5_DYNAMIC.get(dynamic, {})}
     if dynamic == "vs_relay":
         pytest.skip("vs_relay needs a bound vector of the arm's parameters (paper 3R only)")

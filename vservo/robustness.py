@@ -36,6 +36,7 @@ PRIOR_PARAMS = (
     "beta",
     "phi0",
     "position",
+    "principal_point",
     "rotation",
 )
 """Controller parameters that hold a prior belief (initial estimates, believed camera)."""

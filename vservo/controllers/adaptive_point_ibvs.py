@@ -114,7 +114,8 @@ class AdaptivePointIBVS(KinematicController):
     gamma : gain (11×11)
         Adaptation gain Γ, in the order of M's rows without ``m_34``: ``m_11..m_14, m_21..m_24,
         m_31..m_33``. The first two rows scale with fα [px], the third is dimensionless: a
-        diagonal ``[γ]*8 + [γ/fα²]*3`` balances them.
+        number γ means the balanced diagonal ``[γ]*8 + [γ/(fα̂_x fα̂_y)]*3``; a list or matrix
+        is used as given.
     K_p : float
         Gain of the projection-error term (≥ 0; 0 switches it off).
     """
@@ -131,8 +132,8 @@ class AdaptivePointIBVS(KinematicController):
         principal_point=(0.0, 0.0),
         K_k=1.0,
         precondition: bool = True,
-        gamma=1.0,
-        K_p=0.0,
+        gamma=10.0,
+        K_p=1.0,
     ) -> None:
         self.focal = focal
         self.rotation = rotation
@@ -174,7 +175,11 @@ class AdaptivePointIBVS(KinematicController):
         self.M0_ = M0
         self.n_ = ctx.n
         self.K_k_ = as_spd_matrix(self.K_k, ctx.n, "K_k")
-        self.gamma_ = as_spd_matrix(self.gamma, _FIXED, "gamma")
+        gamma = self.gamma
+        if np.ndim(gamma) == 0:  # γ: the balanced diagonal (the third row of M is ~1/fα)
+            focal = float(np.prod(np.asarray(self.focal, float)))
+            gamma = [float(gamma)] * 8 + [float(gamma) / focal] * 3
+        self.gamma_ = as_spd_matrix(gamma, _FIXED, "gamma")
         K_p = float(self.K_p)
         if not (np.isfinite(K_p) and K_p >= 0):
             raise ParameterError("K_p", f"must be ≥ 0, got {self.K_p!r}")
