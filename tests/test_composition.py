@@ -85,14 +85,14 @@ def test_pair_runs(kinematic, dynamic):
         assert np.all(np.isfinite(result[name])), name
 
 
-@pytest.mark.parametrize("dynamic", BUILTIN_DYNAMIC)
+# vs_relay needs relay bounds ā_j > |a_j| for every one of the arm's parameters: given for the
+# paper 3R's 6 (DYNAMIC_PARAMS), not written for the UR5's 36, so it is left out here.
+@pytest.mark.parametrize("dynamic", [d for d in BUILTIN_DYNAMIC if d != "vs_relay"])
 @pytest.mark.parametrize("kinematic", POINT_LOOPS)
 def test_point_pair_runs(kinematic, dynamic):
     data = copy.deepcopy(load_yaml(POINT_SCENE)[0])
     data["kinematic_loop"] = {"type": kinematic, "params": POINT_PARAMS.get(kinematic, {})}
     data["dynamic_loop"] = {"type": dynamic, **UR5_DYNAMIC.get(dynamic, {})}
-    if dynamic == "vs_relay":
-        pytest.skip("vs_relay needs a bound vector of the arm's parameters (paper 3R only)")
     data["simulation"] = {"duration": 0.1, "integrator": "rk4", "dt": 1e-3, "record_dt": 0.01}
     result = experiment_from_dict(data, f"<{kinematic} + {dynamic}>").run()
     assert result.stop_reason is None
