@@ -85,6 +85,19 @@ def end_error(integrator: Integrator) -> tuple[float, int]:
     return float(np.max(np.abs(rec.samples[0][1] - exact(T_END)))), rec.stats.evaluations
 
 
+def test_the_compiled_loop_is_there_where_a_compiler_is() -> None:
+    """The compiled-loop tests below skip only on an install without a C compiler (or with
+    VSERVO_KERNELS=0): where one exists, the extension must have been built."""
+    import os
+    import shutil
+
+    if os.environ.get("VSERVO_KERNELS", "1") == "0" or not any(
+        shutil.which(cc) for cc in ("cc", "gcc", "clang")
+    ):
+        pytest.skip("no C compiler here, or the kernels are switched off")
+    assert integrators.kernels is not None, "a C compiler is on PATH but vservo._kernels is missing"
+
+
 @pytest.fixture(params=["compiled", "reference"])
 def loop(request, monkeypatch) -> str:
     """Run an EmbeddedRK test with its compiled accepted-step loop and with the Python one."""

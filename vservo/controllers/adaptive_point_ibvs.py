@@ -66,7 +66,7 @@ from vservo.controllers.base import (
     VelocityReference,
 )
 from vservo.controllers.gains import as_spd_matrix
-from vservo.controllers.ibvs_common import parse_rotation
+from vservo.controllers.ibvs_common import believed_camera
 from vservo.mounts import CameraMount, View
 from vservo.scene import PointScene
 
@@ -150,22 +150,12 @@ class AdaptivePointIBVS(KinematicController):
             raise ParameterError(
                 "features", "AdaptivePointIBVS needs an image-point target (target: {type: points})"
             )
-        for name, size in (("focal", 2), ("principal_point", 2), ("position", 3)):
-            value = np.asarray(getattr(self, name), float).reshape(-1)
-            if value.shape != (size,) or not np.all(np.isfinite(value)):
-                raise ParameterError(
-                    name, f"expected {size} finite numbers, got {getattr(self, name)!r}"
-                )
-        if np.any(np.asarray(self.focal, float) <= 0):
-            raise ParameterError("focal", f"must be > 0 px, got {self.focal!r}")
-        R = parse_rotation(self.rotation)
-        if np.max(np.abs(R.T @ R - np.eye(3))) > 1e-9 or abs(np.linalg.det(R) - 1.0) > 1e-9:
-            raise ParameterError("rotation", "is not a rotation matrix (RᵀR ≠ I or det R ≠ 1)")
+        prior = believed_camera(self.focal, self.principal_point, self.rotation, self.position)
         # image coordinates centred at the prior principal point Ô (a fixed change of
         # coordinates, y' = y − Ô, M' = [[1, 0, −Ô_x], [0, 1, −Ô_y], [0, 0, 1]] M): the rows of
         # M' then have comparable sensitivities
-        self.centre_ = np.asarray(self.principal_point, float)
-        M0 = projection_matrix(self.focal, (0.0, 0.0), R, self.position)
+        self.centre_ = prior.principal_point
+        M0 = projection_matrix(prior.focal, (0.0, 0.0), prior.rotation, prior.position)
         if abs(M0[2, 3]) < 1e-9:
             raise ParameterError(
                 "position",
@@ -177,7 +167,7 @@ class AdaptivePointIBVS(KinematicController):
         self.K_k_ = as_spd_matrix(self.K_k, ctx.n, "K_k")
         gamma = self.gamma
         if np.ndim(gamma) == 0:  # γ: the balanced diagonal (the third row of M is ~1/fα)
-            focal = float(np.prod(np.asarray(self.focal, float)))
+            focal = float(np.prod(prior.focal))
             gamma = [float(gamma)] * 8 + [float(gamma) / focal] * 3
         self.gamma_ = as_spd_matrix(gamma, _FIXED, "gamma")
         K_p = float(self.K_p)
