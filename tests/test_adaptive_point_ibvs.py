@@ -122,7 +122,7 @@ def test_configuration_errors_name_the_parameter(ur5) -> None:
     prior = dict(PRIORS["eye_in_hand"])
     with pytest.raises(ParameterError, match="position: the mount frame's origin is in the"):
         AdaptivePointIBVS(**{**prior, "position": [0.0, 0.0, 0.0]}).configure(ctx)
-    with pytest.raises(ParameterError, match="rotation: .*not a rotation matrix"):
+    with pytest.raises(ParameterError, match=r"rotation: .*not a rotation matrix"):
         AdaptivePointIBVS(**{**prior, "rotation": np.diag([1.0, 1.0, 2.0]).tolist()}).configure(ctx)
     with pytest.raises(ParameterError, match=r"focal: .*must be > 0"):
         AdaptivePointIBVS(**{**prior, "focal": [600.0, -1.0]}).configure(ctx)
