@@ -305,11 +305,57 @@ def test_cli_replay_writes_html(paper_result, tmp_path, capsys):
     assert main(["replay", str(tmp_path / "missing"), "--html", str(out)]) == 2
 
 
-def test_an_image_point_run_is_refused_with_a_pointer_to_the_figures():
-    from vservo.viz.scene import VizError
+def test_the_sphere_sampler_refuses_an_image_point_run_and_make_replay_chooses():
+    from vservo.viz.points import PointReplay
+    from vservo.viz.scene import VizError, make_replay
 
     exp = load_experiment("ur5_eye_to_hand_points.yaml")
     exp.duration = 0.05
     result = exp.run()
-    with pytest.raises(VizError, match=r"sphere scenes only so far.*--plot"):
+    with pytest.raises(VizError, match=r"image-point result: replay it with .*PointReplay"):
         sample_frames(result, exp.camera)
+    replay = make_replay(result, fps=100.0)
+    assert isinstance(replay, PointReplay) and len(replay.frames) == 6
+    assert sorted(replay.frames.image)[:2] == ["goal0", "goal1"]
+
+
+def test_eye_in_hand_point_replay_renders_offline(browser_context, tmp_path):
+    """An image-point run with the camera on the hand: the frustum rides the flange (its node
+    at the true optical centre, frame by frame), the points sit where the plant puts them, and
+    the image panel follows the animation."""
+    from vservo.viz.points import PointReplay
+
+    exp = load_experiment("ur5_eye_in_hand_point_ibvs.yaml")
+    exp.duration = 1.5
+    result = exp.run()
+    html = export_html(result, tmp_path / "eye_in_hand.html")
+    replay = PointReplay(result)
+    text = html.read_text(encoding="utf-8")
+    assert not _external_urls(text) and "<script src" not in text
+    page = browser_context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    try:
+        page.goto(html.resolve().as_uri())
+        page.wait_for_function("window.vservoReady === true", timeout=30_000)
+        n_points = replay.frames.points.shape[1]
+        expected = replay.visual_model.ngeoms + n_points + 1 + len(replay.frames.image)
+        page.wait_for_function(f"({JS_COUNT_MESHES})() >= {expected}", timeout=30_000)
+        centres = {}
+        for t in (0.0, SEEK_TIME):
+            page.evaluate(JS_SEEK, t)
+            k = round(t * replay.fps)
+            page.wait_for_function(f"window.vservoImageFrame === {k}", timeout=10_000)
+            i = int(np.argmin(np.abs(result.t - t)))
+            data = exp.plant.new_data()
+            kin = exp.scene.view.kinematics(result["q"][i], np.zeros(6), data)
+            R_c, c = exp.scene.view.camera_pose(data)
+            got = np.array(page.evaluate(JS_NODE_POSITION, ["vservo", "camera"]))
+            np.testing.assert_allclose(got, c, atol=1e-6)
+            got_point = np.array(page.evaluate(JS_NODE_POSITION, ["vservo", "points", "2"]))
+            np.testing.assert_allclose(got_point, c + R_c.T @ kin.P[2], atol=1e-6)
+            centres[t] = got
+        assert not errors, errors
+    finally:
+        page.close()
+    assert np.linalg.norm(centres[SEEK_TIME] - centres[0.0]) > 0.02  # the camera moved with the arm

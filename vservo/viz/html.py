@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from vservo.results import Result
-from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat
+from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat, make_replay
 
 __all__ = ["RecordingWindow", "export_html", "replay_html"]
 
@@ -146,8 +146,9 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 }})();
 </script>
 <script>
-// The image-plane panel: border, reference path, centroid trail and the current centroid,
-// reference and observer estimate, redrawn at the animation's current time (play or scrub).
+// The image-plane panel: border, then every track (a pixel series: the sphere's reference,
+// estimate and centroid, or each image point and its goal) as its path (whole, or up to now)
+// and its current dot, redrawn at the animation's current time (play or scrub).
 (function () {{
   var data = {image_data};
   var canvas = document.getElementById("vservo-image-canvas");
@@ -173,7 +174,8 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
   function draw() {{
     var actions = viewer.animator.actions, t = 0;
     for (var i = 0; i < actions.length; i++) t = Math.max(t, actions[i].time);
-    var k = Math.max(0, Math.min(data.centroid.length - 1, Math.round(t * data.fps)));
+    var n = data.tracks[0].xy.length;
+    var k = Math.max(0, Math.min(n - 1, Math.round(t * data.fps)));
     if (k !== last) {{
       last = k;
       ctx.clearRect(0, 0, canvas.width, canvas.height);
@@ -182,11 +184,10 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
       ctx.strokeStyle = "#bbb"; ctx.beginPath(); ctx.moveTo(o[0] - 6, o[1]);
       ctx.lineTo(o[0] + 6, o[1]); ctx.moveTo(o[0], o[1] - 6); ctx.lineTo(o[0], o[1] + 6);
       ctx.stroke();
-      path(data.reference, data.reference.length, "rgba(44,160,44,0.45)");
-      path(data.centroid, k, "rgba(214,39,40,0.8)");
-      dot(data.reference[k], "#2ca02c", 5);
-      if (data.estimate) dot(data.estimate[k], "#1f77b4", 3.5);
-      dot(data.centroid[k], "#d62728", 3.5);
+      data.tracks.forEach(function (tr) {{
+        if (tr.path) path(tr.xy, tr.path === "whole" ? n : k, tr.path_color);
+      }});
+      data.tracks.forEach(function (tr) {{ dot(tr.xy[k], tr.color, tr.r); }});
       label.textContent = "camera image, t = " + (k / data.fps).toFixed(2) + " s";
       window.vservoImageFrame = k;
     }}
@@ -208,15 +209,42 @@ _LEGEND = (
 )
 
 
-def _image_panel_data(scene: Scene) -> dict:
-    """Pixels for the HTML image-plane panel, rounded to 0.01 px (keeps the page small)."""
-    data = {
-        name: np.round(np.nan_to_num(xy), 2).tolist() for name, xy in scene.frames.image.items()
+# How each image track is drawn: (dot colour, radius, path: "whole" / "upto" / None, path colour)
+_TRACKS = {
+    "reference": ("#2ca02c", 5.0, "whole", "rgba(44,160,44,0.45)"),
+    "estimate": ("#1f77b4", 3.5, None, None),
+    "centroid": ("#d62728", 3.5, "upto", "rgba(214,39,40,0.8)"),
+    "goal": ("#2ca02c", 4.0, None, None),
+    "point": ("#d62728", 3.0, "upto", "rgba(214,39,40,0.8)"),
+}
+
+
+_LEGEND_POINTS = (
+    "<div><b>{title}</b></div>"
+    '<div><b style="background:#d62728"></b>target points, their paths and images</div>'
+    '<div><b style="background:#2ca02c"></b>goal images</div>'
+    '<div><b style="background:#ff7f0e"></b>optical axis, camera path</div>'
+)
+
+
+def _image_panel_data(scene) -> dict:
+    """Pixels for the HTML image-plane panel, rounded to 0.01 px (keeps the page small): one
+    track per image series, in drawing order (sphere: reference, estimate, centroid; image
+    points: goals, then points)."""
+    images = scene.frames.image
+    order = sorted(images, key=lambda name: (list(_TRACKS).index(name.rstrip("0123456789")), name))
+    tracks = []
+    for name in order:
+        color, radius, path, path_color = _TRACKS[name.rstrip("0123456789")]
+        xy = np.round(np.nan_to_num(images[name]), 2).tolist()
+        tracks.append({"name": name, "xy": xy, "color": color, "r": radius, "path": path,
+                       "path_color": path_color})  # fmt: skip
+    return {
+        "tracks": tracks,
+        "border": scene.border.tolist(),
+        "principal_point": [float(v) for v in scene.principal_point],
+        "fps": scene.fps,
     }
-    data["border"] = scene.border.tolist()
-    data["principal_point"] = [float(v) for v in scene.camera.principal_point]
-    data["fps"] = scene.fps
-    return data
 
 
 def replay_html(
@@ -230,7 +258,7 @@ def replay_html(
     """The replay page as a string (see :func:`export_html`)."""
     Visualizer = import_meshcat().Visualizer
 
-    scene = scene or Scene(result, fps=fps, **scene_args)
+    scene = scene or make_replay(result, fps=fps, **scene_args)
     window = RecordingWindow()
     vis = Visualizer(window=window)
     scene.load(vis, about_origin=False)
@@ -240,7 +268,8 @@ def replay_html(
         f"vservo replay: {result.summary.get('name', scene.robot.name)} "
         f"({float(scene.frames.t[-1]):.1f} s)"
     )
-    legend = _LEGEND.replace("<div><b>{title}</b></div>", f"<div>{title}</div>")
+    template = _LEGEND_POINTS if "e_s" in result else _LEGEND
+    legend = template.replace("<div><b>{title}</b></div>", f"<div>{title}</div>")
     return _PAGE.format(
         title=title,
         legend=legend,
@@ -267,7 +296,9 @@ def export_html(
     ----------
     result : Result
         A saved or fresh result; its summary ``config`` rebuilds robot, camera and target
-        unless ``robot=``, ``camera=``, ``target=`` are given (see :class:`Scene`).
+        unless ``robot=``, ``camera=``, ``target=`` are given (see :class:`Scene`); an
+        image-point result is replayed by :class:`~vservo.viz.points.PointReplay` (``robot=``,
+        ``scene=``).
     fps : float
         Replay frame rate (default 30): the animation holds one key per frame and node.
     autoplay : bool

@@ -24,7 +24,7 @@ import time
 from typing import TextIO
 
 from vservo.results import Result
-from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat
+from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat, make_replay
 
 __all__ = ["LiveServer", "play_live"]
 
@@ -177,7 +177,7 @@ def play_live(
     if not speed > 0:
         raise ValueError(f"speed must be > 0, got {speed!r}")
     stream = stream or sys.stderr
-    scene = scene or Scene(result, fps=fps, **scene_args)
+    scene = scene or make_replay(result, fps=fps, **scene_args)
     frames = scene.frames
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_interrupt) if main_thread else None

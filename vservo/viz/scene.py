@@ -46,7 +46,11 @@ __all__ = [
     "image_border",
     "import_meshcat",
     "link_geometry",
+    "load_robot",
+    "make_replay",
+    "replay_animation",
     "sample_frames",
+    "set_view_camera",
 ]
 
 DEFAULT_FPS = 30.0
@@ -229,8 +233,8 @@ def sample_frames(result: Result, camera: Camera, fps: float = DEFAULT_FPS) -> F
         raise VizError(f"fps must be > 0, got {fps!r}")
     if "e_s" in result:
         raise VizError(
-            "the 3-D viewer replays sphere scenes only so far; for an image-point run use "
-            "--plot (image paths, errors, torques)"
+            "an image-point result: replay it with vservo.viz.points.PointReplay "
+            "(make_replay chooses)"
         )
     for name in ("q", "p", "p_v", "p_d"):
         if name not in result:
@@ -278,6 +282,48 @@ def _line(points: np.ndarray, color: int, segments: bool = False):
     geometry = mg.PointsGeometry(pts.T)
     material = mg.LineBasicMaterial(color=color)
     return mg.LineSegments(geometry, material) if segments else mg.Line(geometry, material)
+
+
+def load_robot(vis, robot: Robot, visual_model: pin.GeometryModel):
+    """Send the robot's visuals under ``robot/`` and return the Pinocchio visualizer that
+    displays its configurations (``.display(q)``, into ``.viewer``)."""
+    import_meshcat()
+    from pinocchio.visualize import MeshcatVisualizer
+
+    viz = MeshcatVisualizer(robot.model, pin.GeometryModel(), visual_model, copy_models=False)
+    viz.initViewer(viewer=vis)
+    viz.loadViewerModel(rootNodeName=ROBOT_ROOT)
+    return viz
+
+
+def set_view_camera(vis, centre: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    """Place the view camera through the ``/Cameras/default`` paths (pitfall 4).
+
+    meshcat's three.js world is y-up (its scene root is R_x(−90°)) and the camera's parents
+    cancel that rotation, so the camera position and the orbit-controls target are three.js
+    world coordinates ``(x, z, −y)``. The orbit target stays (0, 0, 0) unless a page script
+    moves it: returns the target to set there (``centre`` in three.js coordinates).
+    """
+    vis["/Cameras/default"].set_transform(np.eye(4))
+    vis["/Cameras/default/rotated/<object>"].set_property(
+        "position", [float(eye[0]), float(eye[2]), float(-eye[1])]
+    )
+    return np.array([centre[0], centre[2], -centre[1]])
+
+
+def replay_animation(replay, vis) -> Any:
+    """A ``meshcat.animation.Animation`` of every frame of ``replay`` (a :class:`Scene` or a
+    :class:`~vservo.viz.points.PointReplay`, loaded) at its ``fps``."""
+    from meshcat.animation import Animation
+
+    anim = Animation(default_framerate=replay.fps)
+    try:
+        for k in range(len(replay.frames)):
+            with anim.at_frame(vis, k) as frame:
+                replay.show(frame, k)
+    finally:
+        replay._pin.viewer = vis
+    return anim
 
 
 class Scene:
@@ -332,6 +378,11 @@ class Scene:
         self.image_depth = 0.35 * float(np.nanmedian(depths)) if np.any(depths > 0) else 0.3
         self.border = image_border(camera, *self.frames.image.values())
         self._pin = None
+
+    @property
+    def principal_point(self) -> np.ndarray:
+        """The camera's principal point [px] (the image panel's cross)."""
+        return self.camera.principal_point
 
     # ------------------------------------------------------------------ geometry helpers
     def image_point(self, xy: np.ndarray) -> np.ndarray:
@@ -403,14 +454,8 @@ class Scene:
         """
         import_meshcat()
         import meshcat.geometry as mg
-        from pinocchio.visualize import MeshcatVisualizer
 
-        viz = MeshcatVisualizer(
-            self.robot.model, pin.GeometryModel(), self.visual_model, copy_models=False
-        )
-        viz.initViewer(viewer=vis)
-        viz.loadViewerModel(rootNodeName=ROBOT_ROOT)
-        self._pin = viz
+        self._pin = load_robot(vis, self.robot, self.visual_model)
         root = vis["vservo"]
         root["target"].set_object(
             mg.Sphere(self.radius), mg.MeshLambertMaterial(color=RED, reflectivity=0.3)
@@ -452,19 +497,9 @@ class Scene:
         self.show(vis, 0)
 
     def set_view(self, vis, about_origin: bool = False) -> np.ndarray:
-        """Place the view camera through the ``/Cameras/default`` paths (pitfall 4).
-
-        meshcat's three.js world is y-up (its scene root is R_x(−90°)) and the camera's
-        parents cancel that rotation, so the camera position and the orbit-controls target are
-        three.js world coordinates ``(x, z, −y)``. The orbit target stays (0, 0, 0) unless a
-        page script moves it: returns the target to set there (zero with ``about_origin``).
-        """
-        centre, eye = self.view_pose(about_origin)
-        vis["/Cameras/default"].set_transform(np.eye(4))
-        vis["/Cameras/default/rotated/<object>"].set_property(
-            "position", [float(eye[0]), float(eye[2]), float(-eye[1])]
-        )
-        return np.array([centre[0], centre[2], -centre[1]])
+        """Place the view camera (:func:`set_view_camera`); returns the orbit target (zero
+        with ``about_origin``)."""
+        return set_view_camera(vis, *self.view_pose(about_origin))
 
     def show(self, vis, k: int) -> None:
         """Write frame ``k`` (robot, sphere, markers) into ``vis`` or an animation frame."""
@@ -481,13 +516,14 @@ class Scene:
 
     def animation(self, vis) -> Any:
         """A ``meshcat.animation.Animation`` of every frame at :attr:`fps`."""
-        from meshcat.animation import Animation
+        return replay_animation(self, vis)
 
-        anim = Animation(default_framerate=self.fps)
-        try:
-            for k in range(len(self.frames)):
-                with anim.at_frame(vis, k) as frame:
-                    self.show(frame, k)
-        finally:
-            self._pin.viewer = vis
-        return anim
+
+def make_replay(result: Result, fps: float = DEFAULT_FPS, **scene_args):
+    """The replay of ``result``: a :class:`Scene` (sphere) or a
+    :class:`~vservo.viz.points.PointReplay` (image points)."""
+    if "e_s" in result:
+        from vservo.viz.points import PointReplay
+
+        return PointReplay(result, fps=fps, **scene_args)
+    return Scene(result, fps=fps, **scene_args)
