@@ -425,3 +425,12 @@ def test_a_zero_playback_speed_is_refused_before_the_run(work: Path) -> None:
     assert proc.returncode == 2
     assert "argument --speed: must be a number > 0" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_inspect_of_an_image_point_config(work: Path) -> None:
+    proc = vservo("inspect", "ur5_eye_in_hand_points.yaml", cwd=work)
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "camera on frame 'tool0' (eye-in-hand), target (4 points) on frame 'universe'" in out
+    assert "(RMS point error 147.18 px)" in out
+    assert "m_33" in out and "m_34" not in out  # the 11 adapted entries, m_34 fixed

@@ -24,6 +24,9 @@ _NAME_ATTRIBUTES = {"a_perp": "perp_names", "a_z": "z_names", "a_d": "parameter_
 def _names(controller: Any, block: str, size: int) -> list[str]:
     if block == "p_xyo":
         return ["x_o [px]", "y_o [px]"]
+    own = getattr(controller, f"{block}_names_", None)  # a loop that names its own state
+    if own is not None and len(own) == size:
+        return list(own)
     regressor = getattr(controller, "regressor_", None)
     names = getattr(regressor, _NAME_ATTRIBUTES.get(block, ""), None)
     if names is not None and len(names) == size:
@@ -33,6 +36,36 @@ def _names(controller: Any, block: str, size: int) -> list[str]:
 
 def _vector(values: np.ndarray, unit: str = "") -> str:
     return "[" + ", ".join(f"{v:.6g}" for v in values) + "]" + (f" {unit}" if unit else "")
+
+
+def _sphere_start(exp: Experiment) -> list[str]:
+    p0 = exp.plant.target_position(exp.q0)  # in view: experiment_from_dict checked it
+    beta = exp.target.beta_for(exp.camera)
+    s0 = exp.camera.features(p0, beta)
+    p_d = exp.reference(0.0)[0]
+    return [
+        f"target at q0: {_vector(p0, 'm')} in the base frame",
+        f"initial features: x = {s0[0]:.2f} px, y = {s0[1]:.2f} px, a = {s0[2]:.2f} px² "
+        f"(in view; β = {beta:.6g} 1/(m·px), depth {1.0 / (beta * np.sqrt(s0[2])):.4f} m)",
+        f"reference at t = 0: {_vector(p_d)} (minus the features: {_vector(p_d - s0)})",
+    ]
+
+
+def _point_start(exp: Experiment) -> list[str]:
+    """The image-point scene at q0: mounts, points, depths, the image and its goal."""
+    scene = exp.scene
+    m = scene.measure(exp.q0, np.zeros(exp.plant.n), exp.plant.new_data())
+    s_d = exp.reference(0.0)[0]
+    error = np.sqrt(np.sum((m.s - s_d) ** 2) / (m.s.size // 2))
+    lines = [
+        f"camera on frame {scene.camera.frame!r}"
+        + (" (fixed: eye-to-hand)" if scene.camera.fixed else " (eye-in-hand)")
+        + f", target ({len(scene.features.points)} points) on frame {scene.target.frame!r}",
+        f"point depths at q0: {_vector(m.P[:, 2], 'm')} (in view)",
+        f"initial image: {_vector(m.s, 'px')}",
+        f"goal image:    {_vector(s_d, 'px')} (RMS point error {error:.2f} px)",
+    ]
+    return lines
 
 
 def overview(exp: Experiment) -> str:
@@ -45,16 +78,10 @@ def overview(exp: Experiment) -> str:
         f"robot: {exp.plant.name}, {exp.plant.n} joints (nominal model: {nominal}); "
         f"{exp.duration:g} s with {exp.integrator.describe()}"
     )
-    p0 = exp.plant.target_position(exp.q0)  # in view: experiment_from_dict checked it
-    beta = exp.target.beta_for(exp.camera)
-    lines.append(f"target at q0: {_vector(p0, 'm')} in the base frame")
-    s0 = exp.camera.features(p0, beta)
-    lines.append(
-        f"initial features: x = {s0[0]:.2f} px, y = {s0[1]:.2f} px, a = {s0[2]:.2f} px² "
-        f"(in view; β = {beta:.6g} 1/(m·px), depth {1.0 / (beta * np.sqrt(s0[2])):.4f} m)"
-    )
-    p_d = exp.reference(0.0)[0]
-    lines.append(f"reference at t = 0: {_vector(p_d)} (minus the features: {_vector(p_d - s0)})")
+    if exp.scene is not None:
+        lines += _point_start(exp)
+    else:
+        lines += _sphere_start(exp)
     try:
         signals = runner.signals(0.0, x0)
     except StopSimulation as exc:

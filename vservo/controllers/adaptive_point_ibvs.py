@@ -163,6 +163,7 @@ class AdaptivePointIBVS(KinematicController):
                 "scale of M cannot be fixed there",
             )
         self.M0_ = M0
+        self.m_hat_names_ = [f"m_{r}{c}" for r in (1, 2, 3) for c in (1, 2, 3, 4)][:_FIXED]
         self.n_ = ctx.n
         self.K_k_ = as_spd_matrix(self.K_k, ctx.n, "K_k")
         gamma = self.gamma
