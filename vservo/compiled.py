@@ -94,7 +94,10 @@ class CompiledRHS:
         p = data.oMf[fid].translation
         p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
         kin = self.runner.kinematic
-        B = self.tensors if self.paper_sign else kin.regressor_.tensors(q, v)
+        if self.paper_sign:
+            B = self.tensors
+        else:  # the kernel reads raw C-ordered buffers: Pinocchio's Jacobians may be F-ordered
+            B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
         status, ratio, proj_perp, proj_z = kernels.cascade_kinematic(
             float(t),
             x[self.sk],
