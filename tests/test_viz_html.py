@@ -356,6 +356,10 @@ def test_eye_in_hand_point_replay_renders_offline(browser_context, tmp_path):
             np.testing.assert_allclose(got_point, c + R_c.T @ kin.P[2], atol=1e-6)
             centres[t] = got
         assert not errors, errors
+        folder = screenshot_dir()
+        if folder is not None:  # the frame at SEEK_TIME, as docs/figures/viz_ur5_eye_in_hand.png
+            page.wait_for_timeout(400)
+            (folder / "ur5_eye_in_hand.png").write_bytes(page.screenshot())
     finally:
         page.close()
     assert np.linalg.norm(centres[SEEK_TIME] - centres[0.0]) > 0.02  # the camera moved with the arm
