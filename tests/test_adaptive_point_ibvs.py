@@ -157,3 +157,13 @@ def test_eye_to_hand_converges_from_the_wrong_camera() -> None:
     e = point_error(result.signals["e_s"])
     assert result.stop_reason is None
     assert e[0] > 50.0 and e[-1] < 0.5, (e[0], e[-1])
+
+
+def test_a_matrix_gain_stays_positive_definite_when_preconditioned(ur5) -> None:
+    K_k = np.diag([3.0, 1.0, 0.5, 2.0, 1.0, 4.0]) + 0.3 * np.ones((6, 6))  # SPD, not diagonal
+    ctrl, _ = configured(ur5, "eye_in_hand", K_k=K_k.tolist())
+    np.testing.assert_allclose(ctrl.K_k_, ctrl.K_k_.T, atol=0)
+    assert np.all(np.linalg.eigvalsh(ctrl.K_k_) > 0)
+    scalar, _ = configured(ur5, "eye_in_hand", K_k=3.0)
+    three, _ = configured(ur5, "eye_in_hand", K_k=(3.0 * np.eye(6)).tolist())
+    np.testing.assert_allclose(three.K_k_, scalar.K_k_, rtol=1e-12)

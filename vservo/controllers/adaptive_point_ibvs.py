@@ -102,7 +102,8 @@ class AdaptivePointIBVS(KinematicController):
         scale (``m_34``), which must have the true one's sign.
     K_k : gain (n×n)
         With ``precondition`` (default): about the rate [1/s] near the start,
-        ``K = K_k ẑ₀ (D̂₀ᵀ D̂₀ + μ I)⁻¹``, ``μ = 0.01 λ_max(D̂₀ᵀ D̂₀)``, with ``D̂₀`` (2N × n) and
+        ``K = S^½ K_k S^½``, ``S = ẑ₀ (D̂₀ᵀ D̂₀ + μ I)⁻¹``, ``μ = 0.01 λ_max(D̂₀ᵀ D̂₀)`` (for a
+        number K_k simply ``K_k S``), with ``D̂₀`` (2N × n) and
         the mean estimated depth ``ẑ₀`` of the prior at the initial configuration and image — a
         constant SPD matrix, so the Lyapunov argument holds as it stands. It turns the transpose
         law into a damped Gauss-Newton one near the start; the transpose law's weakest modes
@@ -203,8 +204,11 @@ class AdaptivePointIBVS(KinematicController):
                 "with precondition: false",
             )
         mu = _DAMPING * np.linalg.eigvalsh(DtD)[-1]
-        K = self.K_k_ @ (z0 * np.linalg.inv(DtD + mu * np.eye(self.n_)))
-        return 0.5 * (K + K.T)
+        # S^½ K_k S^½ with S = ẑ₀ (D̂₀ᵀD̂₀ + μI)⁻¹: symmetric positive definite for any SPD K_k
+        w, V = np.linalg.eigh(DtD + mu * np.eye(self.n_))
+        S_half = (V / np.sqrt(w)) @ V.T * np.sqrt(z0)
+        K = S_half @ self.K_k_ @ S_half
+        return 0.5 * (K + K.T)  # exact symmetry against rounding
 
     def state_blocks(self) -> list[StateBlock]:
         return [StateBlock("m_hat", np.delete(self.M0_.ravel(), _FIXED))]
