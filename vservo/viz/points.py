@@ -41,6 +41,7 @@ from vservo.viz.scene import (
     _interp,
     _line,
     _visuals,
+    experiment_of,
     import_meshcat,
     load_robot,
     replay_animation,
@@ -127,15 +128,7 @@ class PointReplay:
         meshes: str = "compact",
     ) -> None:
         if robot is None or scene is None:
-            config = result.summary.get("config")
-            if not isinstance(config, dict):
-                raise VizError(
-                    "the result has no experiment config (summary['config']): pass robot and "
-                    "scene explicitly"
-                )
-            from vservo.experiment import experiment_from_dict
-
-            exp = experiment_from_dict(config, str(result.summary.get("config_source", "<result>")))
+            exp = experiment_of(result, "robot and scene")
             robot, scene = robot or exp.plant, scene or exp.scene
         self.result, self.robot, self.scene = result, robot, scene
         self.fps = float(fps)

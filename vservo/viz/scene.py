@@ -326,6 +326,19 @@ def replay_animation(replay, vis) -> Any:
     return anim
 
 
+def experiment_of(result: Result, needed: str):
+    """The experiment rebuilt from the config saved with ``result`` (``summary['config']``);
+    VizError naming what to pass instead (``needed``) when there is none."""
+    config = result.summary.get("config")
+    if not isinstance(config, dict):
+        raise VizError(
+            f"the result has no experiment config (summary['config']): pass {needed} explicitly"
+        )
+    from vservo.experiment import experiment_from_dict
+
+    return experiment_from_dict(config, str(result.summary.get("config_source", "<result>")))
+
+
 class Scene:
     """Robot, target, camera, paths and image plane of one result.
 
@@ -354,15 +367,7 @@ class Scene:
         meshes: str = "compact",
     ) -> None:
         if robot is None or camera is None or target is None:
-            config = result.summary.get("config")
-            if not isinstance(config, dict):
-                raise VizError(
-                    "the result has no experiment config (summary['config']): pass robot, "
-                    "camera and target explicitly"
-                )
-            from vservo.experiment import experiment_from_dict
-
-            exp = experiment_from_dict(config, str(result.summary.get("config_source", "<result>")))
+            exp = experiment_of(result, "robot, camera and target")
             robot = robot or exp.plant
             camera = camera or exp.camera
             target = target or exp.target
