@@ -42,7 +42,7 @@ def test_the_compiled_rhs_is_the_python_evaluation(config):
         x[: 2 * n] += rng.normal(0.0, 0.05, 2 * n)
         x[2 * n :] *= 1.0 + rng.normal(0.0, 0.05, x.size - 2 * n)
         t = float(rng.uniform(0.0, 30.0))
-        fast, fast_parts = runner._evaluate(t, x)
+        fast, fast_parts, _ = runner._evaluate(t, x)
         python, python_parts, _ = runner._evaluate_full(t, x)
         np.testing.assert_allclose(fast, python, rtol=1e-9, atol=1e-9 * np.abs(python).max())
         fast_sig, python_sig = _signals(fast_parts), _signals(python_parts)
@@ -68,7 +68,7 @@ def _paper(**changes):
 @pytest.mark.parametrize(
     "changes",
     [
-        {"simulation": {"controller_rate": 1000.0}},  # the realistic runner
+        {"simulation": {"controller_rate": 1000.0}},  # the sampled clock
         {"actuation": {"torque_limit": 50.0}},
         {
             "kinematic_loop": {

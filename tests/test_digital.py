@@ -1,4 +1,4 @@
-"""vservo.digital: the cascade as a digital controller, the code the realistic runner runs.
+"""vservo.digital: the cascade as a digital controller, the code the runner's sampled clock runs.
 
 The decisive check: a plain loop written as a robot's control program would be — read the
 encoders and the camera, ``step``, hold the torque, let the plant move one period — gives the

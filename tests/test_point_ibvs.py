@@ -178,7 +178,16 @@ BAD = [  # (section, what to set or None to delete, the message's pattern)
         {"configuration": [0.6, -1.2, 1.6, -1.97, -1.57, 0.0]},
         "reference.configuration: the set-point configuration: .*outside the image",
     ),
-    ("", {"sensing": {"pixel_noise": 0.5}}, "sensing: is for the sphere target only"),
+    (
+        "",
+        {"sensing": {"area_noise": 0.01}},
+        r"sensing\.area_noise: is for the sphere target only",
+    ),
+    (
+        "",
+        {"sensing": {"projection": "exact"}},
+        r"sensing\.projection: is for the sphere target only",
+    ),
     ("camera", {"position": [0, 0, 1]}, "camera.position: give the camera's pose under mount"),
     ("target", {"type": "cube"}, "target.type: 'cube' is not one of: sphere, points"),
 ]

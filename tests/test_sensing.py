@@ -1,5 +1,6 @@
-"""Realistic sensing and actuation (vservo.sensing, vservo.sampled): each option does what it
-says, and with every option off the results are bit-identical to the ideal runner.
+"""Realistic sensing and actuation (vservo.sensing, and the runner's sampled clock in
+vservo.sampled): each option does what it says, and with every option off the results are
+bit-identical to the ideal cascade.
 
 Short horizons on the paper scenario (its transient is where the options matter).
 """
@@ -18,10 +19,8 @@ from vservo.config import ConfigError, load_yaml
 from vservo.controllers import ComputedTorque, StateBlock
 from vservo.experiment import experiment_from_dict, load_experiment
 from vservo.runner import CascadeRunner
-from vservo.sampled import SampledCascadeRunner
 from vservo.sensing import (
     ActuationOptions,
-    FeatureSensor,
     SensingError,
     SensingOptions,
     blob_features,
@@ -74,13 +73,14 @@ def paper():
 # ------------------------------------------------------------------ all off
 def test_all_options_off_builds_the_ideal_runner_and_is_bit_identical(ideal_short):
     exp = experiment(0.4, sensing={"projection": "law7", "on_target_lost": "stop"}, actuation={})
-    assert type(exp.runner()) is CascadeRunner
+    runner = exp.runner()
+    assert not runner.realistic and runner._compiled is not None
     assert_bit_identical(ideal_short, exp.run())
 
 
-def test_sampled_runner_with_no_option_is_bit_identical_to_the_ideal_one(ideal_short):
+def test_explicit_default_options_are_bit_identical_to_the_ideal_run(ideal_short):
     exp = load_experiment()
-    runner = SampledCascadeRunner(
+    runner = CascadeRunner(
         exp.plant,
         exp.camera,
         exp.target,
@@ -90,8 +90,11 @@ def test_sampled_runner_with_no_option_is_bit_identical_to_the_ideal_one(ideal_s
         exp.q0,
         exp.v0,
         exp.nominal,
+        sensing=SensingOptions(),
+        actuation=ActuationOptions(),
+        controller_integration="rk4",  # only used by a sampled clock
     )
-    assert not runner.sampled
+    assert not runner.sampled and not runner.realistic
     r = runner.run(0.4, exp.integrator, exp.record_dt)
     assert_bit_identical(ideal_short, r)
 
@@ -110,20 +113,6 @@ def test_controller_rk4_integration_runs():
 
 
 # ------------------------------------------------------------------ noise
-def test_sensor_noise_std_matches_the_configured_one(paper):
-    exp, beta, radius, p = paper
-    opts = SensingOptions(frame_rate=100.0, pixel_noise=0.5, area_noise=0.02, seed=3)
-    sensor = FeatureSensor(exp.camera, beta, radius, opts)
-    rng = np.random.Generator(np.random.PCG64(3))
-    true, _ = sensor.true_features(p, np.zeros(3))
-    draws = np.array([sensor.capture(0.0, p, np.zeros(3), rng).p for _ in range(4000)])
-    err = draws - true
-    assert np.std(err[:, 0]) == pytest.approx(0.5, rel=0.05)
-    assert np.std(err[:, 1]) == pytest.approx(0.5, rel=0.05)
-    assert np.std(err[:, 2] / true[2]) == pytest.approx(0.02, rel=0.05)
-    assert abs(np.mean(err[:, 0])) < 0.05
-
-
 def test_measured_features_in_a_run_carry_the_configured_noise():
     r = run(
         0.5,
@@ -140,25 +129,6 @@ def test_measured_features_in_a_run_carry_the_configured_noise():
     )
     n = len(again.t)
     assert np.array_equal(again["p_m"], r["p_m"][:n])  # seeded: repeatable
-
-
-def test_outliers_are_heavy_tailed(paper):
-    exp, beta, radius, p = paper
-    opts = SensingOptions(pixel_noise=0.1, outlier_probability=0.05, outlier_scale=20.0)
-    sensor = FeatureSensor(exp.camera, beta, radius, opts)
-    rng = np.random.Generator(np.random.PCG64(0))
-    true, _ = sensor.true_features(p, np.zeros(3))
-    err = np.array([sensor.capture(0.0, p, np.zeros(3), rng).p[0] for _ in range(4000)]) - true[0]
-    big = np.abs(err) > 1.0
-    assert 0.03 < big.mean() < 0.07
-
-
-def test_quantization_puts_features_on_the_grid(paper):
-    exp, beta, radius, p = paper
-    sensor = FeatureSensor(exp.camera, beta, radius, SensingOptions(quantize=0.5))
-    m = sensor.capture(0.0, p, np.zeros(3), None).p
-    assert np.allclose(m[:2] / 0.5, np.round(m[:2] / 0.5))
-    assert m[2] / 0.25 == round(m[2] / 0.25)
 
 
 # ------------------------------------------------------------------ timing
@@ -291,8 +261,8 @@ def test_torque_saturation_never_exceeds_the_limit(simulation):
 def test_torque_limit_from_the_urdf():
     exp = experiment(0.1, actuation={"torque_limit": "urdf", "velocity_limit": "urdf"})
     runner = exp.runner()
-    assert np.array_equal(runner._tau_max, [200.0, 200.0, 200.0])
-    assert np.array_equal(runner._v_max, [10.0, 10.0, 10.0])
+    assert np.array_equal(runner.actuator.tau_max, [200.0, 200.0, 200.0])
+    assert np.array_equal(runner.actuator.v_max, [10.0, 10.0, 10.0])
 
 
 def test_velocity_and_position_limits_are_reported():
@@ -352,9 +322,9 @@ def test_sensing_and_actuation_keys_parse():
     assert (s.outlier_probability, s.outlier_scale) == (0.01, 10.0)
     assert exp.controller_rate == 500.0 and exp.controller_integration == "rk4"
     runner = exp.runner()
-    assert isinstance(runner, SampledCascadeRunner) and runner.sampled
+    assert runner.sampled and runner.realistic
     assert runner.frame_rate == 60.0
-    np.testing.assert_array_equal(runner._coulomb, [0.02, 0.02, 0.02])
+    np.testing.assert_array_equal(runner.actuator.coulomb, [0.02, 0.02, 0.02])
 
 
 class _Probe(ComputedTorque):

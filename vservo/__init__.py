@@ -85,14 +85,15 @@ from vservo.results import Result
 from vservo.robot import Robot, RobotError, TargetKinematics, available_robots
 from vservo.robustness import perturbed, verdict
 from vservo.runner import CascadeRunner
-from vservo.sampled import SampledCascadeRunner
 from vservo.scene import PointMeasurement, PointScene
-from vservo.sensing import ActuationOptions, FeatureSensor, SensingOptions
+from vservo.sensing import ActuationOptions, Actuator, SensingOptions
+from vservo.sensors import PointSensor, SphereSensor
 from vservo.sweep import Sweep, load_sweep, run_sweep
 
 __all__ = [
     "RK4",
     "ActuationOptions",
+    "Actuator",
     "AdaptivePointIBVS",
     "BaseParameters",
     "BasisError",
@@ -118,7 +119,6 @@ __all__ = [
     "EmbeddedRK",
     "Experiment",
     "FeatureModel",
-    "FeatureSensor",
     "FullInertial",
     "ImagePoints",
     "IndirectAdaptiveIBVS",
@@ -135,15 +135,16 @@ __all__ = [
     "PointInput",
     "PointMeasurement",
     "PointScene",
+    "PointSensor",
     "Result",
     "Robot",
     "RobotError",
-    "SampledCascadeRunner",
     "SensingOptions",
     "SingularJacobianError",
     "SlidingMode",
     "SlotineLiAdaptive",
     "SphereFeatures",
+    "SphereSensor",
     "SphereTarget",
     "StateBlock",
     "StopSimulation",

@@ -14,10 +14,10 @@ evaluation ``ẋ = f(t, x)`` makes four calls instead of some forty:
 
 It computes the same equations as the runner's Python evaluation
 (``CascadeRunner._evaluate_full``), to rounding; ``tests/test_compiled.py`` holds them to 1e-9.
-Anything else (a plugin loop, an option outside the kernel, the realistic runner) uses the
-Python evaluation, unchanged. A state where the kernel reports a singular Ĵ* or a target not
-in front of the camera is re-evaluated by the Python path, which raises the stop with its
-usual reason.
+Anything else (a plugin loop, an option outside the kernel, any sensing, actuation or
+sampled-data option) uses the Python evaluation, unchanged. A state where the kernel reports a
+singular Ĵ* or a target not in front of the camera is re-evaluated by the Python path, which
+raises the stop with its usual reason.
 """
 
 from __future__ import annotations
@@ -74,6 +74,7 @@ class CompiledRHS:
         eligible = (
             kernels is not None
             and type(runner) is CascadeRunner
+            and not runner.realistic
             and type(kin) is IndirectAdaptiveIBVS
             and kin.kernel_ is not None
             and type(runner.camera) is Camera

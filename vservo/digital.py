@@ -1,5 +1,5 @@
 """The cascade as a digital controller: one call per control tick, the same code in simulation
-and on a robot.
+and on a robot, for the sphere and for image points.
 
 A :class:`DigitalController` holds the controllers' discrete state (observer, estimates,
 filters) and, at each tick ``t_k = k T_c``, takes what a real controller has — the time, the
@@ -9,12 +9,12 @@ or none) — evaluates the kinematic then the dynamic loop (the runner's one eva
 advances over the period with the inputs held: forward Euler (``"euler"``, what a real digital
 controller runs) or classical RK4 with the reference at the stage times (``"rk4"``).
 
-The realistic runner (:class:`~vservo.sampled.SampledCascadeRunner`) drives the plant
-simulation with this object, so what is simulated is what a robot would run::
+The runner's sampled-data clock (:mod:`vservo.sampled`) drives the plant simulation with
+this object, so what is simulated is what a robot would run::
 
     ctrl = DigitalController.from_experiment(load_experiment("my.yaml"), rate=1000.0)
     while running:
-        cmd = ctrl.step(t, q, v, features)   # features = [x px, y px, a px²] from the camera
+        cmd = ctrl.step(t, q, v, features)   # sphere [x px, y px, a px²], or image points
         send_torque(cmd.tau)
 
 With ``area_rate_filter`` set the area rate is a dirty derivative of the measured area (a
@@ -79,7 +79,7 @@ class Command:
     tau: np.ndarray
     x: np.ndarray
     p: np.ndarray
-    a_dot: float
+    a_dot: float | None
     kinematic_diagnostics: dict[str, Any]
     dynamic_diagnostics: dict[str, Any]
 
@@ -161,8 +161,8 @@ class DigitalController:
             raise ValueError("give the control rate [Hz] (the experiment has no controller_rate)")
         n = exp.plant.n
         x0 = runner.initial_state()[2 * n :]
-        sensing = getattr(runner, "sensing", None)
-        filtered = sensing is not None and sensing.area_rate == "filtered"
+        sensing = runner.sensing
+        filtered = sensing.area_rate == "filtered"
         return cls(
             runner,
             x0,
@@ -170,7 +170,7 @@ class DigitalController:
             rate,
             integration or exp.controller_integration,
             sensing.area_rate_filter if filtered else None,
-            getattr(runner, "_saturate", None),
+            runner.actuator.apply,
             lag=exp.kinematic_lag,
             prediction=exp.frame_prediction == "model",
         )
@@ -185,8 +185,9 @@ class DigitalController:
         p_time: float | None = None,
     ) -> Command:
         """One control tick at time ``t`` [s] with encoders ``q, v`` and the latest features
-        ``p = [x, y, a]`` [px, px, px²] (and their area rate [px²/s] unless filtered),
-        captured at ``p_time`` [s] (needed with frame prediction).
+        ``p``, captured at ``p_time`` [s] (needed with frame prediction): the sphere's
+        ``[x, y, a]`` [px, px, px²] with their area rate ``a_dot`` [px²/s] (unless filtered),
+        or image points ``[u_0, v_0, ...]`` [px] (no area rate).
 
         Raises
         ------
@@ -210,10 +211,11 @@ class DigitalController:
             w = a_m if self._w is None else self._w
             a_dot = (a_m - w) / T_f
             self._w = w + h * (a_m - w) / T_f
-        elif a_dot is None:
+        elif a_dot is None and self._cascade.sensor.kind == "sphere":
             raise ValueError("a_dot is needed unless the controller filters the area rate")
         x_now = self.x
-        inputs = (q, v, q_k, v_k, p, float(a_dot))
+        a_dot = None if a_dot is None else float(a_dot)
+        inputs = (q, v, q_k, v_k, p, a_dot)
         ref, tau, x_dot, kdiag, ddiag = self._evaluate(t, x_now, *inputs)
         if self.integration == "euler":
             x_next = x_now + h * x_dot
@@ -233,7 +235,7 @@ class DigitalController:
             self._saturate(tau),
             x_now,
             np.asarray(p, float),
-            float(a_dot),
+            a_dot,
             kdiag,
             ddiag,
         )

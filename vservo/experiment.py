@@ -41,7 +41,7 @@ from vservo.registry import RegistryError, make_controller, resolve
 from vservo.results import Result
 from vservo.robot import Robot
 from vservo.runner import CascadeRunner
-from vservo.sampled import CONTROLLER_INTEGRATIONS, FRAME_PREDICTIONS, SampledCascadeRunner
+from vservo.sampled import CONTROLLER_INTEGRATIONS, FRAME_PREDICTIONS
 from vservo.scene import PointScene
 from vservo.sensing import ActuationOptions, SensingError, SensingOptions
 
@@ -82,22 +82,10 @@ class Experiment:
     scene: PointScene | None = None
     """The image-point scene (then ``camera`` and ``target`` are None), or None: the sphere."""
 
-    @property
-    def realistic(self) -> bool:
-        """Whether a sensing / actuation / sampled-data option is on (else the ideal runner)."""
-        return bool(
-            (self.sensing is not None and self.sensing.active)
-            or (self.actuation is not None and self.actuation.active)
-            or self.controller_rate is not None
-        )
-
     def runner(self) -> CascadeRunner:
-        """A runner with freshly cloned (unconfigured) controllers.
-
-        The ideal :class:`CascadeRunner` when every realism option is off (bit-identical
-        results), else a :class:`~vservo.sampled.SampledCascadeRunner`.
-        """
-        args = (
+        """A runner with freshly cloned (unconfigured) controllers and this experiment's
+        sensing, actuation and controller clock (all off: the ideal cascade, bit-identical)."""
+        return CascadeRunner(
             self.plant,
             self.camera,
             self.target,
@@ -107,20 +95,14 @@ class Experiment:
             self.q0,
             self.v0,
             self.nominal,
+            self.scene,
+            sensing=self.sensing,
+            actuation=self.actuation,
+            controller_rate=self.controller_rate,
+            controller_integration=self.controller_integration,
+            frame_prediction=self.frame_prediction,
+            kinematic_lag=self.kinematic_lag,
         )
-        if self.scene is not None:
-            return CascadeRunner(*args, scene=self.scene)
-        if self.realistic:
-            return SampledCascadeRunner(
-                *args,
-                sensing=self.sensing,
-                actuation=self.actuation,
-                controller_rate=self.controller_rate,
-                controller_integration=self.controller_integration,
-                frame_prediction=self.frame_prediction,
-                kinematic_lag=self.kinematic_lag,
-            )
-        return CascadeRunner(*args)
 
     def run(self, progress: Callable[[float, float], None] | None = None) -> Result:
         """Run the experiment; the result's summary records the name and the config."""
@@ -260,18 +242,6 @@ def _check_features(sec: Section, cls: type, target: str) -> None:
     raise sec.error("type", f"{cls.__name__} servoes on {cls.features} features; {need}")
 
 
-def _check_point_options(top: Section, realism: tuple) -> None:
-    """An image-point experiment runs the ideal runner only (so far)."""
-    sensing, actuation, rate = realism[:3]
-    for key, on in (("sensing", sensing), ("actuation", actuation)):
-        if on is not None:
-            raise top.error(key, "is for the sphere target only so far (target: {type: points})")
-    if rate is not None:
-        raise top.section("simulation").error(
-            "controller_rate", "is for the sphere target only so far (target: {type: points})"
-        )
-
-
 def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experiment:
     """Validate a config mapping and build the experiment (see :mod:`vservo.config`)."""
     top = Section(data, "", source)
@@ -315,8 +285,6 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     dynamic, dsec = _controller(top, "dynamic_loop", "dynamic", nominal, camera, target)
     duration, integrator, record_dt, window = _simulation(top)
     realism = _realism(top, plant)
-    if scene is not None:
-        _check_point_options(top, realism)
     sensing, actuation, controller_rate, controller_integration = realism[:4]
     frame_prediction, kinematic_lag = realism[4:]
     name = data.get("name") or Path(source).stem.strip("<>")

@@ -1,28 +1,38 @@
-"""The cascade runner: camera → kinematic loop → dynamic loop → plant, integrated in time.
+"""The cascade runner: one simulator for the cascade camera → kinematic loop → dynamic loop
+→ plant, in continuous time or as a digital controller with a framed camera.
 
 The runner owns the flat state
 
     x = [q (n), v (n), kinematic-loop blocks..., dynamic-loop blocks...]
 
-and its derivative (Drake-style: controllers declare state, the simulator owns it)
+and writes the cascade's evaluation **once** (:meth:`CascadeRunner._loops`): the reference
+gives ``s_d, ṡ_d, s̈_d``, the kinematic loop returns ``(u, u̇)`` from the measured features,
+the dynamic loop ``τ``. Controllers are configured against the **nominal** robot (what they
+believe), never the plant. Around that evaluation, four policies:
 
-    ẋ = [v,  ABA_plant(q, v, τ),  ẋ_kinematic,  ẋ_dynamic]
+* the **sensor** (:mod:`vservo.sensors`): the sphere's ``[x_c, y_c, a_c]`` (law 7 or the
+  exact projection, rendered or not) or a planar target's image points, measured
+  continuously or captured one frame at a time with noise;
+* the **controller clock**: continuous (``controller_rate=None`` and no frame-based sensing
+  option: the closed loop is one ODE, Drake-style)
 
-where at each evaluation the **plant** robot gives the true target position and velocity,
-the camera turns them into measured features ``[x_c, y_c, a_c]`` and ``ȧ_c``, the reference
-gives ``p_d, ṗ_d, p̈_d``, the kinematic loop returns ``(u, u̇)``, the dynamic loop ``τ``.
-Controllers are configured against the **nominal** robot (what they believe), never the plant.
+      ẋ = [v,  ABA_plant(q, v, τ_applied),  ẋ_kinematic,  ẋ_dynamic]
 
-Signals are recorded at output times only (after the integrator accepted a step), and the
-run stops early, keeping everything recorded, when the state is non-finite, the target is
-behind the camera or outside the image, or a controller raises
-:class:`~vservo.controllers.base.StopSimulation` (e.g. a singular Ĵ*).
+  or sampled-data at ``controller_rate`` with camera frames, latency and a zero-order hold
+  (:mod:`vservo.sampled` runs the events, :class:`~vservo.digital.DigitalController` the
+  ticks: the same code a robot would run);
+* the **actuator** (:class:`~vservo.sensing.Actuator`): saturation and friction;
+* the **recorder** (:mod:`vservo.recording`): signals at the output times only.
+
+With every option off this is the ideal cascade (and, where the compiled kernels serve it,
+:mod:`vservo.compiled` evaluates it, to rounding). The run stops early, keeping everything
+recorded, when the state is non-finite, the target is behind the camera or outside the image,
+or a controller raises :class:`~vservo.controllers.base.StopSimulation` (e.g. a singular Ĵ*).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -30,116 +40,79 @@ import numpy as np
 from vservo.camera import Camera, CameraError, SphereTarget
 from vservo.compiled import CompiledRHS
 from vservo.controllers.base import (
-    ControllerContext,
     DynamicController,
     DynamicInput,
     KinematicController,
-    KinematicInput,
     ParameterError,
-    PointInput,
     StopSimulation,
 )
 from vservo.integrators import IntegrationStats, Integrator
 from vservo.metrics import DEFAULT_WINDOW, summarize
 from vservo.provenance import provenance
+from vservo.recording import Progress, Recorder, RunStop, record_times
 from vservo.reference import SumOfSines
 from vservo.results import Result
 from vservo.robot import Robot
+from vservo.sampled import (
+    CONTROLLER_INTEGRATIONS,
+    DEFAULT_CONTROLLER_RATE,
+    FRAME_PREDICTIONS,
+    SampledRun,
+)
 from vservo.scene import PointScene
+from vservo.sensing import ActuationOptions, Actuator, SensingError, SensingOptions
+from vservo.sensors import RESERVED, RESERVED_POINTS, PointSensor, SphereSensor
 
-__all__ = ["CascadeRunner", "Recorder", "record_times"]
-
-Progress = Callable[[float, float], None]
-RESERVED = ("t", "q", "v", "p", "p_v", "p_d", "e_xy", "e_a", "u", "u_dot", "tau")
-RESERVED_POINTS = ("t", "q", "v", "s", "s_d", "e_s", "u", "u_dot", "tau")
-
-
-class RunStop:
-    """Context manager that ends a run early and keeps why: a controller's or the runner's
-    :class:`~vservo.controllers.base.StopSimulation`, Ctrl-C (``"interrupted"``), or a
-    numerical failure. Anything else (a programming error) propagates."""
-
-    def __init__(self) -> None:
-        self.reason: str | None = None
-
-    def __enter__(self) -> RunStop:
-        return self
-
-    def __exit__(self, kind, exc, tb) -> bool:
-        if kind is None:
-            return False
-        if issubclass(kind, StopSimulation):
-            self.reason = exc.reason
-        elif issubclass(kind, KeyboardInterrupt):
-            self.reason = "interrupted"
-        elif issubclass(kind, ArithmeticError | np.linalg.LinAlgError):
-            self.reason = f"numerical failure: {kind.__name__}: {exc}"
-        else:
-            return False
-        return True
-
-
-class Recorder:
-    """Signals at the output times, one row per call, into buffers allocated at the first row
-    (every run records through one: the continuous run its evaluations, the sampled run its
-    held controller values)."""
-
-    def __init__(self, n_samples: int, duration: float, progress: Progress | None) -> None:
-        self.n_samples = n_samples
-        self.duration = duration
-        self.progress = progress
-        self.buffers: dict[str, np.ndarray] = {}
-        self.count = 0
-
-    def add(self, t: float, row: dict[str, Any]) -> None:
-        """Record ``row`` (name → value) at time ``t`` [s]; report progress."""
-        buffers = self.buffers
-        if not buffers:
-            for name, value in row.items():
-                arr = np.asarray(value, float)
-                buffers[name] = np.full((self.n_samples, *arr.shape), np.nan)
-        for name, value in row.items():
-            buffers[name][self.count] = value
-        self.count += 1
-        if self.progress is not None:
-            self.progress(t, self.duration)
-
-
-def record_times(duration: float, record_dt: float) -> np.ndarray:
-    """The output times ``k · record_dt`` up to ``duration`` [s] (both validated > 0)."""
-    if not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be > 0 s, got {duration}")
-    if not (np.isfinite(record_dt) and record_dt > 0):
-        raise ValueError(f"record_dt must be > 0 s, got {record_dt}")
-    return np.arange(int(np.floor(duration / record_dt + 1e-9)) + 1) * record_dt
+__all__ = ["RESERVED", "RESERVED_POINTS", "CascadeRunner"]
 
 
 class CascadeRunner:
-    """Wire and integrate a kinematic loop and a dynamic loop around a plant.
+    """Wire and run a kinematic loop and a dynamic loop around a plant (module docstring).
 
     Parameters
     ----------
     plant : Robot
         The true robot (its ABA integrates the motion, its FK places the target).
-    camera : Camera
-        The true camera.
-    target : SphereTarget
-        The true sphere (gives β).
+    camera : Camera or None
+        The true camera (None with ``scene``).
+    target : SphereTarget or None
+        The true sphere (gives β; None with ``scene``).
     reference : callable
-        ``t ↦ (p_d, ṗ_d, p̈_d)``, e.g. :class:`~vservo.reference.SumOfSines`.
+        ``t ↦ (s_d, ṡ_d, s̈_d)``, e.g. :class:`~vservo.reference.SumOfSines`.
     kinematic, dynamic : KinematicController, DynamicController
         Unconfigured controllers; the runner configures them against ``nominal``.
     q0, v0 : array_like
         Initial joint positions [rad] and velocities [rad/s] (default zero).
     nominal : Robot, optional
         The model the controllers believe; default the plant (kinematics known).
+    scene : PointScene, optional
+        An image-point target seen by a mounted camera, instead of the sphere.
+    sensing : SensingOptions, optional
+        Projection, camera timing and the tracker's errors (:mod:`vservo.sensing`).
+    actuation : ActuationOptions, optional
+        Torque saturation, friction, limit reporting.
+    controller_rate : float, optional
+        Digital controller rate [Hz]; None = continuous control unless a sensing option
+        needs frames (then :data:`~vservo.sampled.DEFAULT_CONTROLLER_RATE`).
+    controller_integration : {"euler", "rk4"}
+        How the digital controller integrates its own states between ticks.
+    frame_prediction : {"none", "model"}
+        Carry each frame to the kinematic loop's time with its Jacobian (:mod:`vservo.digital`).
+    kinematic_lag : float or "latency"
+        Run the kinematic loop that many seconds in the past (``"latency"``: the camera's).
+
+    Raises
+    ------
+    ValueError
+        Mismatched loops and target, an invalid option (a
+        :class:`~vservo.sensing.SensingError` names it), or a target not imaged at ``q0``.
     """
 
     def __init__(
         self,
         plant: Robot,
-        camera: Camera,
-        target: SphereTarget,
+        camera: Camera | None,
+        target: SphereTarget | None,
         reference: SumOfSines,
         kinematic: KinematicController,
         dynamic: DynamicController,
@@ -147,6 +120,13 @@ class CascadeRunner:
         v0=None,
         nominal: Robot | None = None,
         scene: PointScene | None = None,
+        *,
+        sensing: SensingOptions | None = None,
+        actuation: ActuationOptions | None = None,
+        controller_rate: float | None = None,
+        controller_integration: str = "euler",
+        frame_prediction: str = "none",
+        kinematic_lag: float | str = 0.0,
     ) -> None:
         self.plant = plant
         self.nominal = nominal or plant
@@ -162,7 +142,6 @@ class CascadeRunner:
                 f"features but the target gives {wanted}"
             )
         self.camera = camera
-        self.beta = None if scene is not None else target.beta_for(camera)
         self.reference = reference
         self.kinematic = kinematic
         self.dynamic = dynamic
@@ -174,21 +153,21 @@ class CascadeRunner:
                 f"initial q and v need {n} entries each, got {self.q0.size} and {self.v0.size}"
             )
         self._data = plant.new_data()
+        self.sensing = sensing or SensingOptions()
+        self.actuation = actuation or ActuationOptions()
         if scene is None:
-            kin0 = plant.target_kinematics(self.q0, self.v0, self._data)
-            reason = camera.visibility(kin0.p)
-            if reason is not None:
-                raise ValueError(f"initial configuration: {reason}")
-            p_v0, _ = camera.measure(kin0.p, kin0.p_dot, self.beta)
-            ctx = ControllerContext(self.nominal, initial_features=p_v0)
+            self.sensor = SphereSensor(plant, camera, target, self.sensing, self._data)
         else:
-            reason = scene.visibility(self.q0, self._data)
-            if reason is not None:
-                raise ValueError(f"initial configuration: {reason}")
-            s0 = scene.measure(self.q0, self.v0, self._data).s
-            ctx = ControllerContext(
-                self.nominal, initial_features=s0, scene=scene.on(self.nominal), q0=self.q0
-            )
+            self.sensor = PointSensor(scene, self.sensing, self._data)
+        self.beta = getattr(self.sensor, "beta", None)
+        self.actuator = Actuator(self.actuation, plant.model)
+        self._clock(
+            controller_rate, controller_integration, frame_prediction, kinematic_lag, kinematic
+        )
+        reason = self.sensor.visibility(self.q0, self.v0)
+        if reason is not None:
+            raise ValueError(f"initial configuration: {reason}")
+        ctx = self.sensor.context(self.nominal, self.q0, self.v0)
         for ctrl in (kinematic, dynamic):
             try:
                 ctrl.configure(ctx)
@@ -199,18 +178,59 @@ class CascadeRunner:
         self._check_diagnostic_names()
         self._compiled = CompiledRHS.for_runner(self)
 
+    def _clock(self, rate, integration, prediction, lag, kinematic) -> None:
+        """Validate and set the controller clock: continuous, or sampled at ``rate`` [Hz]."""
+        if rate is not None and not (np.isfinite(rate) and rate > 0):
+            raise ValueError(f"controller_rate must be > 0 Hz, got {rate}")
+        if integration not in CONTROLLER_INTEGRATIONS:
+            raise ValueError(
+                f"controller_integration {integration!r} is not one of: "
+                f"{', '.join(CONTROLLER_INTEGRATIONS)}"
+            )
+        if prediction not in FRAME_PREDICTIONS:
+            raise ValueError(
+                f"frame_prediction {prediction!r} is not one of: {', '.join(FRAME_PREDICTIONS)}"
+            )
+        self.sampled = rate is not None or self.sensing.sampled
+        self.controller_rate = float(rate or DEFAULT_CONTROLLER_RATE) if self.sampled else None
+        self.frame_rate = self.sensing.frame_rate or self.controller_rate if self.sampled else None
+        self.controller_integration = integration
+        self.frame_prediction = prediction if self.sampled else "none"
+        if (
+            self.frame_prediction == "model"
+            and type(kinematic).feature_jacobian is KinematicController.feature_jacobian
+        ):
+            raise ValueError(
+                f"frame_prediction: model needs a kinematic loop with a model of its feature "
+                f"Jacobian; {type(kinematic).__name__} has none (no feature_jacobian)"
+            )
+        if lag == "latency":
+            lag = self.sensing.delay
+        if not (isinstance(lag, (int, float)) and lag >= 0):
+            raise ValueError(f"kinematic_lag must be >= 0 s or 'latency', got {lag!r}")
+        self.kinematic_lag = float(lag) if self.sampled else 0.0
+        if self.sensing.area_rate == "filtered" and self.sampled:
+            if 1.0 / self.controller_rate >= 2.0 * self.sensing.area_rate_filter:
+                raise SensingError(
+                    f"the filter time constant {self.sensing.area_rate_filter:g} s must exceed "
+                    f"half the controller period ({0.5 / self.controller_rate:g} s)",
+                    "area_rate_filter",
+                )
+
+    @property
+    def realistic(self) -> bool:
+        """Whether any sensing, actuation or sampled-data option is on (the summary then
+        reports them under ``realism``)."""
+        return self.sampled or self.sensing.active or self.actuation.active
+
     def _check_diagnostic_names(self) -> None:
         """Diagnostic names clashing with signals or across loops: an error now, not mid-run."""
         x0 = self.initial_state()
         q, v = x0[self._sq], x0[self._sv]
-        try:  # the loops alone, at t = 0 (a subclass's measurement may not be set up yet)
+        try:  # the loops alone, at t = 0
             with np.errstate(all="ignore"):
-                if self.scene is None:
-                    kin = self.plant.target_kinematics(q, v, self._data)
-                    p_v, a_dot = self.camera.measure(kin.p, kin.p_dot, self.beta)
-                else:
-                    p_v, a_dot = self.scene.measure(q, v, self._data).s, None
-                *_, kdiag, ddiag = self._loops(0.0, q, v, p_v, a_dot, x0[self._sk], x0[self._sd])
+                s, a_dot, _ = self.sensor.measure(q, v)
+                *_, kdiag, ddiag = self._loops(0.0, q, v, s, a_dot, x0[self._sk], x0[self._sd])
         except (StopSimulation, CameraError):
             return  # e.g. a singular initial estimate: run() reports it at t = 0
         used = set(self._reserved()) | set(self.state_slices)
@@ -222,7 +242,7 @@ class CascadeRunner:
 
     def _reserved(self) -> tuple[str, ...]:
         """The names of the runner's own signals (sphere or image points)."""
-        return RESERVED if self.scene is None else RESERVED_POINTS
+        return self.sensor.reserved
 
     def _layout(self, n: int) -> None:
         names = list(self._reserved())
@@ -254,88 +274,68 @@ class CascadeRunner:
         )
 
     # ------------------------------------------------------------------ evaluation
-    def _measure(self, q: np.ndarray, v: np.ndarray):
-        """``(features, ȧ_c or None, target kinematics or None)`` of the plant at ``(q, v)``:
-        the sphere's ``[x, y, a]`` and area rate, or the image points' ``s``."""
-        if self.scene is not None:
-            return self.scene.measure(q, v, self._data).s, None, None
-        kin = self.plant.target_kinematics(q, v, self._data)
-        p_v, a_dot = self._features(kin.p, kin.p_dot)
-        return p_v, a_dot, kin
-
-    def _features(self, p: np.ndarray, p_dot: np.ndarray) -> tuple[np.ndarray, float]:
-        """Features ``[x, y, a]`` and area rate of the target at ``p`` (law 7 here; the
-        realistic runner may use the exact projection)."""
-        return self.camera.measure(p, p_dot, self.beta)
-
-    def _actuate(self, tau: np.ndarray) -> np.ndarray:
-        """The torque the plant receives for a command (here: the command itself)."""
-        return tau
-
     def _plant_accel(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """``q̈`` of the plant under ``tau`` (ABA; the realistic runner adds friction)."""
-        return self.plant.forward_dynamics(q, v, tau, self._data)
+        """``q̈`` of the plant under the applied torque ``tau`` (ABA, with the actuator's
+        friction)."""
+        return self.plant.forward_dynamics(q, v, self.actuator.plant_torque(v, tau), self._data)
 
-    def _loops(self, t, q, v, p_v, a_dot, xk, xd):
-        """The cascade's one evaluation, shared by every runner and mode: the reference, the
-        kinematic loop on the features, the dynamic loop on its reference.
+    def _loops(self, t, q, v, s, a_dot, xk, xd):
+        """The cascade's one evaluation, shared by every clock: the reference, the kinematic
+        loop on the features, the dynamic loop on its reference.
 
-        Returns ``(ref, tau_cmd, xk_dot, xd_dot, p_d, kdiag, ddiag)``.
+        Returns ``(ref, tau_cmd, xk_dot, xd_dot, s_d, kdiag, ddiag)``.
         """
-        ref, xk_dot, p_d, kdiag = self.kinematic_step(t, q, v, p_v, a_dot, xk)
+        ref, xk_dot, s_d, kdiag = self.kinematic_step(t, q, v, s, a_dot, xk)
         tau, xd_dot, ddiag = self.dynamic_step(t, q, v, ref, xd)
-        return ref, tau, xk_dot, xd_dot, p_d, kdiag, ddiag
+        return ref, tau, xk_dot, xd_dot, s_d, kdiag, ddiag
 
-    def kinematic_step(self, t, q, v, p_v, a_dot, xk):
-        """The kinematic loop at time ``t`` [s] on joints ``q, v`` and features ``p_v``
-        ``[x, y, a]`` (area rate ``a_dot``), state ``xk``: ``(ref, ẋ_k, p_d, diagnostics)``."""
-        p_d, p_d_dot, p_d_ddot = self.reference(t)
-        if self.scene is not None:
-            kin_in = PointInput(q, v, p_v, p_d, p_d_dot, p_d_ddot)
-        else:
-            kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), a_dot, p_d, p_d_dot, p_d_ddot)
+    def kinematic_step(self, t, q, v, s, a_dot, xk):
+        """The kinematic loop at time ``t`` [s] on joints ``q, v`` and features ``s``
+        (sphere: ``[x, y, a]`` and the area rate ``a_dot``; points: None), state ``xk``:
+        ``(ref, ẋ_k, s_d, diagnostics)``."""
+        reference = self.reference(t)
+        kin_in = self.sensor.kinematic_input(q, v, s, a_dot, reference)
         ref, xk_dot, kdiag = self.kinematic.compute(t, xk, kin_in)
-        return ref, xk_dot, p_d, kdiag
+        return ref, xk_dot, reference[0], kdiag
 
     def dynamic_step(self, t, q, v, ref, xd):
         """The dynamic loop at ``t`` on ``q, v`` and the reference ``ref = (u, u̇)``, state
         ``xd``: ``(τ [N·m], ẋ_d, diagnostics)``."""
         return self.dynamic.compute(t, xd, DynamicInput(q, v, ref.u, ref.u_dot))
 
-    def feature_jacobian(self, t, q, v, p_v, xk) -> np.ndarray | None:
-        """The kinematic loop's estimate ``Ĵ*`` (3×n) at ``(q, p_v)`` with state ``xk``, or
-        None when the loop has no model (:meth:`KinematicController.feature_jacobian`)."""
-        p_d, p_d_dot, p_d_ddot = self.reference(t)
-        kin_in = KinematicInput(q, v, p_v[:2], float(p_v[2]), 0.0, p_d, p_d_dot, p_d_ddot)
+    def feature_jacobian(self, t, q, v, s, xk) -> np.ndarray | None:
+        """The kinematic loop's estimate ``Ĵ*`` at ``(q, s)`` with state ``xk``, or None when
+        the loop has no model (:meth:`KinematicController.feature_jacobian`)."""
+        kin_in = self.sensor.kinematic_input(q, v, s, 0.0, self.reference(t))
         return self.kinematic.feature_jacobian(t, xk, kin_in)
 
     def _evaluate_full(self, t: float, x: np.ndarray):
-        """``(ẋ, (kin, p_v, p_d, ref, τ applied, kdiag, ddiag), τ commanded)`` at ``(t, x)``."""
+        """``(ẋ, (kin, s, s_d, ref, τ applied, kdiag, ddiag), τ commanded)`` at ``(t, x)``."""
         q, v = x[self._sq], x[self._sv]
         try:
-            p_v, a_dot, kin = self._measure(q, v)
+            s, a_dot, kin = self.sensor.measure(q, v)
         except CameraError as exc:
             if not np.all(np.isfinite(x)):
                 raise StopSimulation(f"non-finite state at t = {t:.4f} s") from None
             raise StopSimulation(f"{exc} at t = {t:.4f} s") from None
-        ref, tau_cmd, xk_dot, xd_dot, p_d, kdiag, ddiag = self._loops(
-            t, q, v, p_v, a_dot, x[self._sk], x[self._sd]
+        ref, tau_cmd, xk_dot, xd_dot, s_d, kdiag, ddiag = self._loops(
+            t, q, v, s, a_dot, x[self._sk], x[self._sd]
         )
-        tau = self._actuate(tau_cmd)
+        tau = self.actuator.apply(tau_cmd)
         x_dot = np.empty(self.state_size)
         x_dot[self._sq] = v
         x_dot[self._sv] = self._plant_accel(q, v, tau)
         x_dot[self._sk] = xk_dot
         x_dot[self._sd] = xd_dot
-        return x_dot, (kin, p_v, p_d, ref, tau, kdiag, ddiag), tau_cmd
+        return x_dot, (kin, s, s_d, ref, tau, kdiag, ddiag), tau_cmd
 
     def _evaluate(self, t: float, x: np.ndarray):
-        """``(ẋ, parts)``: through the compiled kernels when they serve this cascade
-        (:mod:`vservo.compiled`; the same equations), else the Python evaluation."""
+        """``(ẋ, parts, τ commanded)``: through the compiled kernels when they serve this
+        cascade (:mod:`vservo.compiled`; the same equations), else the Python evaluation."""
         if self._compiled is not None:
-            return self._compiled.evaluate(t, x)
-        x_dot, parts, _ = self._evaluate_full(t, x)
-        return x_dot, parts
+            x_dot, parts = self._compiled.evaluate(t, x)
+            return x_dot, parts, parts[4]
+        return self._evaluate_full(t, x)
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         """Closed-loop derivative ``ẋ = f(t, x)`` (the integrators' hot path)."""
@@ -344,13 +344,10 @@ class CascadeRunner:
         return self._evaluate_full(t, x)[0]
 
     def signals(self, t: float, x: np.ndarray) -> dict[str, Any]:
-        """All named signals at ``(t, x)``: what the runner records."""
-        _, (kin, p_v, p_d, ref, tau, kdiag, ddiag) = self._evaluate(t, x)
+        """All named signals at ``(t, x)`` of the continuous cascade: what it records."""
+        _, (kin, s, s_d, ref, tau, kdiag, ddiag), tau_cmd = self._evaluate(t, x)
         out: dict[str, Any] = {"t": t, "q": x[self._sq], "v": x[self._sv]}
-        if self.scene is None:
-            out.update(p=kin.p, p_v=p_v, p_d=p_d, e_xy=p_v[:2] - p_d[:2], e_a=p_v[2] - p_d[2])
-        else:
-            out.update(s=p_v, s_d=p_d, e_s=p_v - p_d)
+        out.update(self.sensor.signals(kin, s, s_d))
         out.update(u=ref.u, u_dot=ref.u_dot, tau=tau)
         for name, sl in self.state_slices.items():
             out[name] = x[sl]
@@ -359,16 +356,16 @@ class CascadeRunner:
                 if name in out:
                     raise ValueError(f"diagnostic {name!r} clashes with a recorded signal")
                 out[name] = value
+        if self.actuator.limited:
+            if self.actuator.tau_max is not None:
+                out["tau_cmd"] = tau_cmd
+            out.update(self.actuator.flags(x[self._sq], x[self._sv], tau_cmd))
         return out
 
     def _check(self, t: float, x: np.ndarray) -> None:
         if not np.all(np.isfinite(x)):
             raise StopSimulation(f"non-finite state at t = {t:.4f} s")
-        if self.scene is not None:
-            reason = self.scene.visibility(x[self._sq], self._data)
-        else:
-            p = self.plant.target_kinematics(x[self._sq], x[self._sv], self._data).p
-            reason = self.camera.visibility(p)
+        reason = self.sensor.visibility(x[self._sq], x[self._sv])
         if reason is not None:
             raise StopSimulation(f"{reason} at t = {t:.4f} s")
 
@@ -394,31 +391,46 @@ class CascadeRunner:
         progress: Progress | None = None,
         window: float = DEFAULT_WINDOW,
     ) -> Result:
-        """Integrate from t = 0 to ``duration`` [s] and record every ``record_dt`` [s].
+        """Run from t = 0 to ``duration`` [s] and record every ``record_dt`` [s].
 
+        Continuous control integrates the closed loop with ``integrator``; sampled-data
+        control integrates the plant with it between controller ticks and camera frames.
         Returns a :class:`~vservo.results.Result` also when the run stops early (its
         ``stop_reason`` says why) or is interrupted with Ctrl-C (``"interrupted"``).
         """
-        sample_times = record_times(duration, record_dt)
-        recorder = Recorder(len(sample_times), duration, progress)
-
-        def on_sample(t: float, x: np.ndarray) -> None:
-            recorder.add(t, self.signals(t, x))
-
-        stats = IntegrationStats()
+        times = record_times(duration, record_dt)
         start = time.perf_counter()
-        with RunStop() as stop, np.errstate(all="ignore"):  # non-finite values are reported
-            integrator.integrate(
-                self.rhs if self._compiled is None else self._compiled.rhs,
-                0.0,
-                self.initial_state(),
-                duration,
-                sample_times,
-                on_sample,
-                self._check,
-                stats,
+        if self.sampled:
+            run = SampledRun(self, duration, integrator, times, progress)
+            with RunStop() as stop, np.errstate(all="ignore"):  # non-finite values reported
+                run.run()
+            recorder, stats = run.recorder, run.stats
+            facts = dict(
+                integrator=f"{integrator.describe()} (plant, between controller samples)",
+                controller_samples=run.samples,
+                camera_frames=run.frames,
+                frames_lost=run.lost,
             )
-        return self._finish(
+        else:
+            recorder = Recorder(len(times), duration, progress)
+
+            def on_sample(t: float, x: np.ndarray) -> None:
+                recorder.add(t, self.signals(t, x))
+
+            stats = IntegrationStats()
+            with RunStop() as stop, np.errstate(all="ignore"):  # non-finite values reported
+                integrator.integrate(
+                    self.rhs if self._compiled is None else self._compiled.rhs,
+                    0.0,
+                    self.initial_state(),
+                    duration,
+                    times,
+                    on_sample,
+                    self._check,
+                    stats,
+                )
+            facts = dict(integrator=integrator.describe())
+        result = self._finish(
             recorder,
             stop.reason,
             time.perf_counter() - start,
@@ -426,14 +438,34 @@ class CascadeRunner:
             window,
             duration=duration,
             record_dt=record_dt,
-            integrator=integrator.describe(),
+            **facts,
         )
+        if self.realistic:
+            self._report_realism(result)
+        return result
+
+    def _report_realism(self, result: Result) -> None:
+        """The options in force under ``summary["realism"]``, and the fraction of samples
+        each actuator limit was active."""
+        s = result.summary
+        s["realism"] = {
+            "mode": "sampled" if self.sampled else "continuous",
+            "controller_rate": self.controller_rate,
+            "frame_rate": self.frame_rate,
+            "delay": self.sensing.delay if self.sampled else 0.0,
+            "controller_integration": self.controller_integration if self.sampled else None,
+            "frame_prediction": self.frame_prediction,
+            "kinematic_lag": self.kinematic_lag,
+            "sensing": self.sensing.describe(),
+            "actuation": self.actuation.describe(),
+        }
+        for name in ("tau_saturated", "velocity_limit_active", "position_limit_active"):
+            if name in result.signals and len(result.t):
+                s[f"{name}_fraction"] = np.mean(result[name], axis=0).tolist()
 
     def _finish(self, recorder, stop_reason, wall, stats, window, **facts) -> Result:
         """The Result of a run: the recorded rows, summary metrics and run facts."""
-        signals = {name: buf[: recorder.count] for name, buf in recorder.buffers.items()}
-        if not signals:
-            signals = {"t": np.zeros(0)}
+        signals = recorder.signals()
         summary = summarize(signals, stop_reason, window)
         summary.update(
             stop_reason=stop_reason,

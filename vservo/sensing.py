@@ -1,12 +1,13 @@
 """Realistic sensing and actuation: the seeded measurement layer and the motor model.
 
-Everything here is **off by default**; with every option off the experiment builds the ideal
-:class:`~vservo.runner.CascadeRunner` and results are bit-identical to it.
+Everything here is **off by default**; with every option off the
+:class:`~vservo.runner.CascadeRunner` runs the ideal cascade and results are bit-identical to
+a run without these options.
 
 Measurement (per camera frame, never inside an ODE right-hand side)
 ------------------------------------------------------------------
-A :class:`FeatureSensor` turns the true target position ``p_b`` (and velocity) into what a
-tracker would report at one camera frame:
+A sphere sensor (:class:`~vservo.sensors.SphereSensor`) turns the true target position
+``p_b`` (and velocity) into what a tracker would report at one camera frame:
 
 1. **features** — the on-axis law (7) ``a_c = (β z_c)^−2`` with the centroid at the projected
    centre (``projection="law7"``, the paper), or the **exact projection** of the sphere
@@ -54,7 +55,7 @@ flags and the fraction of samples in the summary), not enforced.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -67,8 +68,7 @@ __all__ = [
     "ON_TARGET_LOST",
     "PROJECTIONS",
     "ActuationOptions",
-    "FeatureSensor",
-    "Measurement",
+    "Actuator",
     "SensingError",
     "SensingOptions",
     "blob_features",
@@ -415,71 +415,56 @@ def blob_features(coverage: np.ndarray, x0: float, y0: float) -> np.ndarray | No
     return np.array((x0 + ii.mean(), y0 + jj.mean(), float(m00)))
 
 
-# ---------------------------------------------------------------------- sensor
-class Measurement:
-    """One camera frame as the controller sees it: features ``p`` (3,) and area rate."""
-
-    __slots__ = ("a_dot", "p", "t")
-
-    def __init__(self, t: float, p: np.ndarray, a_dot: float) -> None:
-        self.t, self.p, self.a_dot = t, p, a_dot
-
-
-@dataclass
-class FeatureSensor:
-    """The camera as a sensor: true features and per-frame measurements (module docstring).
+# ---------------------------------------------------------------------- actuator
+class Actuator:
+    """The plant's motors (module docstring): what torque the plant receives for a command,
+    the friction it feels, and which limits are active.
 
     Parameters
     ----------
-    camera : Camera
-    beta : float
-        Depth-to-area constant of law (7) [1/(m·px)].
-    radius : float
-        Sphere radius [m] (exact projection and image pipeline).
-    options : SensingOptions
+    options : ActuationOptions
+    model : pinocchio.Model
+        The plant's model (its URDF limits for ``"urdf"``).
     """
 
-    camera: Camera
-    beta: float
-    radius: float
-    options: SensingOptions = field(default_factory=SensingOptions)
+    def __init__(self, options: ActuationOptions, model) -> None:
+        lim = options.resolve(model)
+        self.options = options
+        self.tau_max = lim["torque_limit"]
+        self.v_max = lim["velocity_limit"]
+        self.q_lo, self.q_hi = lim["position_lower"], lim["position_upper"]
+        self.viscous, self.coulomb = lim["viscous"], lim["coulomb"]
+        self.eps = float(options.coulomb_smoothing)
+        self.limited = self.tau_max is not None or self.v_max is not None or self.q_lo is not None
+        """Whether a limit is set (then the runner records ``tau_cmd`` and the flags)."""
 
-    def true_features(self, p_b: np.ndarray, p_b_dot: np.ndarray) -> tuple[np.ndarray, float]:
-        """Noise-free ``([x, y, a], ȧ)`` of the projection model; CameraError if not imaged."""
-        if self.options.projection == "exact":
-            return exact_sphere_features(self.camera, p_b, p_b_dot, self.radius)
-        return self.camera.measure(p_b, p_b_dot, self.beta)
+    def apply(self, tau: np.ndarray) -> np.ndarray:
+        """``τ_applied = clip(τ_cmd, −τ_max, τ_max)`` [N·m] (the command itself without a
+        limit)."""
+        if self.tau_max is None:
+            return tau
+        return np.clip(tau, -self.tau_max, self.tau_max)
 
-    def capture(
-        self, t: float, p_b: np.ndarray, p_b_dot: np.ndarray, rng: np.random.Generator | None
-    ) -> Measurement | None:
-        """The frame taken at ``t``; None when the target is not visible in it."""
-        opt = self.options
-        if self.camera.visibility(p_b) is not None:
-            return None
-        try:
-            p, a_dot = self.true_features(p_b, p_b_dot)
-        except CameraError:
-            return None
-        if opt.image_pipeline:
-            rendered = render_sphere(self.camera, p_b, self.radius, opt.supersample)
-            blob = None if rendered is None else blob_features(*rendered)
-            if blob is None:
-                return None
-            p = blob
-        else:
-            p = p.copy()
-        if rng is not None:
-            z = rng.standard_normal(5)
-            u = rng.random()
-            p[0] += opt.pixel_noise * z[0]
-            p[1] += opt.pixel_noise * z[1]
-            p[2] *= 1.0 + opt.area_noise * z[2]
-            if u < opt.outlier_probability:
-                p[0] += opt.outlier_scale * z[3]
-                p[1] += opt.outlier_scale * z[4]
-        if opt.quantize:
-            q = opt.quantize
-            p[:2] = np.round(p[:2] / q) * q
-            p[2] = np.round(p[2] / (q * q)) * (q * q)
-        return Measurement(t, p, a_dot)
+    def plant_torque(self, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The net joint torque ``τ − F_v θ̇ − F_c tanh(θ̇/ε)`` [N·m] the plant's ABA
+        integrates (``tau`` itself, not a copy, without friction)."""
+        if self.viscous is None and self.coulomb is None:
+            return tau
+        tau = tau.copy()
+        if self.viscous is not None:
+            tau -= self.viscous * v
+        if self.coulomb is not None:
+            tau -= self.coulomb * np.tanh(v / self.eps)
+        return tau
+
+    def flags(self, q: np.ndarray, v: np.ndarray, tau_cmd: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-joint 0/1 flags of the active limits: ``tau_saturated``,
+        ``velocity_limit_active``, ``position_limit_active``."""
+        out = {}
+        if self.tau_max is not None:
+            out["tau_saturated"] = (np.abs(tau_cmd) > self.tau_max).astype(float)
+        if self.v_max is not None:
+            out["velocity_limit_active"] = (np.abs(v) > self.v_max).astype(float)
+        if self.q_lo is not None:
+            out["position_limit_active"] = ((q < self.q_lo) | (q > self.q_hi)).astype(float)
+        return out
