@@ -1,4 +1,4 @@
-"""Controllers defined outside vservo, for the ``module:Class`` registry tests.
+"""Controllers (and a regressor) defined outside vservo, for the ``module:Class`` registry tests.
 
 Importable as ``plugin_controllers`` when ``tests/`` is on ``sys.path`` (pytest puts it there;
 the tests also prepend it explicitly).
@@ -17,8 +17,9 @@ from vservo.controllers.base import (
     StateBlock,
 )
 from vservo.controllers.gains import as_spd_matrix
+from vservo.dynamic_regressors import FullInertial
 
-__all__ = ["Damping", "NotAController", "damping_factory"]
+__all__ = ["Damping", "NotAController", "ScaledFull", "damping_factory"]
 
 
 class Damping(DynamicController):
@@ -53,3 +54,7 @@ class NotAController:
 def damping_factory() -> Damping:
     """A function, not a class."""
     return Damping()
+
+
+class ScaledFull(FullInertial):
+    """A dynamic regressor defined outside vservo (the full inertial one, renamed)."""

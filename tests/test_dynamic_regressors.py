@@ -287,7 +287,7 @@ def test_make_dynamic_regressor(robots, base):
 
 def test_make_dynamic_regressor_errors(robots):
     ur5 = robots["ur5"]
-    with pytest.raises(ValueError, match=r"'bse'.*Did you mean 'base'.*full, base, paper_3r"):
+    with pytest.raises(ValueError, match=r"'bse'.*Did you mean 'base'.*base, full, paper_3r"):
         make_dynamic_regressor("bse", ur5)
     with pytest.raises(ValueError, match=r"'samples'.*Valid options: n_samples, seed, tol"):
         make_dynamic_regressor({"type": "base", "samples": 30}, ur5)

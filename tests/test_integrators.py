@@ -412,7 +412,7 @@ def test_make_integrator_builds_both() -> None:
 
 
 def test_make_integrator_unknown_name() -> None:
-    with pytest.raises(ValueError, match=r"unknown integrator 'euler'; valid: rk4, adaptive"):
+    with pytest.raises(ValueError, match=r"unknown integrator 'euler'\. Valid: adaptive, rk4"):
         make_integrator("euler")
 
 
@@ -434,6 +434,8 @@ def test_make_integrator_unknown_method() -> None:
         make_integrator("adaptive", method="rk45")
 
 
-def test_make_integrator_unknown_option() -> None:
-    with pytest.raises(TypeError):
+def test_make_integrator_unknown_option_is_named() -> None:
+    with pytest.raises(
+        ValueError, match=r"unknown option 'rtol' for integrator 'rk4'\. Valid options: dt"
+    ):
         make_integrator("rk4", dt=1e-3, rtol=1e-6)

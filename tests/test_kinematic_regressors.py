@@ -294,10 +294,14 @@ def test_make_kinematic_regressor(robots):
     assert make_kinematic_regressor("paper_3r", arm).placement == "above"
     reg = make_kinematic_regressor({"type": "camera_geometry", "seed": 3, "tol": 1e-9}, arm)
     assert type(reg) is CameraGeometry and reg.n_z == 14
-    valid = "alid types: camera_only, camera_geometry, paper_3r"
-    with pytest.raises(ValueError, match=rf"type 'paper3r'\. Did you mean 'paper_3r'\? V{valid}"):
+    valid = "alid: camera_geometry, camera_only, paper_3r, or 'package.module:Class'"
+    with pytest.raises(
+        ValueError, match=rf"regressor 'paper3r'\. Did you mean 'paper_3r'\? V{valid}"
+    ):
         make_kinematic_regressor("paper3r", arm)
-    with pytest.raises(ValueError, match=f"has no 'type'; v{valid}"):
+    with pytest.raises(
+        ValueError, match="has no 'type'; valid types: camera_geometry, camera_only, paper_3r"
+    ):
         make_kinematic_regressor({"placement": "above"}, arm)
     with pytest.raises(
         ValueError,

@@ -13,6 +13,7 @@ import yaml
 
 from vservo import registry
 from vservo.experiment import experiment_from_dict
+from vservo.plugins import Registry
 from vservo.registry import RegistryError, make_controller, resolve
 
 TESTS = Path(__file__).resolve().parent
@@ -32,7 +33,7 @@ def fake_plugins(monkeypatch: pytest.MonkeyPatch):
         broken_attr="plugin_controllers:DoesNotExist",
         not_a_controller="plugin_controllers:NotAController",
     )
-    monkeypatch.setattr(registry, "_entry_points", lambda: eps)
+    monkeypatch.setattr(Registry, "entry_points", lambda self: eps)
     return eps
 
 
@@ -64,7 +65,7 @@ def test_a_broken_entry_point_gives_a_clear_registry_error(fake_plugins, name, d
     with pytest.raises(RegistryError) as info:
         resolve("dynamic", name)
     message = str(info.value)
-    assert f"plugin controller {name!r}" in message
+    assert f"plugin dynamic controller {name!r}" in message
     assert fake_plugins[name].value in message
     assert "failed to load" in message and detail in message
 
@@ -126,5 +127,57 @@ def test_installed_broken_plugin_does_not_break_import_vservo(tmp_path):
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     assert lines[0] == "Damping"
-    assert lines[1].startswith("RegistryError: plugin controller 'broken'")
+    assert lines[1].startswith("RegistryError: plugin dynamic controller 'broken'")
     assert "vservo_no_such_plugin_module" in lines[1]
+
+
+# ------------------------------------------------------------------ every family
+def test_one_registry_serves_every_family() -> None:
+    from vservo.dynamic_regressors import DYNAMIC_REGRESSORS, FullInertial
+    from vservo.integrators import INTEGRATORS, RK4
+    from vservo.kinematic_regressors import KINEMATIC_REGRESSORS, CameraOnly
+
+    families = {
+        "vservo.controllers": registry.CONTROLLERS["dynamic"],
+        "vservo.kinematic_regressors": KINEMATIC_REGRESSORS,
+        "vservo.dynamic_regressors": DYNAMIC_REGRESSORS,
+        "vservo.integrators": INTEGRATORS,
+    }
+    for group, family in families.items():
+        assert isinstance(family, Registry) and family.group == group
+    assert KINEMATIC_REGRESSORS.resolve("camera_only") is CameraOnly
+    assert DYNAMIC_REGRESSORS.resolve("vservo.dynamic_regressors:FullInertial") is FullInertial
+    assert INTEGRATORS.resolve("rk4") is RK4
+
+
+def test_a_regressor_plugin_by_module_class_runs_in_an_experiment(monkeypatch) -> None:
+    monkeypatch.syspath_prepend(str(TESTS))
+    data = yaml.safe_load((TESTS.parent / "configs" / "ur5_camera_only.yaml").read_text())
+    data["dynamic_loop"]["params"]["regressor"] = "plugin_controllers:ScaledFull"
+    data["simulation"]["duration"] = 0.05
+    exp = experiment_from_dict(data, "<regressor plugin>")
+    import plugin_controllers
+
+    runner = exp.runner()
+    assert type(runner.dynamic.regressor_) is plugin_controllers.ScaledFull
+    assert exp.run().stop_reason is None
+
+
+def test_a_family_refuses_foreign_classes_and_suggests_names() -> None:
+    from vservo.dynamic_regressors import DynamicRegressor, FullInertial
+
+    family: Registry = Registry("widget", DynamicRegressor, "vservo.no_such_group")
+
+    @family.register("full_copy")
+    class Copy(FullInertial):
+        """A registered subclass."""
+
+    assert family.resolve("full_copy") is Copy and family.names() == ["full_copy"]
+    with pytest.raises(ValueError, match="must subclass DynamicRegressor to be a widget"):
+        family.register("dict", dict)
+    with pytest.raises(ValueError, match=r"unknown widget 'full_cpy'\. Did you mean 'full_copy'"):
+        family.resolve("full_cpy")
+    with pytest.raises(ValueError, match="'builtins:dict' is not a DynamicRegressor subclass"):
+        family.resolve("builtins:dict")
+    with pytest.raises(ValueError, match="spec must be a type name or a dict"):
+        family.build(3)

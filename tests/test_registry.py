@@ -178,7 +178,8 @@ def test_register_rejects_non_controllers() -> None:
 def test_register_a_plugin_by_name(monkeypatch: pytest.MonkeyPatch) -> None:
     import plugin_controllers
 
-    monkeypatch.setitem(registry._REGISTRY, "dynamic", dict(registry._REGISTRY["dynamic"]))
+    dynamic = registry.CONTROLLERS["dynamic"]
+    monkeypatch.setattr(dynamic, "_members", dict(dynamic._members))
     assert register("damping", plugin_controllers.Damping) is plugin_controllers.Damping
     assert resolve("dynamic", "damping") is plugin_controllers.Damping
     assert "damping" in available("dynamic")

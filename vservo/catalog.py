@@ -23,8 +23,8 @@ import yaml
 
 from vservo import registry
 from vservo.controllers.base import Controller
-from vservo.dynamic_regressors import _REGRESSORS
-from vservo.kinematic_regressors import _FAMILIES
+from vservo.dynamic_regressors import DYNAMIC_REGRESSORS
+from vservo.kinematic_regressors import KINEMATIC_REGRESSORS
 from vservo.robot import available_robots
 from vservo.shipped import shipped_folder
 
@@ -61,7 +61,7 @@ def controller_info(name: str, cls: type[Controller], origin: str = "builtin") -
 
 def _plugins() -> list[dict[str, Any]]:
     out = []
-    for name, ep in sorted(registry._entry_points().items()):
+    for name, ep in sorted(registry.CONTROLLERS["kinematic"].entry_points().items()):
         try:
             cls = ep.load()
             if not (inspect.isclass(cls) and issubclass(cls, Controller) and cls.loop):
@@ -116,8 +116,8 @@ def catalog() -> dict[str, Any]:
     return {
         "controllers": controllers,
         "parameterizations": {
-            "kinematic": {k: _summary(c) for k, c in _FAMILIES.items()},
-            "dynamic": {k: _summary(c) for k, c in _REGRESSORS.items()},
+            "kinematic": KINEMATIC_REGRESSORS.describe(_summary),
+            "dynamic": DYNAMIC_REGRESSORS.describe(_summary),
         },
         "robots": available_robots(),
         "configs": _configs(),

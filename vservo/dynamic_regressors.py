@@ -32,10 +32,11 @@ import pinocchio as pin
 
 from vservo.basis import independent_columns
 from vservo.kernels import compiled as kernels
+from vservo.plugins import Registry
 from vservo.robot import Robot
-from vservo.specs import build_from_spec
 
 __all__ = [
+    "DYNAMIC_REGRESSORS",
     "BaseParameters",
     "DynamicRegressor",
     "FullInertial",
@@ -476,11 +477,14 @@ class Paper3RDynamics(DynamicRegressor):
         )
 
 
-_REGRESSORS: dict[str, type[DynamicRegressor]] = {
-    "full": FullInertial,
-    "base": BaseParameters,
-    "paper_3r": Paper3RDynamics,
-}
+DYNAMIC_REGRESSORS: Registry[DynamicRegressor] = Registry(
+    "dynamic regressor", DynamicRegressor, "vservo.dynamic_regressors", ValueError
+)
+"""The dynamic parameterizations by name (:mod:`vservo.plugins`; a plugin subclasses
+:class:`DynamicRegressor` and takes the nominal robot first)."""
+DYNAMIC_REGRESSORS.register("full", FullInertial)
+DYNAMIC_REGRESSORS.register("base", BaseParameters)
+DYNAMIC_REGRESSORS.register("paper_3r", Paper3RDynamics)
 
 
 def make_dynamic_regressor(spec: str | dict, robot: Robot) -> DynamicRegressor:
@@ -489,7 +493,8 @@ def make_dynamic_regressor(spec: str | dict, robot: Robot) -> DynamicRegressor:
     Parameters
     ----------
     spec : str or dict
-        ``"full"``, ``"base"`` or ``"paper_3r"``, or a dict ``{"type": ..., **options}`` with
+        ``"full"``, ``"base"`` or ``"paper_3r"`` (or a plugin's name, or ``module:Class``),
+        or a dict ``{"type": ..., **options}`` with
         the class's keyword options, e.g. ``{"type": "base", "n_samples": 30}``.
     robot : Robot
         The (nominal) robot the controller models.
@@ -501,4 +506,4 @@ def make_dynamic_regressor(spec: str | dict, robot: Robot) -> DynamicRegressor:
         unknown option (named, with the valid options), an invalid option value, or a robot
         the parameterization does not apply to.
     """
-    return build_from_spec(spec, _REGRESSORS, "dynamic regressor", ValueError, robot)
+    return DYNAMIC_REGRESSORS.build(spec, robot, skip=("robot",))

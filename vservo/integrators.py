@@ -23,8 +23,9 @@ import numpy as np
 
 from vservo.controllers.base import StopSimulation
 from vservo.kernels import compiled as kernels
+from vservo.plugins import Registry
 
-__all__ = ["RK4", "EmbeddedRK", "IntegrationStats", "Integrator", "make_integrator"]
+__all__ = ["INTEGRATORS", "RK4", "EmbeddedRK", "IntegrationStats", "Integrator", "make_integrator"]
 
 RHS = Callable[[float, np.ndarray], np.ndarray]
 Callback = Callable[[float, np.ndarray], None]
@@ -344,10 +345,13 @@ class EmbeddedRK(Integrator):
         return t, h, 0
 
 
+INTEGRATORS: Registry[Integrator] = Registry("integrator", Integrator, "vservo.integrators")
+"""The integrators by name (:mod:`vservo.plugins`): ``rk4``, ``adaptive``, plugins."""
+INTEGRATORS.register("rk4", RK4)
+INTEGRATORS.register("adaptive", EmbeddedRK)
+
+
 def make_integrator(name: str, **options) -> Integrator:
-    """``"rk4"`` (option ``dt``) or ``"adaptive"`` (options of :class:`EmbeddedRK`)."""
-    if name == "rk4":
-        return RK4(**options)
-    if name == "adaptive":
-        return EmbeddedRK(**options)
-    raise ValueError(f"unknown integrator {name!r}; valid: rk4, adaptive")
+    """``"rk4"`` (option ``dt``), ``"adaptive"`` (options of :class:`EmbeddedRK`), or a
+    plugin's name or ``module:Class`` with its own options."""
+    return INTEGRATORS.build({"type": name, **options})

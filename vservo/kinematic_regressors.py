@@ -33,10 +33,11 @@ import numpy as np
 from vservo.basis import BasisError, independent_columns
 from vservo.camera import Camera
 from vservo.kernels import compiled as kernels
+from vservo.plugins import Registry
 from vservo.robot import Robot
-from vservo.specs import build_from_spec
 
 __all__ = [
+    "KINEMATIC_REGRESSORS",
     "CameraGeometry",
     "CameraOnly",
     "KinematicRegressor",
@@ -585,11 +586,14 @@ class Paper3R(KinematicRegressor):
         )
 
 
-_FAMILIES: dict[str, type[KinematicRegressor]] = {
-    "camera_only": CameraOnly,
-    "camera_geometry": CameraGeometry,
-    "paper_3r": Paper3R,
-}
+KINEMATIC_REGRESSORS: Registry[KinematicRegressor] = Registry(
+    "kinematic regressor", KinematicRegressor, "vservo.kinematic_regressors", RegressorError
+)
+"""The kinematic parameterizations by name (:mod:`vservo.plugins`; a plugin subclasses
+:class:`KinematicRegressor` and takes the nominal robot first)."""
+KINEMATIC_REGRESSORS.register("camera_only", CameraOnly)
+KINEMATIC_REGRESSORS.register("camera_geometry", CameraGeometry)
+KINEMATIC_REGRESSORS.register("paper_3r", Paper3R)
 
 
 def make_kinematic_regressor(spec: str | dict, robot: Robot) -> KinematicRegressor:
@@ -598,7 +602,8 @@ def make_kinematic_regressor(spec: str | dict, robot: Robot) -> KinematicRegress
     Parameters
     ----------
     spec : str or dict
-        ``"camera_only"``, ``"camera_geometry"``, ``"paper_3r"``, or a dict with ``"type"`` and
+        ``"camera_only"``, ``"camera_geometry"``, ``"paper_3r"`` (or a plugin's name, or
+        ``module:Class``), or a dict with ``"type"`` and
         the family's options, e.g. ``{"type": "paper_3r", "placement": "below"}`` or
         ``{"type": "camera_geometry", "n_samples": 400, "seed": 1, "tol": 1e-10}``.
     robot : Robot
@@ -609,4 +614,4 @@ def make_kinematic_regressor(spec: str | dict, robot: Robot) -> KinematicRegress
     ValueError (RegressorError)
         Unknown type or option; the message lists the valid ones.
     """
-    return build_from_spec(spec, _FAMILIES, "kinematic regressor", RegressorError, robot)
+    return KINEMATIC_REGRESSORS.build(spec, robot, skip=("robot",))
