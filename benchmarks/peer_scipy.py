@@ -176,7 +176,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    from vservo.bench import reference_op_us  # here: the peer's own process never imports vservo
+    from vservo.reports.bench import (
+        reference_op_us,  # here: the peer's own process never imports vservo
+    )
 
     ref = reference_op_us()
     print(f"reference operation: one numpy add of two 3-vectors = {ref:.2f} µs")

@@ -29,11 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from vservo.compare import load_comparison, run_variant
-from vservo.config import load_yaml
-from vservo.experiment import experiment_from_dict
-from vservo.integrators import make_integrator
-from vservo.provenance import provenance
+from vservo.experiments.compare import load_comparison, run_variant
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.experiments.provenance import provenance
+from vservo.simulation.integrators import make_integrator
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"

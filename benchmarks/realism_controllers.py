@@ -17,8 +17,8 @@ import copy
 import warnings
 from concurrent.futures import ProcessPoolExecutor
 
-from vservo.config import load_yaml
-from vservo.experiment import experiment_from_dict
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
 
 CONFIGS = {
     "indirect (120° prior)": "paper_3r.yaml",

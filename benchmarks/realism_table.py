@@ -22,8 +22,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from vservo.config import load_yaml
-from vservo.experiment import experiment_from_dict
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
 
 CONTROLLER_RATE = 4000.0
 CALIBRATED = {"a_perp0": [15.127216, 15.127216, 0.0, 0.0], "a_z0": [0.026, 0.026]}

@@ -26,8 +26,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from vservo.config import load_yaml
-from vservo.experiment import experiment_from_dict
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
 
 CONDITIONS = {
     "continuous": ({}, {}),

@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
-from vservo.bench import reference_op_us
-from vservo.config import load_yaml
-from vservo.digital import DigitalController
-from vservo.experiment import experiment_from_dict
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.reports.bench import reference_op_us
+from vservo.simulation.digital import DigitalController
 
 
 def latency(name: str, integration: str, ticks: int, real_camera: bool) -> tuple[float, float]:

@@ -99,7 +99,7 @@ def _burn(_: int) -> float:
 
 def _rhs_loop(_: int) -> float:
     """Wall time of 10,000 closed-loop right-hand sides of the paper scenario (no Dask)."""
-    from vservo.experiment import load_experiment
+    from vservo.experiments.experiment import load_experiment
 
     runner = load_experiment().runner()
     x = runner.initial_state()
@@ -140,7 +140,7 @@ def throughput(runs: int, duration: float, repeats: int) -> None:
     """Alternate 1-worker and 2-worker sweeps ``repeats`` times; print medians."""
     import statistics
 
-    from vservo.sweep import load_sweep, run_sweep
+    from vservo.experiments.sweep import load_sweep, run_sweep
 
     sw = load_sweep(sweep_config(runs, duration), "<bench>")
     print(f"machine: {machine()}")
@@ -182,7 +182,7 @@ def _list(values: list[float]) -> str:
 
 
 def _memory_child(runs: int, duration: float, workers: int) -> None:
-    from vservo.sweep import load_sweep, run_sweep
+    from vservo.experiments.sweep import load_sweep, run_sweep
 
     sw = load_sweep(sweep_config(runs, duration), "<bench>")
     with tempfile.TemporaryDirectory() as tmp:
@@ -207,7 +207,7 @@ def memory(runs: int, duration: float, workers: int) -> None:
 
 
 def regions(out: str, workers: int | None) -> None:
-    from vservo.sweep import load_sweep, print_summary, run_sweep
+    from vservo.experiments.sweep import load_sweep, print_summary, run_sweep
 
     sw = load_sweep(ROOT / "configs" / "sweep_misalignment.yaml")
     print(f"machine: {machine()}")

@@ -13,9 +13,9 @@ import copy
 
 import numpy as np
 
-from vservo.config import load_yaml
-from vservo.experiment import experiment_from_dict
-from vservo.robot import Robot
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.model.robot import Robot
 
 PAPER_A_D0 = [0.166, 0.302, 0.011, 0.0114, 10.36, 0.4136]
 MILD_A_PERP0 = [8.56, 8.56, 8.56, 8.56]  # 0.8 · 15.127 · [cos 45°, cos 45°, sin 45°, sin 45°]

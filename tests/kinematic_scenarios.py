@@ -10,11 +10,11 @@ import copy
 
 import numpy as np
 
-from vservo.camera import Camera, rotation_from_sequence
-from vservo.config import load_yaml
 from vservo.controllers import ControllerContext, KinematicInput
-from vservo.experiment import experiment_from_dict
-from vservo.reference import SumOfSines
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.model.camera import Camera, rotation_from_sequence
+from vservo.model.reference import SumOfSines
 
 BETA = 0.1
 FOCAL = 581.816

@@ -17,7 +17,7 @@ from vservo.controllers.base import (
     StateBlock,
 )
 from vservo.controllers.gains import as_spd_matrix
-from vservo.dynamic_regressors import FullInertial
+from vservo.model.dynamic_regressors import FullInertial
 
 __all__ = ["Damping", "NotAController", "ScaledFull", "damping_factory"]
 

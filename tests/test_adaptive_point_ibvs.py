@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from test_scene import Q_STAR, eye_in_hand, eye_to_hand
 
-from vservo.config import load_yaml
 from vservo.controllers.adaptive_point_ibvs import AdaptivePointIBVS
 from vservo.controllers.base import ControllerContext, ParameterError, PointInput
-from vservo.experiment import experiment_from_dict, load_experiment
-from vservo.metrics import point_error
-from vservo.robot import Robot
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict, load_experiment
+from vservo.model.robot import Robot
+from vservo.simulation.metrics import point_error
 from vservo.testing import check_controller
 
 Q0 = Q_STAR + np.array([0.1, -0.08, 0.1, 0.1, -0.1, 0.2])

@@ -13,10 +13,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vservo.config import load_yaml
 from vservo.controllers.base import ControllerContext
-from vservo.experiment import experiment_from_dict
-from vservo.kinematic_regressors import CameraOnly
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.model.kinematic_regressors import CameraOnly
 
 CASES = {
     # name: (late RMS |e_xy| px, late RMS |e_a| px, n joints, n base parameters)

@@ -1,4 +1,4 @@
-"""The base-parameter selection is decided by structure, not by roundoff (vservo.basis).
+"""The base-parameter selection is decided by structure, not by roundoff (vservo.model.basis).
 
 The same robot must give the same base columns, names and combination on every CPU and BLAS.
 Pivoted QR did not (OpenBLAS kernels broke ties between pivots differently); the fixed-order
@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vservo.basis import BasisError, independent_columns
-from vservo.dynamic_regressors import BaseParameters, FullInertial
-from vservo.kinematic_regressors import CameraGeometry
-from vservo.robot import Robot
+from vservo.model.basis import BasisError, independent_columns
+from vservo.model.dynamic_regressors import BaseParameters, FullInertial
+from vservo.model.kinematic_regressors import CameraGeometry
+from vservo.model.robot import Robot
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vservo.bench import panda_runner, pinocchio_floor_us, rhs_cost_us
+from vservo.reports.bench import panda_runner, pinocchio_floor_us, rhs_cost_us
 
 
 def test_panda_setup_is_the_generic_one_and_costs_are_measured():

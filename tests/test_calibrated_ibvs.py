@@ -20,11 +20,11 @@ from kinematic_scenarios import (
     u_dot_by_directional_difference,
 )
 
-from vservo.camera import Camera, rotation_from_sequence
 from vservo.controllers import CalibratedIBVS, ParameterError
-from vservo.experiment import load_experiment
-from vservo.registry import resolve
-from vservo.robot import Robot
+from vservo.controllers.registry import resolve
+from vservo.experiments.experiment import load_experiment
+from vservo.model.camera import Camera, rotation_from_sequence
+from vservo.model.robot import Robot
 from vservo.testing import check_controller
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper_3r_calibrated.yaml"

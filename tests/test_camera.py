@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from vservo.camera import Camera, CameraError, SphereTarget, rotation_from_sequence
-from vservo.robot import Robot
+from vservo.model.camera import Camera, CameraError, SphereTarget, rotation_from_sequence
+from vservo.model.robot import Robot
 
 F_PAPER = 581.816
 BETA = 0.1
@@ -277,7 +277,7 @@ def test_sphere_validation(kwargs, match):
 
 
 def test_look_at_puts_the_target_on_the_optical_axis():
-    from vservo.camera import look_at_rotation
+    from vservo.model.camera import look_at_rotation
 
     position, target = np.array([1.3, 0.4, 0.9]), np.array([0.4, -0.1, 0.3])
     R = look_at_rotation(position, target)

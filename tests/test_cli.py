@@ -19,8 +19,8 @@ import yaml
 
 import vservo as vservo_pkg
 from vservo.cli import Progress
-from vservo.config import load_yaml
-from vservo.results import Result
+from vservo.experiments.config import load_yaml
+from vservo.simulation.results import Result
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE = yaml.safe_load((ROOT / "configs" / "paper_3r.yaml").read_text())

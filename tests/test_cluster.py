@@ -1,4 +1,4 @@
-"""Tests of vservo.cluster: the local Dask cluster and the client context."""
+"""Tests of vservo.experiments.cluster: the local Dask cluster and the client context."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import os
 import pytest
 from dask.config import get as dask_config_get
 
-from vservo.cluster import dask_client, local_cluster
+from vservo.experiments.cluster import dask_client, local_cluster
 
 
 def test_local_client_has_the_workers_asked_for_without_the_profiler() -> None:

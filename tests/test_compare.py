@@ -1,4 +1,5 @@
-"""Tests of vservo.compare: deep-merge overrides, comparison files and `vservo compare`."""
+"""Tests of vservo.experiments.compare: deep-merge overrides, comparison files and `vservo
+compare`."""
 
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ import yaml
 from sweep_helpers import tiny_base
 
 from vservo.cli import main
-from vservo.compare import deep_merge, load_comparison, merge_variant, run_comparison
-from vservo.config import ConfigError
+from vservo.experiments.compare import deep_merge, load_comparison, merge_variant, run_comparison
+from vservo.experiments.config import ConfigError
 
 TESTS = Path(__file__).parent
 
@@ -115,7 +116,7 @@ def test_run_comparison_records_failures_and_writes_outputs(tmp_path: Path) -> N
     assert outcomes["explodes"].status == "failed"
     assert "RuntimeError: boom at t =" in outcomes["explodes"].message
     # same time grid for every run, one result folder per successful run
-    from vservo.results import Result
+    from vservo.simulation.results import Result
 
     ts = [Result.load(out / "runs" / n).t for n in ("paper", "computed_torque")]
     assert (ts[0] == ts[1]).all() and ts[0][-1] == pytest.approx(0.3)

@@ -1,4 +1,5 @@
-"""vservo.compiled: the ideal cascade's compiled right-hand side is the Python evaluation.
+"""vservo.simulation.compiled: the ideal cascade's compiled right-hand side is the Python
+evaluation.
 
 For every shipped scene it serves, ẋ from the kernels equals ``CascadeRunner._evaluate`` to
 1e-9 at random states; runners it must not serve fall back to the Python evaluation; a state
@@ -17,9 +18,9 @@ import numpy as np
 import pytest
 
 from vservo import load_experiment
-from vservo.config import load_yaml
 from vservo.controllers.base import StopSimulation
-from vservo.experiment import experiment_from_dict
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
 
 pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
 

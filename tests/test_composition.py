@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 import yaml
 
-from vservo.config import load_yaml
-from vservo.experiment import experiment_from_dict
-from vservo.registry import available, resolve
+from vservo.controllers.registry import available, resolve
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 PAPER_A_D0 = [0.166, 0.302, 0.011, 0.0114, 10.36, 0.4136]

@@ -1,6 +1,7 @@
 """Tests of config validation: a corpus of bad experiment files derived from paper_3r.yaml.
 
-Every bad file must raise :class:`vservo.config.ConfigError` whose message names the file,
+Every bad file must raise :class:`vservo.experiments.config.ConfigError` whose message names the
+file,
 the offending key path and, where there is a choice, the valid choices.
 """
 
@@ -17,8 +18,8 @@ import numpy as np
 import pytest
 import yaml
 
-from vservo.config import ConfigError
-from vservo.experiment import Experiment, load_experiment
+from vservo.experiments.config import ConfigError
+from vservo.experiments.experiment import Experiment, load_experiment
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "paper_3r.yaml"

@@ -14,8 +14,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from vservo.config import ConfigError, load_yaml
-from vservo.experiment import experiment_from_dict
+from vservo.experiments.config import ConfigError, load_yaml
+from vservo.experiments.experiment import experiment_from_dict
 
 BASE, _ = load_yaml(None)
 SOURCE = "<hypothesis>"

@@ -1,4 +1,5 @@
-"""vservo.digital: the cascade as a digital controller, the code the runner's sampled clock runs.
+"""vservo.simulation.digital: the cascade as a digital controller, the code the runner's sampled
+clock runs.
 
 The decisive check: a plain loop written as a robot's control program would be — read the
 encoders and the camera, ``step``, hold the torque, let the plant move one period — gives the
@@ -12,10 +13,10 @@ import copy
 import numpy as np
 import pytest
 
-from vservo.config import load_yaml
 from vservo.controllers.base import StopSimulation
-from vservo.digital import DigitalController
-from vservo.experiment import experiment_from_dict
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.simulation.digital import DigitalController
 
 CALIBRATED = {"a_perp0": [15.127216, 15.127216, 0.0, 0.0], "a_z0": [0.026, 0.026]}
 
@@ -219,14 +220,14 @@ def _paper_with(**simulation):
     ],
 )
 def test_bad_digital_options_are_named(change, message):
-    from vservo.config import ConfigError
+    from vservo.experiments.config import ConfigError
 
     with pytest.raises(ConfigError, match=message):
         experiment_from_dict(_paper_with(**change), "<digital>")
 
 
 def test_prediction_needs_a_loop_with_a_jacobian_model():
-    from vservo.config import ConfigError
+    from vservo.experiments.config import ConfigError
 
     data, label = load_yaml("paper_3r_calibrated.yaml")
     data["simulation"].update(controller_rate=1000.0, frame_prediction="model")

@@ -21,13 +21,13 @@ from kinematic_scenarios import (
     u_dot_by_directional_difference,
 )
 
-from vservo.camera import Camera, rotation_from_sequence
 from vservo.controllers import DirectMRACIBVS, ParameterError
 from vservo.controllers.direct_mrac_ibvs import mrac_true_parameters
 from vservo.controllers.planar_camera import planar_gain
-from vservo.experiment import load_experiment
-from vservo.registry import resolve
-from vservo.robot import Robot
+from vservo.controllers.registry import resolve
+from vservo.experiments.experiment import load_experiment
+from vservo.model.camera import Camera, rotation_from_sequence
+from vservo.model.robot import Robot
 from vservo.testing import check_controller
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper_3r_direct_mrac.yaml"

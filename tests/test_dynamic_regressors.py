@@ -1,4 +1,4 @@
-"""Tests of vservo.dynamic_regressors against Pinocchio's M, C (Christoffel) and g."""
+"""Tests of vservo.model.dynamic_regressors against Pinocchio's M, C (Christoffel) and g."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from vservo.dynamic_regressors import (
+from vservo.model.dynamic_regressors import (
     BaseParameters,
     FullInertial,
     Paper3RDynamics,
     make_dynamic_regressor,
 )
-from vservo.robot import Robot
+from vservo.model.robot import Robot
 
 PAPER_3R_URDF = str(resources.files("vservo.robots") / "paper_3r.urdf")
 PAPER_3R_TRUE = [0.15, 0.26392, 0.0100, 0.0104, 9.92772, 0.3924]

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from vservo.camera import Camera, CameraError, SphereTarget, rotation_from_sequence
-from vservo.features import FeatureModel, ImagePoints, SphereFeatures, rigid_motion_map
+from vservo.model.camera import Camera, CameraError, SphereTarget, rotation_from_sequence
+from vservo.model.features import FeatureModel, ImagePoints, SphereFeatures, rigid_motion_map
 
 SEEDS = range(5)
 H = 1e-6  # finite-difference step [m], [s]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vservo.camera import Camera, rotation_from_sequence
 from vservo.controllers import (
     ControllerContext,
     IndirectAdaptiveIBVS,
@@ -13,9 +12,10 @@ from vservo.controllers import (
     ParameterError,
     SingularJacobianError,
 )
-from vservo.kinematic_regressors import CameraOnly
-from vservo.reference import SumOfSines
-from vservo.robot import Robot
+from vservo.model.camera import Camera, rotation_from_sequence
+from vservo.model.kinematic_regressors import CameraOnly
+from vservo.model.reference import SumOfSines
+from vservo.model.robot import Robot
 
 BETA = 0.1
 PAPER_Q0 = np.array([0.0, -np.pi / 4, np.pi / 2])
@@ -478,8 +478,8 @@ def test_model_area_rate_replaces_the_measured_one(paper_robot):
 
 
 def test_paper_scenario_converges_with_the_model_area_rate():
-    from vservo.experiment import load_experiment
-    from vservo.integrators import make_integrator
+    from vservo.experiments.experiment import load_experiment
+    from vservo.simulation.integrators import make_integrator
 
     exp = load_experiment()
     exp.kinematic.set_params(area_rate="model")

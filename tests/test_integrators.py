@@ -1,4 +1,5 @@
-"""Tests of vservo.integrators: convergence order, error control, sampling, stopping, errors."""
+"""Tests of vservo.simulation.integrators: convergence order, error control, sampling, stopping,
+errors."""
 
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from vservo import integrators
 from vservo.controllers.base import StopSimulation
-from vservo.integrators import (
+from vservo.simulation import integrators
+from vservo.simulation.integrators import (
     RK4,
     EmbeddedRK,
     IntegrationStats,
@@ -355,7 +356,7 @@ def test_compiled_loop_takes_the_reference_steps(method: str, monkeypatch) -> No
 
 
 def test_compiled_loop_agrees_on_the_paper_scenario(monkeypatch) -> None:
-    from vservo.experiment import load_experiment
+    from vservo.experiments.experiment import load_experiment
 
     exp = load_experiment("paper_3r.yaml")
     exp.duration = 2.0

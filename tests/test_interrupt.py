@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vservo.results import Result
+from vservo.simulation.results import Result
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE = yaml.safe_load((ROOT / "configs" / "paper_3r.yaml").read_text())

@@ -15,8 +15,8 @@ import pytest
 
 from vservo.controllers import ControllerContext, IndirectAdaptiveIBVS, SingularJacobianError
 from vservo.controllers.base import KinematicInput
-from vservo.kinematic_regressors import make_kinematic_regressor
-from vservo.robot import Robot
+from vservo.model.kinematic_regressors import make_kinematic_regressor
+from vservo.model.robot import Robot
 
 kernels = pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
 
@@ -167,7 +167,7 @@ def test_the_paper_3r_tensor_kernel_is_the_reference(placement):
 
 
 def test_the_sum_of_sines_kernel_is_the_reference():
-    from vservo.reference import SumOfSines
+    from vservo.model.reference import SumOfSines
 
     ref = SumOfSines(
         [210.0, -60.0, 95.0],
@@ -181,7 +181,7 @@ def test_the_sum_of_sines_kernel_is_the_reference():
 
 
 def test_the_paper_3r_dynamic_regressor_kernel_is_the_reference():
-    from vservo.dynamic_regressors import make_dynamic_regressor
+    from vservo.model.dynamic_regressors import make_dynamic_regressor
 
     reg = make_dynamic_regressor("paper_3r", Robot.load("paper_3r"))
     rng = np.random.default_rng(9)
@@ -195,7 +195,7 @@ def test_the_paper_3r_dynamic_regressor_kernel_is_the_reference():
 @pytest.mark.parametrize(("source", "regressor"), [("paper_3r", "paper_3r"), ("ur5", "base")])
 def test_the_slotine_li_kernel_is_its_two_equations(source, regressor):
     from vservo.controllers import DynamicInput, SlotineLiAdaptive
-    from vservo.dynamic_regressors import make_dynamic_regressor
+    from vservo.model.dynamic_regressors import make_dynamic_regressor
 
     robot = Robot.load(source)
     reg = make_dynamic_regressor(regressor, robot)

@@ -8,8 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from vservo.camera import Camera, rotation_from_sequence
-from vservo.kinematic_regressors import (
+from vservo.model.camera import Camera, rotation_from_sequence
+from vservo.model.kinematic_regressors import (
     CameraGeometry,
     CameraOnly,
     KinematicRegressor,
@@ -17,7 +17,7 @@ from vservo.kinematic_regressors import (
     RegressorError,
     make_kinematic_regressor,
 )
-from vservo.robot import Robot
+from vservo.model.robot import Robot
 
 F_PAPER = 581.816
 BETA = 0.1

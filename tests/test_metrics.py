@@ -1,4 +1,4 @@
-"""Tests of vservo.metrics.summarize on hand-built signals."""
+"""Tests of vservo.simulation.metrics.summarize on hand-built signals."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from vservo.metrics import CONVERGED_EA, CONVERGED_EXY, DEFAULT_WINDOW, summarize
+from vservo.simulation.metrics import CONVERGED_EA, CONVERGED_EXY, DEFAULT_WINDOW, summarize
 
 T = np.linspace(0.0, 20.0, 2001)  # 10 ms samples, t[1000] == 10.0 exactly
 

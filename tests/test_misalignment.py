@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from kinematic_scenarios import BETA, FOCAL, paper_config, run_config
 
-from vservo.config import load_yaml
+from vservo.experiments.config import load_yaml
 
 
 def _summary(kind: str, params: dict, duration: float = 20.0) -> dict:

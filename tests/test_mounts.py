@@ -7,9 +7,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from vservo.camera import Camera, CameraError, rotation_from_sequence
-from vservo.mounts import WORLD_FRAME, CameraMount, TargetMount, View
-from vservo.robot import TARGET_FRAME, Robot
+from vservo.model.camera import Camera, CameraError, rotation_from_sequence
+from vservo.model.mounts import WORLD_FRAME, CameraMount, TargetMount, View
+from vservo.model.robot import TARGET_FRAME, Robot
 
 Q0 = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
 SQUARE = 0.05 * np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)

@@ -1,4 +1,5 @@
-"""Output folders (vservo.output): never shared, never escaped, claimed before any work."""
+"""Output folders (vservo.experiments.output): never shared, never escaped, claimed before any
+work."""
 
 from __future__ import annotations
 
@@ -11,9 +12,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vservo.config import ConfigError, load_yaml
-from vservo.output import LOCK_FILE, claim_folder, safe_name
-from vservo.results import Result
+from vservo.experiments.config import ConfigError, load_yaml
+from vservo.experiments.output import LOCK_FILE, claim_folder, safe_name
+from vservo.simulation.results import Result
 
 
 @pytest.mark.parametrize(

@@ -1,12 +1,12 @@
-"""vservo.overview: an experiment's start, reported without running it."""
+"""vservo.reports.overview: an experiment's start, reported without running it."""
 
 from __future__ import annotations
 
 import copy
 
-from vservo.config import load_yaml
-from vservo.experiment import experiment_from_dict
-from vservo.overview import overview
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.reports.overview import overview
 
 
 def test_paper_overview_names_features_priors_and_truth():

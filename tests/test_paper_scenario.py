@@ -11,9 +11,9 @@ import copy
 import numpy as np
 import pytest
 
-from vservo.config import load_yaml
-from vservo.experiment import experiment_from_dict, load_experiment
-from vservo.integrators import make_integrator
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict, load_experiment
+from vservo.simulation.integrators import make_integrator
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ import pytest
 from dynamic_helpers import assert_cascade_converged, paper_cascade, random_states, storage_rate
 
 from vservo.controllers import ControllerContext, DynamicInput, ParameterError, PDGravity
-from vservo.registry import resolve
-from vservo.robot import Robot
+from vservo.controllers.registry import resolve
+from vservo.model.robot import Robot
 from vservo.testing import check_controller
 
 

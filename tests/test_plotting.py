@@ -1,11 +1,11 @@
-"""vservo.plotting: the paper's figures plus Ĵ* health, from a result."""
+"""vservo.reports.plotting: the paper's figures plus Ĵ* health, from a result."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from vservo import load_experiment
-from vservo.plotting import _bounds, _kinematic_units, plot_paper_figures
+from vservo.reports.plotting import _bounds, _kinematic_units, plot_paper_figures
 
 
 def test_figures_of_a_paper_run(tmp_path: Path):

@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vservo import registry
-from vservo.experiment import experiment_from_dict
+from vservo.controllers import registry
+from vservo.controllers.registry import RegistryError, make_controller, resolve
+from vservo.experiments.experiment import experiment_from_dict
 from vservo.plugins import Registry
-from vservo.registry import RegistryError, make_controller, resolve
 
 TESTS = Path(__file__).resolve().parent
 GROUP = registry.ENTRY_POINT_GROUP
@@ -85,7 +85,7 @@ def test_plugins_are_suggested_and_builtins_win(fake_plugins):
 
 
 def test_broken_plugins_do_not_break_the_listing(fake_plugins):
-    from vservo.catalog import catalog
+    from vservo.reports.catalog import catalog
 
     dynamic = {c["name"]: c for c in catalog()["controllers"]["dynamic"]}
     assert dynamic["damping"]["params"] == {"K": 1.0}
@@ -108,7 +108,7 @@ def test_installed_broken_plugin_does_not_break_import_vservo(tmp_path):
     )
     code = (
         "import vservo\n"
-        "from vservo.registry import RegistryError, resolve\n"
+        "from vservo.controllers.registry import RegistryError, resolve\n"
         "print(resolve('dynamic', 'damping').__name__)\n"
         "try:\n"
         "    resolve('dynamic', 'broken')\n"
@@ -133,9 +133,9 @@ def test_installed_broken_plugin_does_not_break_import_vservo(tmp_path):
 
 # ------------------------------------------------------------------ every family
 def test_one_registry_serves_every_family() -> None:
-    from vservo.dynamic_regressors import DYNAMIC_REGRESSORS, FullInertial
-    from vservo.integrators import INTEGRATORS, RK4
-    from vservo.kinematic_regressors import KINEMATIC_REGRESSORS, CameraOnly
+    from vservo.model.dynamic_regressors import DYNAMIC_REGRESSORS, FullInertial
+    from vservo.model.kinematic_regressors import KINEMATIC_REGRESSORS, CameraOnly
+    from vservo.simulation.integrators import INTEGRATORS, RK4
 
     families = {
         "vservo.controllers": registry.CONTROLLERS["dynamic"],
@@ -146,7 +146,9 @@ def test_one_registry_serves_every_family() -> None:
     for group, family in families.items():
         assert isinstance(family, Registry) and family.group == group
     assert KINEMATIC_REGRESSORS.resolve("camera_only") is CameraOnly
-    assert DYNAMIC_REGRESSORS.resolve("vservo.dynamic_regressors:FullInertial") is FullInertial
+    assert (
+        DYNAMIC_REGRESSORS.resolve("vservo.model.dynamic_regressors:FullInertial") is FullInertial
+    )
     assert INTEGRATORS.resolve("rk4") is RK4
 
 
@@ -164,7 +166,7 @@ def test_a_regressor_plugin_by_module_class_runs_in_an_experiment(monkeypatch) -
 
 
 def test_a_family_refuses_foreign_classes_and_suggests_names() -> None:
-    from vservo.dynamic_regressors import DynamicRegressor, FullInertial
+    from vservo.model.dynamic_regressors import DynamicRegressor, FullInertial
 
     family: Registry = Registry("widget", DynamicRegressor, "vservo.no_such_group")
 

@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 from test_scene import Q_STAR, eye_in_hand, eye_to_hand
 
-from vservo.config import ConfigError
 from vservo.controllers.base import ControllerContext, ParameterError, PointInput
 from vservo.controllers.point_ibvs import PointIBVS
 from vservo.controllers.velocity_servo import VelocityServo
-from vservo.experiment import experiment_from_dict, load_experiment
-from vservo.integrators import EmbeddedRK
-from vservo.metrics import point_error
-from vservo.reference import ConstantFeatures
-from vservo.robot import Robot
-from vservo.runner import CascadeRunner
+from vservo.experiments.config import ConfigError
+from vservo.experiments.experiment import experiment_from_dict, load_experiment
+from vservo.model.reference import ConstantFeatures
+from vservo.model.robot import Robot
+from vservo.simulation.integrators import EmbeddedRK
+from vservo.simulation.metrics import point_error
+from vservo.simulation.runner import CascadeRunner
 from vservo.testing import check_controller
 
 Q0 = Q_STAR + np.array([0.1, -0.08, 0.1, 0.1, -0.1, 0.2])
@@ -154,7 +154,7 @@ def test_shipped_point_configs_converge(name) -> None:
 def base_config() -> dict:
     import copy
 
-    from vservo.config import load_yaml
+    from vservo.experiments.config import load_yaml
 
     return copy.deepcopy(load_yaml("ur5_eye_in_hand_point_ibvs.yaml")[0])
 

@@ -1,4 +1,5 @@
-"""Priors by meaning (vservo.priors), reference `offset: initial` and `look_at: target`."""
+"""Priors by meaning (vservo.experiments.priors), reference `offset: initial` and `look_at:
+target`."""
 
 from __future__ import annotations
 
@@ -8,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from vservo.config import ConfigError, load_yaml
 from vservo.controllers.base import ControllerContext
-from vservo.experiment import experiment_from_dict
-from vservo.kinematic_regressors import CameraOnly
+from vservo.experiments.config import ConfigError, load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.model.kinematic_regressors import CameraOnly
 
 PAPER, _ = load_yaml("paper_3r.yaml")
 UR5, _ = load_yaml("ur5_camera_only.yaml")

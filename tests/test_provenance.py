@@ -1,11 +1,11 @@
-"""vservo.provenance: what a summary records of the machine and the versions."""
+"""vservo.experiments.provenance: what a summary records of the machine and the versions."""
 
 from __future__ import annotations
 
 import platform
 from importlib import metadata
 
-from vservo.provenance import provenance
+from vservo.experiments.provenance import provenance
 
 
 def test_versions_and_cpu():

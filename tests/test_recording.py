@@ -1,4 +1,5 @@
-"""vservo.recording: output times, bounded signal buffers, and the reasons a run stops."""
+"""vservo.simulation.recording: output times, bounded signal buffers, and the reasons a run
+stops."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from vservo.controllers.base import StopSimulation
-from vservo.recording import Recorder, RunStop, record_times
+from vservo.simulation.recording import Recorder, RunStop, record_times
 
 
 def test_record_times_include_both_ends_and_survive_roundoff() -> None:

@@ -1,4 +1,4 @@
-"""Tests of vservo.reference.SumOfSines: derivatives, the paper's values, validation."""
+"""Tests of vservo.model.reference.SumOfSines: derivatives, the paper's values, validation."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from vservo.reference import ReferenceError, SumOfSines
+from vservo.model.reference import ReferenceError, SumOfSines
 
 # The paper's Section 4 reference (configs/paper_3r.yaml).
 PAPER = SumOfSines(

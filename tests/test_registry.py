@@ -1,4 +1,5 @@
-"""Tests of vservo.registry: names, ``module:Class`` plugins, parameter binding, errors."""
+"""Tests of vservo.controllers.registry: names, ``module:Class`` plugins, parameter binding,
+errors."""
 
 from __future__ import annotations
 
@@ -9,8 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
-from vservo import registry
-from vservo.controllers import IndirectAdaptiveIBVS, SlotineLiAdaptive
+from vservo.controllers import IndirectAdaptiveIBVS, SlotineLiAdaptive, registry
 from vservo.controllers.base import (
     ControllerContext,
     DynamicController,
@@ -18,9 +18,9 @@ from vservo.controllers.base import (
     KinematicController,
     ParameterError,
 )
-from vservo.experiment import experiment_from_dict
-from vservo.registry import RegistryError, available, make_controller, register, resolve
-from vservo.robot import Robot
+from vservo.controllers.registry import RegistryError, available, make_controller, register, resolve
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.model.robot import Robot
 
 TESTS = Path(__file__).resolve().parent
 CONFIG = TESTS.parent / "configs" / "paper_3r.yaml"

@@ -1,4 +1,5 @@
-"""Tests of vservo.results.Result: save/load round trip, JSON summary, errors, atomic files."""
+"""Tests of vservo.simulation.results.Result: save/load round trip, JSON summary, errors, atomic
+files."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vservo.results import RESULT_FILE, SUMMARY_FILE, Result
+from vservo.simulation.results import RESULT_FILE, SUMMARY_FILE, Result
 
 
 def make_result(n: int = 25) -> Result:
@@ -222,7 +223,7 @@ def test_a_failed_save_keeps_the_previous_result_whole(tmp_path: Path, monkeypat
     first = make_result()
     first.save(tmp_path)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
-    import vservo.results as results
+    import vservo.simulation.results as results
 
     real = results.os.fsync
 
@@ -253,7 +254,7 @@ def test_an_archive_that_would_expand_beyond_the_bound_is_refused(tmp_path: Path
 
     with zipfile.ZipFile(tmp_path / RESULT_FILE, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("t.npy", b"\0" * (64 << 20))  # 64 MiB of zeros compress to ~64 KiB
-    import vservo.results as results
+    import vservo.simulation.results as results
 
     old = results.MAX_LOAD_BYTES
     results.MAX_LOAD_BYTES = 32 << 20
@@ -274,7 +275,7 @@ def test_concurrent_saves_never_crash_and_readers_never_see_a_torn_file(tmp_path
     Result({"t": np.zeros(1)}, {}).save(folder)
     writer = (
         "import sys, numpy as np\n"
-        "from vservo.results import Result\n"
+        "from vservo.simulation.results import Result\n"
         "k = int(sys.argv[2])\n"
         "for i in range(30):\n"
         "    t = np.arange(2000.0) + 1e4 * k + i\n"

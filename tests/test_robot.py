@@ -1,4 +1,5 @@
-"""Tests of vservo.robot: target kinematics by finite differences, dynamics identities, errors."""
+"""Tests of vservo.model.robot: target kinematics by finite differences, dynamics identities,
+errors."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from vservo.robot import Robot, RobotError, available_robots
+from vservo.model.robot import Robot, RobotError, available_robots
 
 PANDA_FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
 OFFSET = np.array([0.01, -0.02, 0.05])

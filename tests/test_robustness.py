@@ -1,7 +1,8 @@
 """Every shipped scenario has margin: its verdict survives perturbations at roundoff level.
 
 For every shipped experiment and every variant of every shipped comparison, 5 reruns with
-``q0`` perturbed by 1e-6 rad and the priors by 1e-6 relative (:func:`vservo.robustness.perturbed`,
+``q0`` perturbed by 1e-6 rad and the priors by 1e-6 relative
+(:func:`vservo.experiments.robustness.perturbed`,
 seeds 0-4) must give
 
 * the same verdict (converged / ran to the end / stopped and why);
@@ -24,11 +25,11 @@ from concurrent.futures import ProcessPoolExecutor
 import pytest
 import yaml
 
-from vservo.compare import build_variant, load_comparison
-from vservo.config import load_yaml
-from vservo.experiment import experiment_from_dict
-from vservo.robustness import perturbed, verdict
-from vservo.shipped import shipped_folder
+from vservo.experiments.compare import build_variant, load_comparison
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.experiments.robustness import perturbed, verdict
+from vservo.experiments.shipped import shipped_folder
 
 SEEDS = (0, 1, 2, 3, 4)
 

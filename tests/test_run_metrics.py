@@ -1,4 +1,5 @@
-"""Tests of vservo.metrics.run_metrics (the compare/sweep metric set) on hand-built signals."""
+"""Tests of vservo.simulation.metrics.run_metrics (the compare/sweep metric set) on hand-built
+signals."""
 
 from __future__ import annotations
 
@@ -7,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from vservo.metrics import run_metrics, summarize
-from vservo.results import Result
+from vservo.simulation.metrics import run_metrics, summarize
+from vservo.simulation.results import Result
 
 T = np.linspace(0.0, 20.0, 2001)  # 10 ms samples
 

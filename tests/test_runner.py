@@ -7,12 +7,12 @@ import copy
 import numpy as np
 import pytest
 
-from vservo.camera import Camera, SphereTarget, rotation_from_sequence
-from vservo.config import ConfigError, load_yaml
 from vservo.controllers import StateBlock
-from vservo.experiment import experiment_from_dict, load_experiment
-from vservo.integrators import make_integrator
-from vservo.robot import Robot
+from vservo.experiments.config import ConfigError, load_yaml
+from vservo.experiments.experiment import experiment_from_dict, load_experiment
+from vservo.model.camera import Camera, SphereTarget, rotation_from_sequence
+from vservo.model.robot import Robot
+from vservo.simulation.integrators import make_integrator
 
 
 class _Clashing:
@@ -92,7 +92,7 @@ def test_true_parameters_are_reported_not_used():
 
 
 def test_nominal_robot_must_match_the_plant_size():
-    from vservo.runner import CascadeRunner
+    from vservo.simulation.runner import CascadeRunner
 
     exp = load_experiment()
     with pytest.raises(ValueError, match="joints"):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from kinematic_scenarios import paper_config, run_config
 
-from vservo.config import load_yaml
+from vservo.experiments.config import load_yaml
 
 
 def _rotated_prior(phi_deg: float) -> dict:

@@ -1,4 +1,5 @@
-"""The runner's sampled-data clock (vservo.sampled) for image points: the same event loop,
+"""The runner's sampled-data clock (vservo.simulation.sampled) for image points: the same event
+loop,
 sensor frames and digital controller as the sphere's, so a point cascade runs with a real
 camera's rate, latency and noise, and the stepping API drives it tick by tick.
 
@@ -12,9 +13,9 @@ import copy
 import numpy as np
 import pytest
 
-from vservo.config import load_yaml
-from vservo.digital import DigitalController
-from vservo.experiment import experiment_from_dict
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.simulation.digital import DigitalController
 
 BASE, _ = load_yaml("ur5_eye_to_hand_points.yaml")
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vservo.camera import Camera, CameraError, SphereTarget, rotation_from_sequence
-from vservo.features import ImagePoints, SphereFeatures
-from vservo.mounts import WORLD_FRAME, CameraMount, TargetMount, View
-from vservo.robot import TARGET_FRAME, Robot
-from vservo.scene import PointScene
+from vservo.model.camera import Camera, CameraError, SphereTarget, rotation_from_sequence
+from vservo.model.features import ImagePoints, SphereFeatures
+from vservo.model.mounts import WORLD_FRAME, CameraMount, TargetMount, View
+from vservo.model.robot import TARGET_FRAME, Robot
+from vservo.model.scene import PointScene
 
 Q_STAR = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
 FEATURES = ImagePoints.square(0.1, [600.0, 600.0], [320.0, 240.0])

@@ -1,5 +1,5 @@
-"""Realistic sensing and actuation (vservo.sensing, and the runner's sampled clock in
-vservo.sampled): each option does what it says, and with every option off the results are
+"""Realistic sensing and actuation (vservo.simulation.sensing, and the runner's sampled clock in
+vservo.simulation.sampled): each option does what it says, and with every option off the results are
 bit-identical to the ideal cascade.
 
 Short horizons on the paper scenario (its transient is where the options matter).
@@ -14,12 +14,12 @@ import warnings
 import numpy as np
 import pytest
 
-from vservo.camera import Camera
-from vservo.config import ConfigError, load_yaml
 from vservo.controllers import ComputedTorque, StateBlock
-from vservo.experiment import experiment_from_dict, load_experiment
-from vservo.runner import CascadeRunner
-from vservo.sensing import (
+from vservo.experiments.config import ConfigError, load_yaml
+from vservo.experiments.experiment import experiment_from_dict, load_experiment
+from vservo.model.camera import Camera
+from vservo.simulation.runner import CascadeRunner
+from vservo.simulation.sensing import (
     ActuationOptions,
     SensingError,
     SensingOptions,

@@ -1,4 +1,5 @@
-"""The runner's sensors (vservo.sensors): the sphere's and the image points' frames carry the
+"""The runner's sensors (vservo.simulation.sensors): the sphere's and the image points' frames
+carry the
 configured noise, outliers and quantization, refuse what a feature type has no meaning for,
 and measure exactly what the continuous cascade measures."""
 
@@ -10,10 +11,10 @@ import numpy as np
 import pytest
 from test_scene import FEATURES, Q_STAR, eye_to_hand
 
-from vservo.experiment import load_experiment
-from vservo.robot import Robot
-from vservo.sensing import SensingError, SensingOptions
-from vservo.sensors import PointSensor, SphereSensor
+from vservo.experiments.experiment import load_experiment
+from vservo.model.robot import Robot
+from vservo.simulation.sensing import SensingError, SensingOptions
+from vservo.simulation.sensors import PointSensor, SphereSensor
 
 
 @pytest.fixture(scope="module")

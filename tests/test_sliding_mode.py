@@ -13,9 +13,9 @@ from dynamic_helpers import (
 )
 
 from vservo.controllers import ControllerContext, DynamicInput, ParameterError, SlidingMode
-from vservo.dynamic_regressors import make_dynamic_regressor
-from vservo.registry import resolve
-from vservo.robot import Robot
+from vservo.controllers.registry import resolve
+from vservo.model.dynamic_regressors import make_dynamic_regressor
+from vservo.model.robot import Robot
 from vservo.testing import check_controller
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from vservo.controllers import ControllerContext, DynamicInput, ParameterError, SlotineLiAdaptive
-from vservo.dynamic_regressors import make_dynamic_regressor
-from vservo.robot import Robot
+from vservo.model.dynamic_regressors import make_dynamic_regressor
+from vservo.model.robot import Robot
 
 
 def mass_matrix_rate(robot: Robot, q, v, h=1e-6):

@@ -1,4 +1,5 @@
-"""vservo.stability: RK4's step limit for the σ dynamics, a warning before, a hint after."""
+"""vservo.simulation.stability: RK4's step limit for the σ dynamics, a warning before, a hint
+after."""
 
 from __future__ import annotations
 
@@ -11,11 +12,11 @@ import pytest
 import yaml
 
 from vservo import load_experiment
-from vservo.config import _parse_text
-from vservo.experiment import experiment_from_dict
-from vservo.integrators import make_integrator
-from vservo.stability import RK4_REAL_AXIS, rk4_hint, rk4_limit
-from vservo.starter import starter_config
+from vservo.experiments.config import _parse_text
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.experiments.starter import starter_config
+from vservo.simulation.integrators import make_integrator
+from vservo.simulation.stability import RK4_REAL_AXIS, rk4_hint, rk4_limit
 
 
 def test_the_limit_is_the_largest_eigenvalue_of_m_inverse_k_d():

@@ -1,4 +1,4 @@
-"""vservo.starter / ``vservo init``: a starter experiment converges on its first run.
+"""vservo.experiments.starter / ``vservo init``: a starter experiment converges on its first run.
 
 Every fixed-base arm the suite knows (and a URDF of one's own) gets a generated config that
 is run as written (20 s, adaptive) and must converge (RMS ‖e_xy‖ ≤ 1 px and |e_a| ≤ 0.5 px²
@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from vservo.config import _parse_text, load_yaml
-from vservo.experiment import experiment_from_dict
-from vservo.robot import RobotError
-from vservo.starter import starter_config
+from vservo.experiments.config import _parse_text, load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.experiments.starter import starter_config
+from vservo.model.robot import RobotError
 
 ARMS = ["ur5", "ur10", "panda", "xarm7", "z1", "talos_arm", "paper_3r"]
 
@@ -77,7 +77,7 @@ def test_init_writes_a_config_that_loads_from_any_folder(tmp_path: Path):
 
 
 def test_arm_status_tells_usable_arms_from_the_others():
-    from vservo.starter import arm_status
+    from vservo.experiments.starter import arm_status
 
     assert arm_status("ur5") == (True, "6 joints")
     ok, detail = arm_status("panda")

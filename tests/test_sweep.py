@@ -1,4 +1,5 @@
-"""Tests of running a sweep (vservo.sweep.execution, .storage, .summary): reproducibility
+"""Tests of running a sweep (vservo.experiments.sweep.execution, .storage, .summary):
+reproducibility
 across workers, resume after a kill, failures, the summary."""
 
 from __future__ import annotations
@@ -15,9 +16,9 @@ import pytest
 import yaml
 from sweep_helpers import sweep_data
 
-from vservo.cluster import local_cluster
-from vservo.config import ConfigError
-from vservo.sweep import load_sweep, read_index, run_sweep
+from vservo.experiments.cluster import local_cluster
+from vservo.experiments.config import ConfigError
+from vservo.experiments.sweep import load_sweep, read_index, run_sweep
 
 TESTS = Path(__file__).parent
 
@@ -166,7 +167,7 @@ def test_force_starts_over_but_keeps_a_users_other_files(tmp_path: Path) -> None
 
 
 def test_a_second_sweep_on_the_same_folder_is_refused(tmp_path: Path) -> None:
-    from vservo.output import lock_folder
+    from vservo.experiments.output import lock_folder
 
     sw = load_sweep(sweep_data(), "<t>")
     out = tmp_path / "out"

@@ -1,4 +1,4 @@
-"""Tests of vservo.sweep.effects: config paths and the built-in effects on a run."""
+"""Tests of vservo.experiments.sweep.effects: config paths and the built-in effects on a run."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from sweep_helpers import sweep_data
 
-from vservo.sweep import build_run, load_sweep, set_path
+from vservo.experiments.sweep import build_run, load_sweep, set_path
 
 
 def test_set_path_sets_scales_and_creates_entries() -> None:

@@ -1,4 +1,4 @@
-"""Tests of vservo.sweep.spec: sweep files, their validation and the seeded tasks."""
+"""Tests of vservo.experiments.sweep.spec: sweep files, their validation and the seeded tasks."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from sweep_helpers import sweep_data
 
-from vservo.config import ConfigError
-from vservo.sweep import load_sweep
+from vservo.experiments.config import ConfigError
+from vservo.experiments.sweep import load_sweep
 
 
 def test_tasks_are_seeded_and_shared_across_variants() -> None:

@@ -1,4 +1,4 @@
-"""Tests of vservo.sweep.tasks: one run's record."""
+"""Tests of vservo.experiments.sweep.tasks: one run's record."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import warnings
 import pytest
 from sweep_helpers import sweep_data
 
-from vservo.sweep import load_sweep, run_task
+from vservo.experiments.sweep import load_sweep, run_task
 
 
 @pytest.mark.parametrize("sensing", [{}, {"frame_rate": 1000.0}], ids=["continuous", "sampled"])

@@ -15,7 +15,7 @@ from vservo.controllers import (
 )
 from vservo.controllers.base import rate_along_known_rates
 from vservo.controllers.gains import as_spd_matrix
-from vservo.robot import Robot
+from vservo.model.robot import Robot
 from vservo.testing import check_controller
 
 PAPER_KIN = dict(

@@ -19,9 +19,9 @@ from kinematic_scenarios import (
 )
 
 from vservo.controllers import ParameterError, VariableStructureIBVS
-from vservo.experiment import load_experiment
-from vservo.registry import resolve
-from vservo.robot import Robot
+from vservo.controllers.registry import resolve
+from vservo.experiments.experiment import load_experiment
+from vservo.model.robot import Robot
 from vservo.testing import check_controller
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "paper_3r_vs.yaml"

@@ -27,10 +27,10 @@ from vservo import (
     make_integrator,
 )
 from vservo.cli import main
-from vservo.dynamic_regressors import BaseParameters
-from vservo.experiment import load_experiment
-from vservo.kinematic_regressors import CameraOnly
-from vservo.reference import SumOfSines
+from vservo.experiments.experiment import load_experiment
+from vservo.model.dynamic_regressors import BaseParameters
+from vservo.model.kinematic_regressors import CameraOnly
+from vservo.model.reference import SumOfSines
 from vservo.viz import Scene, export_html, sample_frames
 from vservo.viz.scene import back_project, depth_of
 
@@ -252,7 +252,7 @@ def test_desired_path_reimages_at_the_reference(paper_result):
 
 def test_scene_from_saved_result_uses_its_config(paper_result):
     exp, _, folder = paper_result
-    from vservo.results import Result
+    from vservo.simulation.results import Result
 
     scene = Scene(Result.load(folder))
     assert scene.robot.n == 3
@@ -282,7 +282,7 @@ def test_ur5_replay_renders_offline(browser_context, tmp_path):
 def test_cli_run_writes_html(tmp_path, capsys):
     import yaml
 
-    from vservo.config import load_yaml
+    from vservo.experiments.config import load_yaml
 
     config, _ = load_yaml(None)
     config["simulation"]["duration"] = 0.5

@@ -21,7 +21,7 @@ import psutil
 import pytest
 from test_viz_html import JS_COUNT_MESHES, browser_context  # noqa: F401  (fixture)
 
-from vservo.experiment import load_experiment
+from vservo.experiments.experiment import load_experiment
 
 STARTUP = 60.0  # s, generous for a loaded CI machine
 

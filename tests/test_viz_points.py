@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vservo.experiment import load_experiment
+from vservo.experiments.experiment import load_experiment
 from vservo.viz.points import PointReplay
 from vservo.viz.scene import VizError
 

@@ -7,9 +7,9 @@ import pytest
 from dynamic_helpers import assert_cascade_converged, paper_cascade, random_states, storage_rate
 
 from vservo.controllers import ControllerContext, DynamicInput, ParameterError, VSRelayAdaptive
-from vservo.dynamic_regressors import make_dynamic_regressor
-from vservo.registry import resolve
-from vservo.robot import Robot
+from vservo.controllers.registry import resolve
+from vservo.model.dynamic_regressors import make_dynamic_regressor
+from vservo.model.robot import Robot
 from vservo.testing import check_controller
 
 A_BAR = [0.3, 0.4, 0.02, 0.02, 15.0, 0.8]  # > |a_d| = [0.15, 0.264, 0.01, 0.0104, 9.93, 0.392]

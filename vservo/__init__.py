@@ -2,34 +2,26 @@
 
 The public API, one concept per module:
 
-* :class:`Robot` (:mod:`vservo.robot`) — Pinocchio model + target point.
-* :class:`Camera`, :class:`SphereTarget` (:mod:`vservo.camera`) — features, J*, visibility.
-* :class:`CameraMount`, :class:`TargetMount`, :class:`View` (:mod:`vservo.mounts`) — camera
+* :class:`Robot` (:mod:`vservo.model.robot`) — Pinocchio model + target point.
+* :class:`Camera`, :class:`SphereTarget` (:mod:`vservo.model.camera`) — features, J*, visibility.
+* :class:`CameraMount`, :class:`TargetMount`, :class:`View` (:mod:`vservo.model.mounts`) — camera
   and target fixed in the world or on a robot frame (eye-to-hand, eye-in-hand).
 * Feature models of camera-frame points, :class:`SphereFeatures`, :class:`ImagePoints`
-  (:mod:`vservo.features`) — features, point Jacobian, interaction matrix.
-* Kinematic parameterizations (:mod:`vservo.kinematic_regressors`) and dynamic regressors
-  (:mod:`vservo.dynamic_regressors`).
+  (:mod:`vservo.model.features`) — features, point Jacobian, interaction matrix.
+* Kinematic parameterizations (:mod:`vservo.model.kinematic_regressors`) and dynamic regressors
+  (:mod:`vservo.model.dynamic_regressors`).
 * The controller plugin API and built-ins (:mod:`vservo.controllers`), resolved by name
-  (:mod:`vservo.registry`).
-* :class:`CascadeRunner` (:mod:`vservo.runner`), integrators (:mod:`vservo.integrators`),
-  :class:`Result` (:mod:`vservo.results`).
-* YAML experiments (:mod:`vservo.config`, :mod:`vservo.experiment`).
-* Run metrics (:mod:`vservo.metrics`), comparisons (:mod:`vservo.compare`), sweeps
-  (:mod:`vservo.sweep`) and the Dask client they share (:mod:`vservo.cluster`).
+  (:mod:`vservo.controllers.registry`).
+* :class:`CascadeRunner` (:mod:`vservo.simulation.runner`), integrators
+  (:mod:`vservo.simulation.integrators`),
+  :class:`Result` (:mod:`vservo.simulation.results`).
+* YAML experiments (:mod:`vservo.experiments.config`, :mod:`vservo.experiments.experiment`).
+* Run metrics (:mod:`vservo.simulation.metrics`), comparisons (:mod:`vservo.experiments.compare`),
+  sweeps
+  (:mod:`vservo.experiments.sweep`) and the Dask client they share
+  (:mod:`vservo.experiments.cluster`).
 """
 
-from vservo.basis import BasisError, LinearBasis, independent_columns
-from vservo.camera import (
-    Camera,
-    CameraError,
-    SphereTarget,
-    look_at_rotation,
-    rotation_from_sequence,
-)
-from vservo.cluster import dask_client
-from vservo.compare import Comparison, load_comparison, run_comparison
-from vservo.config import ConfigError
 from vservo.controllers import (
     AdaptivePointIBVS,
     CalibratedIBVS,
@@ -57,38 +49,49 @@ from vservo.controllers import (
     VSRelayAdaptive,
     rate_along_known_rates,
 )
-from vservo.digital import Command, DigitalController
-from vservo.dynamic_regressors import (
+from vservo.controllers.registry import make_controller, register
+from vservo.experiments.cluster import dask_client
+from vservo.experiments.compare import Comparison, load_comparison, run_comparison
+from vservo.experiments.config import ConfigError
+from vservo.experiments.experiment import Experiment, experiment_from_dict, load_experiment
+from vservo.experiments.provenance import provenance
+from vservo.experiments.robustness import perturbed, verdict
+from vservo.experiments.sweep import Sweep, load_sweep, run_sweep
+from vservo.model.basis import BasisError, LinearBasis, independent_columns
+from vservo.model.camera import (
+    Camera,
+    CameraError,
+    SphereTarget,
+    look_at_rotation,
+    rotation_from_sequence,
+)
+from vservo.model.dynamic_regressors import (
     BaseParameters,
     DynamicRegressor,
     FullInertial,
     Paper3RDynamics,
     make_dynamic_regressor,
 )
-from vservo.experiment import Experiment, experiment_from_dict, load_experiment
-from vservo.features import FeatureModel, ImagePoints, SphereFeatures, rigid_motion_map
-from vservo.integrators import RK4, EmbeddedRK, Integrator, make_integrator
-from vservo.kinematic_regressors import (
+from vservo.model.features import FeatureModel, ImagePoints, SphereFeatures, rigid_motion_map
+from vservo.model.kinematic_regressors import (
     CameraGeometry,
     CameraOnly,
     KinematicRegressor,
     Paper3R,
     make_kinematic_regressor,
 )
-from vservo.metrics import run_metrics
-from vservo.mounts import CameraMount, TargetMount, View, ViewKinematics
-from vservo.overview import overview
-from vservo.provenance import provenance
-from vservo.reference import ConstantFeatures, SumOfSines
-from vservo.registry import make_controller, register
-from vservo.results import Result
-from vservo.robot import Robot, RobotError, TargetKinematics, available_robots
-from vservo.robustness import perturbed, verdict
-from vservo.runner import CascadeRunner
-from vservo.scene import PointMeasurement, PointScene
-from vservo.sensing import ActuationOptions, Actuator, SensingOptions
-from vservo.sensors import PointSensor, SphereSensor
-from vservo.sweep import Sweep, load_sweep, run_sweep
+from vservo.model.mounts import CameraMount, TargetMount, View, ViewKinematics
+from vservo.model.reference import ConstantFeatures, SumOfSines
+from vservo.model.robot import Robot, RobotError, TargetKinematics, available_robots
+from vservo.model.scene import PointMeasurement, PointScene
+from vservo.reports.overview import overview
+from vservo.simulation.digital import Command, DigitalController
+from vservo.simulation.integrators import RK4, EmbeddedRK, Integrator, make_integrator
+from vservo.simulation.metrics import run_metrics
+from vservo.simulation.results import Result
+from vservo.simulation.runner import CascadeRunner
+from vservo.simulation.sensing import ActuationOptions, Actuator, SensingOptions
+from vservo.simulation.sensors import PointSensor, SphereSensor
 
 __all__ = [
     "RK4",

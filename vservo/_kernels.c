@@ -562,7 +562,7 @@ done:
  * erk_integrate(f, on_sample, on_step, empty, as_f64, t, x0, k0, t_end, samples, k, c, a, b, e,
  *               order, rtol, atol, h, h_max, h_min, stats) -> (status, t, h)
  *
- * The accepted-step loop of vservo.integrators.EmbeddedRK (its Python loop,
+ * The accepted-step loop of vservo.simulation.integrators.EmbeddedRK (its Python loop,
  * EmbeddedRK._loop_reference, is the specification; tests/test_integrators.py checks the two
  * against each other): FSAL tableau (c, a row-major s x s, b, e), PI step control, error norm
  * sqrt(mean((e_i / (atol + rtol max(|x0_i|, |x1_i|)))^2)), cubic Hermite output at the sample

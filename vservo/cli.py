@@ -29,10 +29,10 @@ from pathlib import Path
 from typing import TextIO
 
 from vservo import __version__
-from vservo.config import ConfigError, load_yaml
-from vservo.experiment import experiment_from_dict
-from vservo.output import claim_folder, safe_name
-from vservo.results import Result
+from vservo.experiments.config import ConfigError, load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.experiments.output import claim_folder, safe_name
+from vservo.simulation.results import Result
 
 __all__ = ["main"]
 
@@ -164,7 +164,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_into(args: argparse.Namespace, exp, out: Path) -> int:
-    from vservo.stability import rk4_hint
+    from vservo.simulation.stability import rk4_hint
 
     err = sys.stderr
     hint = rk4_hint(exp)
@@ -181,7 +181,7 @@ def _run_into(args: argparse.Namespace, exp, out: Path) -> int:
     result.save(out)
     figures = []
     if args.plot:
-        from vservo.plotting import plot_paper_figures
+        from vservo.reports.plotting import plot_paper_figures
 
         figures = plot_paper_figures(result, out)
     if not args.quiet:
@@ -197,7 +197,7 @@ def _run_into(args: argparse.Namespace, exp, out: Path) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from vservo.bench import run_benchmarks
+    from vservo.reports.bench import run_benchmarks
 
     run_benchmarks(quick=args.quick, stream=sys.stdout)
     return 0
@@ -226,7 +226,7 @@ def _worker_count(text: str) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from vservo.compare import load_comparison, print_table, run_comparison
+    from vservo.experiments.compare import load_comparison, print_table, run_comparison
 
     comp = load_comparison(args.config)
     log = None if args.quiet else (lambda line: sys.stderr.write(f"vservo compare: {line}\n"))
@@ -251,7 +251,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from vservo.sweep import load_sweep, print_summary, run_sweep
+    from vservo.experiments.sweep import load_sweep, print_summary, run_sweep
 
     sweep = load_sweep(args.config)
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{safe_name(sweep.name)}"
@@ -286,7 +286,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from vservo.catalog import SECTIONS, catalog, format_catalog
+    from vservo.reports.catalog import SECTIONS, catalog, format_catalog
 
     sections = SECTIONS if args.what in (None, "all") else (args.what,)
     if args.check:
@@ -297,8 +297,8 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 def _check_robots() -> int:
     """``vservo list robots --check``: load every robot and say which are usable arms."""
-    from vservo.robot import available_robots
-    from vservo.starter import arm_status
+    from vservo.experiments.starter import arm_status
+    from vservo.model.robot import available_robots
 
     names = [n for group in available_robots().values() for n in group]
     sys.stderr.write(f"vservo: loading {len(names)} robots (1-2 min)...\n")
@@ -317,8 +317,8 @@ def _check_robots() -> int:
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
-    from vservo.robot import RobotError
-    from vservo.starter import starter_config
+    from vservo.experiments.starter import starter_config
+    from vservo.model.robot import RobotError
 
     out = Path(args.out)
     if out.exists() and not args.force:
@@ -343,7 +343,7 @@ def _cmd_init(args: argparse.Namespace) -> int:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    from vservo.overview import overview
+    from vservo.reports.overview import overview
 
     data, label = load_yaml(args.config)
     sys.stdout.write(overview(experiment_from_dict(data, label)))

@@ -6,26 +6,24 @@ in order:
 
 1. a name registered with :meth:`Registry.register` (the built-ins register themselves, as a
    decorator or a call);
-2. an entry point of the family's group (e.g. ``vservo.dynamic_regressors``) of an installed
-   package, loaded lazily on first use: a broken plugin gives a clear error naming it and
+2. an entry point of the family's group (e.g. ``vservo.dynamic_regressors``) of an
+   installed package, loaded lazily on first use: a broken plugin gives a clear error naming it and
    never breaks ``import vservo``;
 3. ``package.module:Class``, the only code a config file can name.
 
 An unknown name gets a did-you-mean error listing the valid ones; a class outside the
 family's base is refused. :meth:`Registry.build` makes an object from a config spec
-(``"name"`` or ``{type: name, **options}``) with the same errors for options. The families:
+(``"name"`` or ``{type: name, **options}``) with the same errors for options.
 
-========================  =======================================  ==========================
-family                    registry                                 entry-point group
-========================  =======================================  ==========================
-kinematic loops           ``vservo.registry.CONTROLLERS["kinematic"]``  ``vservo.controllers``
-dynamic loops             ``vservo.registry.CONTROLLERS["dynamic"]``    ``vservo.controllers``
-kinematic regressors      ``vservo.kinematic_regressors.KINEMATIC_REGRESSORS``
-                                                                   ``vservo.kinematic_regressors``
-dynamic regressors        ``vservo.dynamic_regressors.DYNAMIC_REGRESSORS``
-                                                                   ``vservo.dynamic_regressors``
-integrators               ``vservo.integrators.INTEGRATORS``       ``vservo.integrators``
-========================  =======================================  ==========================
+The families, each with its registry and entry-point group:
+
+* kinematic and dynamic loops: ``vservo.controllers.registry.CONTROLLERS["kinematic"]`` and
+  ``["dynamic"]``, group ``vservo.controllers`` (shared; each keeps its base class);
+* kinematic regressors: ``vservo.model.kinematic_regressors.KINEMATIC_REGRESSORS``, group
+  ``vservo.kinematic_regressors``;
+* dynamic regressors: ``vservo.model.dynamic_regressors.DYNAMIC_REGRESSORS``, group
+  ``vservo.dynamic_regressors``;
+* integrators: ``vservo.simulation.integrators.INTEGRATORS``, group ``vservo.integrators``.
 
 This module imports nothing of vservo, so every family's module can hold its registry.
 """

@@ -62,7 +62,6 @@ from typing import Any
 import numpy as np
 import yaml
 
-from vservo.camera import Camera, rotation_from_sequence
 from vservo.controllers.base import (
     Controller,
     ControllerContext,
@@ -74,11 +73,12 @@ from vservo.controllers.base import (
     StateBlock,
     rate_along_known_rates,
 )
-from vservo.features import ImagePoints
-from vservo.mounts import WORLD_FRAME, CameraMount, TargetMount
-from vservo.robot import TARGET_FRAME, Robot
-from vservo.runner import RESERVED, RESERVED_POINTS
-from vservo.scene import PointScene
+from vservo.model.camera import Camera, rotation_from_sequence
+from vservo.model.features import ImagePoints
+from vservo.model.mounts import WORLD_FRAME, CameraMount, TargetMount
+from vservo.model.robot import TARGET_FRAME, Robot
+from vservo.model.scene import PointScene
+from vservo.simulation.runner import RESERVED, RESERVED_POINTS
 
 __all__ = ["check_controller"]
 

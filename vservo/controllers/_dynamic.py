@@ -7,8 +7,8 @@ import pinocchio as pin
 
 from vservo.controllers.base import ControllerContext, ParameterError
 from vservo.controllers.gains import as_vector
-from vservo.dynamic_regressors import DynamicRegressor, make_dynamic_regressor
-from vservo.robot import Robot
+from vservo.model.dynamic_regressors import DynamicRegressor, make_dynamic_regressor
+from vservo.model.robot import Robot
 
 __all__ = ["NominalDynamics", "build_regressor", "positive_vector"]
 

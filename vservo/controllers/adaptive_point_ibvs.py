@@ -67,8 +67,8 @@ from vservo.controllers.base import (
 )
 from vservo.controllers.gains import as_spd_matrix
 from vservo.controllers.ibvs_common import believed_camera
-from vservo.mounts import CameraMount, View
-from vservo.scene import PointScene
+from vservo.model.mounts import CameraMount, View
+from vservo.model.scene import PointScene
 
 __all__ = ["AdaptivePointIBVS", "projection_matrix"]
 

@@ -29,7 +29,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from vservo.robot import Robot
+from vservo.model.robot import Robot
 
 __all__ = [
     "Controller",
@@ -112,7 +112,7 @@ class ControllerContext:
         for the sphere, ``[u_0, v_0, ...]`` for image points.
     scene : PointScene, optional
         For image-point loops: the camera mounts, intrinsics and target points as the
-        controller believes them, on the nominal robot (:class:`~vservo.scene.PointScene`).
+        controller believes them, on the nominal robot (:class:`~vservo.model.scene.PointScene`).
     q0 : np.ndarray, optional
         The measured joint positions at t = 0 [rad].
     """
@@ -227,8 +227,8 @@ class Controller(ABC):
     def true_state(self, plant: Robot, camera: Any, beta: float) -> dict[str, np.ndarray]:
         """True values of state blocks that estimate physical parameters, for reporting.
 
-        ``camera`` is the true :class:`~vservo.camera.Camera`, or for an image-point loop the
-        true :class:`~vservo.scene.PointScene` (``beta`` is then None).
+        ``camera`` is the true :class:`~vservo.model.camera.Camera`, or for an image-point loop the
+        true :class:`~vservo.model.scene.PointScene` (``beta`` is then None).
 
         Called by the runner after configuration to record what the estimates should
         converge to; never used by the control law. Default: nothing to report.
@@ -342,7 +342,8 @@ class KinematicController(Controller):
 
         A digital controller with frame prediction uses it to carry a camera frame from its
         capture time to the tick along the measured joint motion, ``p̂ = p + Ĵ* Δθ``
-        (:mod:`vservo.digital`); asking for prediction with a loop that returns None is an
+        (:mod:`vservo.simulation.digital`); asking for prediction with a loop that returns None is
+        an
         error.
         """
         return None

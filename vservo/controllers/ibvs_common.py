@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 
-from vservo.camera import Camera, CameraError, SphereTarget, rotation_from_sequence
 from vservo.controllers.base import ParameterError, SingularJacobianError
 from vservo.controllers.gains import as_vector
 from vservo.controllers.linalg import inverse3, matvec3
+from vservo.model.camera import Camera, CameraError, SphereTarget, rotation_from_sequence
 
 __all__ = ["believed_beta", "believed_camera", "parse_rotation", "right_inverse_and_rate"]
 

@@ -74,7 +74,7 @@ from vservo.controllers.gains import as_bounds, as_spd_matrix, as_vector
 from vservo.controllers.linalg import inverse3, matvec3
 from vservo.controllers.projection import PROJECTION_KINDS, project_update
 from vservo.kernels import compiled as kernels
-from vservo.kinematic_regressors import KinematicRegressor, make_kinematic_regressor
+from vservo.model.kinematic_regressors import KinematicRegressor, make_kinematic_regressor
 
 __all__ = ["AZ_LAWS", "NULLSPACE_TASKS", "SAFEGUARDS", "IndirectAdaptiveIBVS"]
 
@@ -118,7 +118,7 @@ class IndirectAdaptiveIBVS(KinematicController):
     parameterization : str or dict
         Kinematic regressor: ``"camera_only"`` (any URDF arm), ``"camera_geometry"``,
         ``"paper_3r"`` or a dict ``{type: ..., <options>}``. See
-        :mod:`vservo.kinematic_regressors`.
+        :mod:`vservo.model.kinematic_regressors`.
     p_xyo0 : array_like, optional
         Initial observer state [px]; default the measured centroid at t = 0.
     K_k : gain (3×3, block-diagonal: centroid block and area scalar)

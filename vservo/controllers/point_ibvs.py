@@ -3,9 +3,10 @@
 The baseline every visual-servoing user knows (Chaumette & Hutchinson, "Visual servo
 control, Part I", IEEE RAM 2006), for a camera on the hand (eye-in-hand) or watching the
 hand (eye-to-hand): with the features ``s = [u_0, v_0, ...]`` of N points, the interaction
-matrix ``L(s, Z)`` (``ṡ = L [v_c; ω_c]``, :meth:`vservo.features.ImagePoints.interaction_matrix`)
+matrix ``L(s, Z)`` (``ṡ = L [v_c; ω_c]``,
+:meth:`vservo.model.features.ImagePoints.interaction_matrix`)
 and the relative camera twist Jacobian ``T(θ)`` of the nominal arm and mounts
-(:mod:`vservo.mounts`), the feature Jacobian is ``Ĵ_s = L̂ T(θ)`` (2N × n) and
+(:mod:`vservo.model.mounts`), the feature Jacobian is ``Ĵ_s = L̂ T(θ)`` (2N × n) and
 
     ν = ṡ_d − K_k (s − s_d),     u = Ĵ_s⁺ ν          (least squares, Moore-Penrose)
 
@@ -47,7 +48,7 @@ from vservo.controllers.base import (
     VelocityReference,
 )
 from vservo.controllers.gains import as_spd_matrix
-from vservo.features import ImagePoints
+from vservo.model.features import ImagePoints
 
 __all__ = ["INTERACTIONS", "PointIBVS"]
 

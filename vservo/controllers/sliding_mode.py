@@ -49,7 +49,7 @@ class SlidingMode(DynamicController):
     a_d0 : array_like
         Nominal (fixed) dynamic parameters ``â₀`` (length of the regressor's parameters).
     regressor : str or dict
-        ``"full"``, ``"base"`` or ``"paper_3r"`` (see :mod:`vservo.dynamic_regressors`).
+        ``"full"``, ``"base"`` or ``"paper_3r"`` (see :mod:`vservo.model.dynamic_regressors`).
     K_D : gain (n×n)
         Linear damping on σ [N·m·s/rad].
     delta : float or array_like, optional

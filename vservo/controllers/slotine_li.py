@@ -8,7 +8,7 @@ cancel out of the closed loop, docs/math.md §4):
     â̇_d = −Γ_d Y_dᵀ σ                                                              (22)
 
 where ``Y_d(θ, θ̇, v_r, a_r) a_d = M(θ) a_r + C(θ, θ̇) v_r + g(θ)`` with the Christoffel C
-(:mod:`vservo.dynamic_regressors`). The closed loop
+(:mod:`vservo.model.dynamic_regressors`). The closed loop
 ``M σ̇ + (C + K_D) σ = Y_d ã_d`` is output strictly passive from ``ω₂`` to σ with storage
 ``V_d = ½(σᵀMσ + ã_dᵀΓ_d⁻¹ã_d)``: ``V̇_d = −σᵀK_Dσ`` (Theorem 2), using ``Ṁ − 2C`` skew.
 
@@ -44,8 +44,8 @@ from vservo.controllers.base import (
     StateBlock,
 )
 from vservo.controllers.gains import as_spd_matrix, as_vector
-from vservo.dynamic_regressors import Paper3RDynamics
 from vservo.kernels import compiled as kernels
+from vservo.model.dynamic_regressors import Paper3RDynamics
 
 __all__ = ["SlotineLiAdaptive"]
 

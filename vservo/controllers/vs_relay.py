@@ -50,7 +50,7 @@ class VSRelayAdaptive(DynamicController):
         Relay amplitudes ``ā_j > |a_d,j|`` (a scalar applies to every parameter), in the units
         of the regressor's parameters.
     regressor : str or dict
-        ``"full"``, ``"base"`` or ``"paper_3r"`` (see :mod:`vservo.dynamic_regressors`).
+        ``"full"``, ``"base"`` or ``"paper_3r"`` (see :mod:`vservo.model.dynamic_regressors`).
     K_D : gain (n×n)
         Damping on σ [N·m·s/rad].
     epsilon : float

@@ -1,7 +1,8 @@
 """Meshcat visualization of results: a live viewer and a self-contained HTML replay.
 
 Needs the ``viz`` extra (``pip install "vservo[viz]"``, i.e. meshcat). Viz reads a
-:class:`~vservo.results.Result` (and the experiment config saved in its summary), never the
+:class:`~vservo.simulation.results.Result` (and the experiment config saved in its summary), never
+the
 live simulation loop.
 
 * :class:`Scene` (:mod:`vservo.viz.scene`) — robot, target sphere, camera frustum, paths and

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vservo.results import Result
+from vservo.simulation.results import Result
 from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat, make_replay
 
 __all__ = ["RecordingWindow", "export_html", "replay_html"]

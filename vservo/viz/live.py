@@ -23,7 +23,7 @@ import threading
 import time
 from typing import TextIO
 
-from vservo.results import Result
+from vservo.simulation.results import Result
 from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat, make_replay
 
 __all__ = ["LiveServer", "play_live"]

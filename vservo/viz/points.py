@@ -27,9 +27,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from vservo.results import Result
-from vservo.robot import Robot
-from vservo.scene import PointScene
+from vservo.model.robot import Robot
+from vservo.model.scene import PointScene
+from vservo.simulation.results import Result
 from vservo.viz.scene import (
     AXIS_COLOR,
     CAMERA_COLOR,
@@ -112,7 +112,7 @@ class PointReplay:
     result : Result
         An image-point run (``q``, ``s``, ``s_d``).
     robot, scene : optional
-        The plant and its :class:`~vservo.scene.PointScene`; default rebuilt from the config
+        The plant and its :class:`~vservo.model.scene.PointScene`; default rebuilt from the config
         saved with the result.
     fps, meshes
         As for :class:`~vservo.viz.scene.Scene`.

@@ -1,4 +1,4 @@
-"""The replay scene: what a saved :class:`~vservo.results.Result` looks like in Meshcat.
+"""The replay scene: what a saved :class:`~vservo.simulation.results.Result` looks like in Meshcat.
 
 A :class:`Scene` is built from a result (its ``config`` rebuilds robot, camera and target, or
 they are given) and writes into any meshcat ``Visualizer``-like node: a live server
@@ -11,7 +11,7 @@ Contents (Meshcat paths under ``/meshcat``):
   mesh copy (``meshPath`` cleared: complete UR5 visuals, 3× smaller files), or, for a robot
   without visuals (the paper 3R), cylinders between joint origins, joint spheres and a post;
 * ``vservo/target`` — the sphere at its true radius (``SphereTarget.radius_for(camera)``);
-* ``vservo/camera/*`` — the camera frustum (edges to the image border at a display depth),
+* ``vservo/model/camera/*`` — the camera frustum (edges to the image border at a display depth),
   its optical axis and the image plane with the image border;
 * ``vservo/image/{centroid,reference,estimate}`` — the measured centroid ``p_v[:2]``, the
   reference ``p_d[:2]`` and the observer estimate ``p_xyo`` drawn on that image plane;
@@ -33,9 +33,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from vservo.camera import Camera, SphereTarget
-from vservo.results import Result
-from vservo.robot import Robot
+from vservo.model.camera import Camera, SphereTarget
+from vservo.model.robot import Robot
+from vservo.simulation.results import Result
 
 __all__ = [
     "DEFAULT_FPS",
@@ -334,7 +334,7 @@ def experiment_of(result: Result, needed: str):
         raise VizError(
             f"the result has no experiment config (summary['config']): pass {needed} explicitly"
         )
-    from vservo.experiment import experiment_from_dict
+    from vservo.experiments.experiment import experiment_from_dict
 
     return experiment_from_dict(config, str(result.summary.get("config_source", "<result>")))
 
@@ -348,7 +348,7 @@ class Scene:
         What to show; ``q``, ``p``, ``p_v``, ``p_d`` (and ``p_xyo`` if recorded) are used.
     robot, camera, target : optional
         Default: rebuilt from ``result.summary["config"]`` (the experiment config saved with
-        the run) via :func:`vservo.experiment.experiment_from_dict`.
+        the run) via :func:`vservo.experiments.experiment.experiment_from_dict`.
     fps : float
         Display frame rate [1/s]; frames are ``result`` resampled at ``k / fps``.
     meshes : "compact" or "file"

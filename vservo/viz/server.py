@@ -12,7 +12,7 @@ import argparse
 import os
 import sys
 
-from vservo.output import process_alive
+from vservo.experiments.output import process_alive
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,359 @@
+"""An experiment: everything a run needs, built and validated from a YAML file or dict.
+
+>>> from vservo import load_experiment
+>>> exp = load_experiment()            # the shipped paper scenario
+>>> result = exp.run()                 # doctest: +SKIP
+>>> result.summary["rms_exy_window"]   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vservo.controllers.base import Controller, ParameterError, StopSimulation
+from vservo.controllers.registry import RegistryError, make_controller, resolve
+from vservo.experiments.config import (
+    ConfigError,
+    Section,
+    load_robot,
+    load_yaml,
+    parse_actuation,
+    parse_camera,
+    parse_point_scene,
+    parse_reference,
+    parse_robot,
+    parse_sensing,
+    parse_set_point,
+    parse_target,
+    target_type,
+)
+from vservo.experiments.priors import resolve_loop_vectors
+from vservo.model.camera import Camera, CameraError, SphereTarget
+from vservo.model.reference import ConstantFeatures, SumOfSines
+from vservo.model.robot import Robot
+from vservo.model.scene import PointScene
+from vservo.simulation.integrators import Integrator, make_integrator
+from vservo.simulation.metrics import DEFAULT_WINDOW
+from vservo.simulation.results import Result
+from vservo.simulation.runner import CascadeRunner
+from vservo.simulation.sampled import CONTROLLER_INTEGRATIONS, FRAME_PREDICTIONS
+from vservo.simulation.sensing import ActuationOptions, SensingError, SensingOptions
+
+__all__ = ["Experiment", "experiment_from_dict", "load_experiment"]
+
+TOP_KEYS = ("robot", "camera", "target", "reference", "kinematic_loop", "dynamic_loop")
+OPTIONAL_TOP = ("name", "description", "nominal_robot", "simulation", "sensing", "actuation")
+INTEGRATORS = ("rk4", "adaptive")
+
+
+@dataclass
+class Experiment:
+    """A validated experiment: plant, nominal model, camera, reference, loops, solver."""
+
+    name: str
+    description: str
+    plant: Robot
+    nominal: Robot
+    camera: Camera | None
+    target: SphereTarget | None
+    reference: SumOfSines | ConstantFeatures
+    kinematic: Controller
+    dynamic: Controller
+    q0: np.ndarray
+    v0: np.ndarray
+    duration: float
+    integrator: Integrator
+    record_dt: float
+    window: float
+    config: dict[str, Any]
+    source: str
+    sensing: SensingOptions | None = None
+    actuation: ActuationOptions | None = None
+    controller_rate: float | None = None
+    controller_integration: str = "euler"
+    frame_prediction: str = "none"
+    kinematic_lag: float = 0.0
+    scene: PointScene | None = None
+    """The image-point scene (then ``camera`` and ``target`` are None), or None: the sphere."""
+
+    def runner(self) -> CascadeRunner:
+        """A runner with freshly cloned (unconfigured) controllers and this experiment's
+        sensing, actuation and controller clock (all off: the ideal cascade, bit-identical)."""
+        return CascadeRunner(
+            self.plant,
+            self.camera,
+            self.target,
+            self.reference,
+            self.kinematic.clone(),
+            self.dynamic.clone(),
+            self.q0,
+            self.v0,
+            self.nominal,
+            self.scene,
+            sensing=self.sensing,
+            actuation=self.actuation,
+            controller_rate=self.controller_rate,
+            controller_integration=self.controller_integration,
+            frame_prediction=self.frame_prediction,
+            kinematic_lag=self.kinematic_lag,
+        )
+
+    def run(self, progress: Callable[[float, float], None] | None = None) -> Result:
+        """Run the experiment; the result's summary records the name and the config."""
+        result = self.runner().run(
+            self.duration, self.integrator, self.record_dt, progress, self.window
+        )
+        result.summary.update(name=self.name, config_source=self.source, config=self.config)
+        return result
+
+
+def _controller(
+    top: Section,
+    key: str,
+    loop: str,
+    nominal: Robot,
+    camera: Camera | None,
+    target: SphereTarget | None,
+) -> tuple[Controller, Section]:
+    sec = top.section(key)
+    sec.check_keys(("type",), ("params", "prior", "basis"))
+    name = sec.get("type")
+    if not isinstance(name, str):
+        raise sec.error("type", f"expected a controller name, got {name!r}")
+    params = sec.get("params", {}) or {}
+    if not isinstance(params, dict):
+        raise sec.error("params", "expected a mapping of parameter names to values")
+    try:
+        cls = resolve(loop, name)
+        if loop == "kinematic":
+            _check_features(sec, cls, "sphere" if camera is not None else "points")
+        params = resolve_loop_vectors(sec, loop, cls, params, nominal, camera, target)
+        return make_controller(loop, name, params), sec
+    except ParameterError as exc:
+        raise ConfigError(f"{sec.where('params.' + exc.param)}: {exc.detail}") from None
+    except RegistryError as exc:
+        raise sec.error("type", str(exc)) from None
+
+
+def _initial_features(
+    top: Section, plant: Robot, q0: np.ndarray, camera: Camera, target: SphereTarget
+) -> np.ndarray | None:
+    """Features ``[x, y, a]`` at ``q0`` under the ideal law (7), or None if not in front."""
+    try:
+        return camera.features(plant.target_position(q0), target.beta_for(camera))
+    except CameraError:
+        return None
+
+
+def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
+    sec = top.section("simulation", default={})
+    sec.check_keys(
+        (),
+        (
+            "duration",
+            "integrator",
+            "dt",
+            "method",
+            "rtol",
+            "atol",
+            "min_step",
+            "record_dt",
+            "metrics_window",
+            "controller_rate",
+            "controller_integration",
+            "frame_prediction",
+            "kinematic_lag",
+        ),
+    )
+    duration = sec.number("duration", default=30.0, positive=True)
+    kind = sec.choice("integrator", INTEGRATORS, default="rk4")
+    if kind == "rk4":
+        for key in ("method", "rtol", "atol", "min_step"):
+            if key in sec.data:
+                raise sec.error(key, "only used with integrator: adaptive")
+        integrator = make_integrator("rk4", dt=sec.number("dt", default=1e-3, positive=True))
+    else:
+        if "dt" in sec.data:
+            raise sec.error("dt", "only used with integrator: rk4 (adaptive chooses its steps)")
+        integrator = make_integrator(
+            "adaptive",
+            method=sec.choice("method", ("dopri5", "bs23"), default="dopri5"),
+            rtol=sec.number("rtol", default=1e-5, positive=True),
+            atol=sec.number("atol", default=1e-8, positive=True),
+            h_min=sec.number("min_step", default=1e-7, positive=True),
+        )
+    record_dt = sec.number("record_dt", default=0.01, positive=True)
+    if record_dt > duration:
+        raise sec.error(
+            "record_dt",
+            f"{record_dt:g} s is longer than the duration {duration:g} s: nothing "
+            "would be recorded after t = 0",
+        )
+    window = sec.number("metrics_window", default=DEFAULT_WINDOW, positive=True)
+    return duration, integrator, record_dt, window
+
+
+def _realism(
+    top: Section, plant: Robot
+) -> tuple[SensingOptions | None, ActuationOptions | None, float | None, str, str, float]:
+    """``sensing:``, ``actuation:``, ``simulation.controller_rate`` / ``controller_integration``
+    / ``frame_prediction``."""
+    sensing = parse_sensing(top.section("sensing")) if "sensing" in top.data else None
+    actuation = None
+    if "actuation" in top.data:
+        actuation = parse_actuation(top.section("actuation"), plant)
+    sim = top.section("simulation", default={})
+    rate = None
+    if sim.get("controller_rate") is not None:
+        rate = sim.number("controller_rate", positive=True)
+    for key in ("controller_integration", "frame_prediction", "kinematic_lag"):
+        if key in sim.data and rate is None and not (sensing and sensing.sampled):
+            raise sim.error(key, "only used with sampled-data control (controller_rate)")
+    integration = sim.choice("controller_integration", CONTROLLER_INTEGRATIONS, default="euler")
+    prediction = sim.choice("frame_prediction", FRAME_PREDICTIONS, default="none")
+    lag: float = 0.0
+    if isinstance(sim.get("kinematic_lag"), str) and sim.get("kinematic_lag") != "latency":
+        raise sim.error(
+            "kinematic_lag", f"expected seconds or 'latency', got {sim.get('kinematic_lag')!r}"
+        )
+    if sim.get("kinematic_lag") == "latency":
+        lag = sensing.delay if sensing is not None else 0.0
+    elif "kinematic_lag" in sim.data:
+        lag = sim.number("kinematic_lag", default=0.0)
+        if lag < 0:
+            raise sim.error("kinematic_lag", f"must be >= 0 s or 'latency', got {lag:g}")
+    return sensing, actuation, rate, integration, prediction, lag
+
+
+def _check_features(sec: Section, cls: type, target: str) -> None:
+    """The kinematic loop consumes what the target gives (sphere or image points)."""
+    if cls.features == target:
+        return
+    if target == "points":
+        need = "an image-point target needs a point loop, e.g. point_ibvs"
+    else:
+        need = "a sphere target needs a sphere loop, e.g. indirect_adaptive_ibvs"
+    raise sec.error("type", f"{cls.__name__} servoes on {cls.features} features; {need}")
+
+
+def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experiment:
+    """Validate a config mapping and build the experiment (see :mod:`vservo.experiments.config`)."""
+    top = Section(data, "", source)
+    if "base" in data and "variants" in data:
+        kind, command = (
+            ("a sweep", "sweep") if "parameters" in data else ("a comparison", "compare")
+        )
+        raise ConfigError(
+            f"{source}: this is {kind} file (base + variants), not an experiment: use "
+            f"`vservo {command} {Path(source.strip('<>').split()[-1]).name}`"
+        )
+    top.check_keys(TOP_KEYS, OPTIONAL_TOP)
+    plant, q0, v0 = parse_robot(top.section("robot"))
+    if "nominal_robot" in data:
+        nsec = top.section("nominal_robot")
+        nsec.check_keys(
+            ("source",),
+            (
+                "target_frame",
+                "target_offset",
+                "locked_joints",
+                "lock_configuration",
+                "package_dirs",
+            ),
+        )
+        nominal = load_robot(nsec)
+    else:
+        nominal = plant
+    scene = None
+    if target_type(top.section("target")) == "points":
+        scene = parse_point_scene(top.section("camera"), top.section("target"), plant)
+        camera = target = None
+        reference = parse_set_point(top.section("reference"), scene)
+    else:
+        camera = parse_camera(top.section("camera"), plant.target_position(q0))
+        target = parse_target(top.section("target"))
+        reference = parse_reference(
+            top.section("reference"), _initial_features(top, plant, q0, camera, target)
+        )
+    kinematic, ksec = _controller(top, "kinematic_loop", "kinematic", nominal, camera, target)
+    dynamic, dsec = _controller(top, "dynamic_loop", "dynamic", nominal, camera, target)
+    duration, integrator, record_dt, window = _simulation(top)
+    realism = _realism(top, plant)
+    sensing, actuation, controller_rate, controller_integration = realism[:4]
+    frame_prediction, kinematic_lag = realism[4:]
+    name = data.get("name") or Path(source).stem.strip("<>")
+    exp = Experiment(
+        name=str(name),
+        description=str(data.get("description", "")),
+        plant=plant,
+        nominal=nominal,
+        camera=camera,
+        target=target,
+        reference=reference,
+        kinematic=kinematic,
+        dynamic=dynamic,
+        q0=q0,
+        v0=v0,
+        duration=duration,
+        integrator=integrator,
+        record_dt=record_dt,
+        window=window,
+        config=data,
+        source=source,
+        sensing=sensing,
+        actuation=actuation,
+        controller_rate=controller_rate,
+        controller_integration=controller_integration,
+        frame_prediction=frame_prediction,
+        kinematic_lag=kinematic_lag,
+        scene=scene,
+    )
+    try:  # configure once now, so parameter errors surface before any run
+        runner = exp.runner()
+    except ParameterError as exc:
+        loop_sec = ksec if exc.loop == "kinematic" else dsec
+        raise ConfigError(f"{loop_sec.where('params.' + exc.param)}: {exc.detail}") from None
+    except SensingError as exc:
+        raise ConfigError(f"{source}: sensing.{exc.key}: {exc}") from None
+    except ValueError as exc:
+        if str(exc).startswith("initial configuration: target"):
+            raise ConfigError(
+                f"{source}: camera: {exc} (check camera.position, camera.rotation, robot.q0)"
+            ) from None
+        raise ConfigError(f"{source}: {exc}") from None
+    _check_recording_size(exp, runner, top)
+    return exp
+
+
+MAX_RECORD_BYTES = 2 << 30
+"""Largest recording a run may allocate (2 GiB): ``duration / record_dt`` samples of every
+signal, 8 bytes per number."""
+
+
+def _check_recording_size(exp: Experiment, runner: CascadeRunner, top: Section) -> None:
+    """Refuse, before anything runs, a recording larger than :data:`MAX_RECORD_BYTES`."""
+    try:
+        signals = runner.signals(0.0, runner.initial_state())
+    except StopSimulation:
+        return  # the run stops at t = 0 and records one sample
+    per_sample = 8 * sum(np.size(v) for v in signals.values())
+    samples = math.floor(exp.duration / exp.record_dt + 1e-9) + 1
+    need = samples * per_sample
+    if need > MAX_RECORD_BYTES:
+        raise top.section("simulation", default={}).error(
+            "record_dt",
+            f"recording {samples:,} samples × {per_sample} B = {need / 2**30:,.1f} GiB exceeds "
+            f"the {MAX_RECORD_BYTES >> 30} GiB bound: raise record_dt or shorten the duration",
+        )
+
+
+def load_experiment(path: str | Path | None = None) -> Experiment:
+    """Load and validate an experiment file; ``None`` loads the shipped paper scenario."""
+    data, label = load_yaml(path)
+    return experiment_from_dict(data, label)

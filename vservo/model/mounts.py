@@ -1,0 +1,253 @@
+"""Where the camera and the target are: fixed in the world or riding a robot frame.
+
+A **mount** places an object (the camera, or the target) on a frame ``f`` of the robot's
+Pinocchio model; the world (base) frame ``"universe"`` is a frame that never moves, so one
+type covers eye-to-hand (camera on ``universe``, target on the hand), eye-in-hand (camera on
+the hand, target on ``universe``) and the paper's scene (camera on ``universe``, the sphere on
+the hand). With the frame's world pose ``(R_f, o_f)`` and spatial velocity ``(v_f, ω_f)``
+(linear velocity of its origin and angular velocity, world axes):
+
+* :class:`CameraMount` ``(frame, rotation R_cf, position c_f)`` — ``R_cf`` maps frame
+  coordinates to camera coordinates and ``c_f`` is the optical centre in the frame, so
+  ``p_cam = R_cf (p_f − c_f)`` (on ``universe`` exactly :class:`~vservo.model.camera.Camera`'s
+  ``rotation`` and ``position``). In the world: ``R_c = R_cf R_fᵀ`` (world → camera),
+  ``c = o_f + R_f c_f``, ``ċ = v_f + ω_f × (R_f c_f)``, ``ω_c = ω_f``.
+* :class:`TargetMount` ``(frame, rotation R_ft, offset t_ft)`` — the target's own points
+  ``P_i`` (target frame) sit at ``p_f = R_ft P_i + t_ft`` in the frame, so in the world
+  ``p_i = o_f + R_f (R_ft P_i + t_ft)`` and ``ṗ_i = v_f + ω_f × (p_i − o_f)``.
+
+:class:`View` joins a camera mount, a target mount and the target's points on one robot and
+gives the points in the camera frame, their velocities and their joint Jacobian in one
+Pinocchio pass::
+
+    P_i = R_c (p_i − c)
+    Ṗ_i = R_c (ṗ_i − ċ − ω_c × (p_i − c))
+    ∂P_i/∂θ = R_c (J_i − J_c + [p_i − c]_× J_ω,c)
+
+with ``J_i = J_v,t − [p_i − o_t]_× J_ω,t`` and ``J_c = J_v,f − [R_f c_f]_× J_ω,f`` from the
+frames' world-aligned Jacobians. Equivalently, the relative motion is the twist of a camera in
+front of a static target, ``Ṗ_i = −v_c − ω_c × P_i`` with (camera frame)::
+
+    v_c = R_c (ċ − ṗ_o − (o_t − c) × ω_t),   ω_c = R_c (ω_c^w − ω_t)
+
+(``ṗ_o``, ``ω_t`` the target frame's origin velocity and angular velocity), which is the
+twist the classical interaction matrix multiplies: ``[v_c; ω_c] = T(θ) θ̇``. A feature model
+(:mod:`vservo.model.features`) turns the points into image features: ``s = s(P)``,
+``ṡ = (∂s/∂P) Ṗ``, ``J_s = (∂s/∂P)(∂P/∂θ) = L T``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from vservo.model.camera import CameraError
+from vservo.model.robot import Robot
+
+__all__ = ["WORLD_FRAME", "CameraMount", "TargetMount", "View", "ViewKinematics"]
+
+WORLD_FRAME = "universe"
+"""The name of the world (base) frame in every Pinocchio model: a mount on it never moves."""
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_ROTATION_TOL = 1e-9
+
+
+def _rotation(name: str, value: ArrayLike) -> np.ndarray:
+    R = np.array(value, dtype=float)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise CameraError(f"{name} must be a finite 3×3 rotation matrix", key="rotation")
+    error = np.max(np.abs(R.T @ R - np.eye(3)))
+    if error > _ROTATION_TOL or abs(np.linalg.det(R) - 1.0) > _ROTATION_TOL:
+        raise CameraError(
+            f"{name} is not a rotation matrix (max |RᵀR − I| = {error:.2e}, det R = "
+            f"{np.linalg.det(R):.12g}); build it with rotation_from_sequence",
+            key="rotation",
+        )
+    R.setflags(write=False)
+    return R
+
+
+def _vector(name: str, value: ArrayLike, key: str) -> np.ndarray:
+    v = np.array(value, dtype=float).reshape(-1)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise CameraError(f"{name} must be 3 finite numbers [m], got {value!r}", key=key)
+    v.setflags(write=False)
+    return v
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    """``[w]_×`` with ``[w]_× u = w × u``."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+@dataclass(frozen=True, eq=False)
+class CameraMount:
+    """The camera's pose on a robot frame (module docs): ``p_cam = R_cf (p_f − c_f)``.
+
+    Parameters
+    ----------
+    frame : str
+        A frame of the robot's model; ``"universe"`` (default) is the fixed world frame.
+    rotation : (3, 3) array_like
+        ``R_cf``, frame → camera (on ``universe``: :class:`~vservo.model.camera.Camera`'s rotation).
+    position : (3,) array_like
+        Optical centre ``c_f`` in the frame [m].
+    """
+
+    frame: str = WORLD_FRAME
+    rotation: ArrayLike = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    position: ArrayLike = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rotation", _rotation("camera mount rotation", self.rotation))
+        object.__setattr__(
+            self, "position", _vector("camera mount position", self.position, "position")
+        )
+
+    @property
+    def fixed(self) -> bool:
+        """True when the camera cannot move (mounted on the world frame)."""
+        return self.frame == WORLD_FRAME
+
+
+@dataclass(frozen=True, eq=False)
+class TargetMount:
+    """The target's pose on a robot frame (module docs): ``p_f = R_ft P + t_ft``.
+
+    Parameters
+    ----------
+    frame : str
+        A frame of the robot's model (e.g. the hand), or ``"universe"`` for a target fixed
+        in the world.
+    rotation : (3, 3) array_like
+        ``R_ft``, target → frame (the target's axes in the frame).
+    offset : (3,) array_like
+        ``t_ft``, the target frame's origin in the frame [m].
+    """
+
+    frame: str = WORLD_FRAME
+    rotation: ArrayLike = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    offset: ArrayLike = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rotation", _rotation("target mount rotation", self.rotation))
+        object.__setattr__(self, "offset", _vector("target mount offset", self.offset, "offset"))
+
+
+@dataclass(frozen=True)
+class ViewKinematics:
+    """The target's points seen from the camera at one ``(q, v)``.
+
+    Attributes
+    ----------
+    P : (N, 3) ndarray
+        Points in the camera frame [m] (z along the optical axis).
+    P_dot : (N, 3) ndarray
+        Their velocities in the camera frame [m/s] (the camera's own motion included).
+    twist : (6, n) ndarray or None
+        ``T(θ)``: the camera's motion relative to the target as the twist ``[v_c; ω_c] = T θ̇``
+        of a camera moving in front of a static target (camera frame), so that every point
+        obeys ``Ṗ_i = −v_c − ω_c × P_i`` — the convention of the interaction matrix
+        (:meth:`vservo.model.features.FeatureModel.interaction_matrix`), ``J_s = L T``. When asked.
+    """
+
+    P: np.ndarray
+    P_dot: np.ndarray
+    twist: np.ndarray | None = None
+
+    @property
+    def dP_dq(self) -> np.ndarray | None:
+        """``∂vec(P)/∂θ`` (3N × n, row-major ``vec``: ``[X_0, Y_0, Z_0, X_1, ...]``) [m/rad]:
+        ``[P_i]_× T_ω − T_v`` per point; None without the twist."""
+        T = self.twist
+        if T is None:
+            return None
+        out = np.empty((3 * len(self.P), T.shape[1]))
+        for i, P_i in enumerate(self.P):
+            out[3 * i : 3 * i + 3] = _skew(P_i) @ T[3:] - T[:3]
+        return out
+
+
+class View:
+    """A camera mount and a target mount on one robot: the target's points in the camera frame.
+
+    Parameters
+    ----------
+    robot : Robot
+        The robot whose frames carry the mounts (its plant model, for the true view).
+    camera : CameraMount
+    target : TargetMount
+    points : (N, 3) array_like
+        The target's points in its own frame [m] (a sphere: its centre, ``[[0, 0, 0]]``).
+    """
+
+    def __init__(
+        self, robot: Robot, camera: CameraMount, target: TargetMount, points: ArrayLike
+    ) -> None:
+        model = robot.model
+        for role, mount in (("camera", camera), ("target", target)):
+            if not model.existFrame(mount.frame):
+                names = sorted({f.name for f in model.frames})
+                raise CameraError(
+                    f"{role} mount: robot {robot.name!r} has no frame {mount.frame!r}; "
+                    f"frames: {', '.join(names)}",
+                    key="frame",
+                )
+        P = np.array(points, dtype=float)
+        if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 1 or not np.all(np.isfinite(P)):
+            raise CameraError("target points must be a finite (N, 3) array [m], N ≥ 1")
+        if camera.frame == target.frame:
+            raise CameraError(
+                f"camera and target are both mounted on frame {camera.frame!r}: the camera "
+                "would never see the target move",
+                key="frame",
+            )
+        self.robot, self.camera, self.target = robot, camera, target
+        self.model = model
+        self.camera_fid = model.getFrameId(camera.frame)
+        self.target_fid = model.getFrameId(target.frame)
+        # the points in the target mount's frame: p_f = R_ft P + t_ft
+        self.points_in_frame = P @ target.rotation.T + target.offset
+        self.n_points = P.shape[0]
+
+    def camera_pose(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_c, c)``: world → camera rotation and the optical centre in the world [m], from
+        frame placements already updated in ``data``."""
+        frame = data.oMf[self.camera_fid]
+        R_f = frame.rotation
+        return self.camera.rotation @ R_f.T, frame.translation + R_f @ self.camera.position
+
+    def kinematics(self, q: np.ndarray, v: np.ndarray, data: pin.Data, *, jacobian=False):
+        """:class:`ViewKinematics` at ``(q, v)``, computed in ``data`` (one forward pass)."""
+        model = self.model
+        pin.forwardKinematics(model, data, q, v)
+        if jacobian:
+            pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        cam, tgt = data.oMf[self.camera_fid], data.oMf[self.target_fid]
+        R_c, c = self.camera_pose(data)
+        arm_c = cam.rotation @ self.camera.position  # camera centre − frame origin (world)
+        vel_c = pin.getFrameVelocity(model, data, self.camera_fid, _LWA)
+        w_c = vel_c.angular
+        W_c = _skew(w_c)  # w_c × · (np.cross costs ~15 µs a call)
+        c_dot = vel_c.linear + W_c @ arm_c
+        arms_t = self.points_in_frame @ tgt.rotation.T  # p_i − o_t (world)
+        p = tgt.translation + arms_t
+        vel_t = pin.getFrameVelocity(model, data, self.target_fid, _LWA)
+        p_dot = vel_t.linear + arms_t @ _skew(vel_t.angular).T
+        d = p - c
+        P = d @ R_c.T
+        P_dot = (p_dot - c_dot - d @ W_c.T) @ R_c.T
+        twist = None
+        if jacobian:
+            J_cam = pin.getFrameJacobian(model, data, self.camera_fid, _LWA)
+            J_tgt = pin.getFrameJacobian(model, data, self.target_fid, _LWA)
+            J_c = J_cam[:3] - _skew(arm_c) @ J_cam[3:]
+            twist = np.empty((6, model.nv))
+            twist[:3] = R_c @ (J_c - J_tgt[:3] - _skew(tgt.translation - c) @ J_tgt[3:])
+            twist[3:] = R_c @ (J_cam[3:] - J_tgt[3:])
+        return ViewKinematics(P, P_dot, twist)

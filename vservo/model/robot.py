@@ -1,0 +1,487 @@
+"""Robot model: a Pinocchio model plus the target point (sphere centre) the camera watches.
+
+A :class:`Robot` is immutable after construction (Pinocchio's Model/Data split): every
+algorithm takes a ``pin.Data`` workspace, one per role (plant, nominal model, plotting...).
+It is loaded from
+
+* a URDF path (``"/path/arm.urdf"``),
+* a URDF shipped in :mod:`vservo.robots` by name (``"paper_3r"``), or
+* an example-robot-data name (``"ur5"``, ``"panda"``...),
+
+with a named target frame, an optional offset of the sphere centre in that frame and optional
+locked joints (Pinocchio's reduced model, e.g. the Panda fingers).
+
+Conventions: ``q`` and ``v`` are joint positions and velocities (rad, rad/s); vservo requires
+``nq == nv`` (revolute/prismatic joints) so that ``q`` integrates as a plain vector. The
+target Jacobian ``J`` is the 3×n translational Jacobian of the target point in the world
+(base) frame, ``ṗ_b = J(q) q̇`` (eq. 1 of the paper), i.e. the linear rows of Pinocchio's
+``LOCAL_WORLD_ALIGNED`` frame Jacobian.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import difflib
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from vservo.experiments.shipped import shipped_folder
+
+__all__ = ["Robot", "RobotError", "TargetKinematics", "available_robots"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+TARGET_FRAME = "vservo_target"
+
+
+def _locked_q(source: str, name: str, joint: pin.JointModel, value) -> np.ndarray:
+    """The configuration entries of a locked joint from its ``lock_configuration`` value.
+
+    One number is the joint position: the angle [rad] of a revolute joint, written as
+    ``(cos θ, sin θ)`` for a continuous one (nq = 2, nv = 1), or the offset [m] of a prismatic
+    one. Other joints (spherical, free...) take their ``nq`` configuration numbers as a list.
+    """
+    try:
+        values = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        values = np.array([np.nan])
+    if values.size == 1 and joint.nv == 1 and joint.nq == 2:
+        angle = float(values[0])
+        values = np.array([np.cos(angle), np.sin(angle)])
+    if values.shape != (joint.nq,) or not np.all(np.isfinite(values)):
+        want = (
+            "a number"
+            if joint.nq == 1 or (joint.nq == 2 and joint.nv == 1)
+            else (f"{joint.nq} numbers (its configuration)")
+        )
+        raise RobotError(
+            f"robot {source!r}: lock_configuration.{name} ({joint.shortname()}) needs {want}, "
+            f"got {value!r}",
+            key="lock_configuration",
+        )
+    return values
+
+
+class RobotError(ValueError):
+    """A robot cannot be loaded or used as asked; the message says why and what is valid.
+
+    ``key`` names the offending :meth:`Robot.load` argument (``"source"``,
+    ``"target_frame"``, ``"target_offset"``, ``"locked_joints"``, ``"lock_configuration"``)
+    so that config errors can point at it.
+    """
+
+    def __init__(self, message: str, key: str = "source") -> None:
+        super().__init__(message)
+        self.key = key
+
+
+@dataclass(slots=True)
+class TargetKinematics:
+    """Kinematics of the target point at one (q, v), computed once and shared.
+
+    Attributes
+    ----------
+    q, v : (n,) joint positions [rad] and velocities [rad/s].
+    p : (3,) target position in the base frame [m].
+    p_dot : (3,) target velocity ``J q̇`` [m/s].
+    J : (3, n) translational Jacobian, or None when not requested.
+    J_dot : (3, n) its time derivative along ``v``, or None when not requested.
+    data : the ``pin.Data`` the quantities were computed in (joint placements etc. are valid).
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    p: np.ndarray
+    p_dot: np.ndarray
+    J: np.ndarray | None
+    J_dot: np.ndarray | None
+    data: pin.Data
+
+
+class _Captured:
+    def __init__(self, fh) -> None:
+        self.fh = fh
+
+    def text(self) -> str:
+        self.fh.flush()
+        self.fh.seek(0)
+        return self.fh.read().decode(errors="replace")
+
+
+@contextlib.contextmanager
+def _native_stderr():
+    """Capture what C++ code (urdfdom) writes to file descriptor 2 while parsing a URDF.
+
+    On success the captured text is written back to stderr unchanged; on failure the caller
+    folds its first line into a one-line error message (the CLI promises one line).
+    """
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield _Captured(tempfile.TemporaryFile())
+        return
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    with tempfile.TemporaryFile() as fh:
+        os.dup2(fh.fileno(), fd)
+        captured = _Captured(fh)
+        failed = False
+        try:
+            yield captured
+        except BaseException:
+            failed = True
+            raise
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
+            if not failed:
+                text = captured.text()
+                if text:
+                    sys.stderr.write(text)
+
+
+def _shipped_robots() -> dict[str, Path]:
+    folder = shipped_folder("robots")
+    return {
+        Path(entry.name).stem: Path(str(entry))
+        for entry in folder.iterdir()
+        if entry.name.endswith(".urdf")
+    }
+
+
+def _erd_robots() -> list[str]:
+    import example_robot_data as erd
+
+    return sorted(erd.ROBOTS)
+
+
+def available_robots() -> dict[str, list[str]]:
+    """Names accepted by :meth:`Robot.load`: shipped URDFs and example-robot-data robots."""
+    return {"shipped": sorted(_shipped_robots()), "example-robot-data": _erd_robots()}
+
+
+def _did_you_mean(name: str, choices: list[str]) -> str:
+    close = difflib.get_close_matches(name, choices, n=3)
+    return f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+
+
+class Robot:
+    """Immutable robot model with a target point.
+
+    Parameters
+    ----------
+    model : pin.Model
+        Fixed-base model with ``nq == nv``. It is copied; the copy gets one extra frame,
+        ``"vservo_target"``, at the sphere centre (replacing the one of a model taken from
+        another Robot, e.g. to build a nominal robot from a plant).
+    target_frame : str
+        Name of the frame the sphere is attached to.
+    target_offset : (3,) array_like, optional
+        Sphere centre in ``target_frame`` coordinates [m]. Default zero.
+    name : str, optional
+        Display name. Default ``model.name``.
+    visual_model, collision_model : pin.GeometryModel, optional
+        Kept for visualization only.
+    source : str, optional
+        Where the model came from (for messages and result metadata).
+
+    Raises
+    ------
+    RobotError
+        Unknown frame (the message lists the frames), a joint with ``nq != nv`` (named), or a
+        floating base.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        target_frame: str,
+        target_offset=None,
+        *,
+        name: str | None = None,
+        visual_model: pin.GeometryModel | None = None,
+        collision_model: pin.GeometryModel | None = None,
+        source: str | None = None,
+    ) -> None:
+        self.source = source or model.name
+        self.name = name or model.name
+        for jid in range(1, model.njoints):
+            joint = model.joints[jid]
+            if joint.nq != joint.nv:
+                raise RobotError(
+                    f"robot {self.source!r}: joint {model.names[jid]!r} ({joint.shortname()}) "
+                    f"has nq={joint.nq} != nv={joint.nv}; vservo integrates q as a vector, so "
+                    "continuous/spherical/free joints are not supported: make it a revolute "
+                    "joint with limits or lock it (locked_joints)."
+                )
+        named = [f for f in model.frames if f.name == target_frame]
+        if len(named) > 1:
+            choices = "; ".join(
+                f"{f.type.name.lower()} frame on joint {model.names[f.parentJoint]!r}"
+                for f in named
+            )
+            raise RobotError(
+                f"robot {self.source!r}: {len(named)} frames are named {target_frame!r} "
+                f"({choices}); name a unique frame (vservo cannot tell which carries the target)",
+                key="target_frame",
+            )
+        if not model.existFrame(target_frame):
+            frames = [f.name for f in model.frames if f.name != "universe"]
+            raise RobotError(
+                f"robot {self.source!r} has no frame {target_frame!r}."
+                f"{_did_you_mean(target_frame, frames)} Available frames: {', '.join(frames)}",
+                key="target_frame",
+            )
+        offset = np.zeros(3) if target_offset is None else np.asarray(target_offset, float)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise RobotError(
+                f"target_offset must be 3 finite numbers [m], got {target_offset!r}",
+                key="target_offset",
+            )
+        self.model = model.copy()
+        parent_id = self.model.getFrameId(target_frame)
+        parent = self.model.frames[parent_id]
+        placement = parent.placement * pin.SE3(np.eye(3), offset)
+        self.target_frame = target_frame
+        self.target_offset = offset
+        parent_frame = parent.parentFrame if target_frame == TARGET_FRAME else parent_id
+        target = pin.Frame(
+            TARGET_FRAME, parent.parentJoint, parent_frame, placement, pin.FrameType.OP_FRAME
+        )
+        if self.model.existFrame(TARGET_FRAME):  # a model taken from another Robot
+            self.target_frame_id = self.model.getFrameId(TARGET_FRAME)
+            self.model.frames[self.target_frame_id] = target
+        else:
+            self.target_frame_id = self.model.addFrame(target)
+        self.visual_model = visual_model
+        self.collision_model = collision_model
+        self.n = self.model.nv
+        self.joint_names = list(self.model.names)[1:]
+        self._scratch = self.model.createData()
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def load(
+        cls,
+        source: str,
+        target_frame: str | None = None,
+        target_offset=None,
+        locked_joints=(),
+        lock_configuration=None,
+        package_dirs=(),
+    ) -> Robot:
+        """Load a robot from a URDF path, a shipped name or an example-robot-data name.
+
+        Parameters
+        ----------
+        source : str
+            URDF path, a name in :mod:`vservo.robots` (``"paper_3r"``) or an
+            example-robot-data name (``"ur5"``, ``"panda"``).
+        target_frame : str, optional
+            Frame carrying the sphere. Default: the last frame of the model.
+        target_offset : (3,) array_like, optional
+            Sphere centre in the target frame [m].
+        locked_joints : sequence of str
+            Joints removed through ``pin.buildReducedModel``, fixed at ``lock_configuration``.
+        lock_configuration : dict[str, float], optional
+            Positions of locked joints [rad or m]; default the neutral configuration.
+        package_dirs : sequence of str
+            Folders searched for ``package://<name>/...`` mesh paths of a URDF (each folder
+            contains ``<name>/``); the URDF's own folder is always searched. Meshes are only
+            needed for visualization: a URDF whose meshes are missing still loads.
+        """
+        model, visual, collision = cls._load_model(source, [str(d) for d in package_dirs])
+        if locked_joints:
+            model, visual, collision = cls._lock(
+                source, model, visual, collision, list(locked_joints), lock_configuration or {}
+            )
+        if target_frame is None:
+            target_frame = model.frames[len(model.frames) - 1].name
+        return cls(
+            model,
+            target_frame,
+            target_offset,
+            visual_model=visual,
+            collision_model=collision,
+            source=source,
+        )
+
+    @staticmethod
+    def _load_model(source: str, package_dirs: list[str]):
+        path = Path(source).expanduser()
+        if path.suffix.lower() == ".urdf" or path.is_file():
+            if not path.is_file():
+                raise RobotError(f"URDF file {str(path)!r} does not exist")
+            for folder in package_dirs:
+                if not Path(folder).is_dir():
+                    raise RobotError(f"package dir {folder!r} is not a folder", key="package_dirs")
+            return Robot._parse_urdf(path, [str(path.parent), *package_dirs])
+        shipped = _shipped_robots()
+        if source in shipped:
+            return Robot._parse_urdf(shipped[source], [str(shipped[source].parent)])
+        erd_names = _erd_robots()
+        if source in erd_names:
+            import example_robot_data as erd
+
+            try:
+                wrapper = erd.load(source)
+            except Exception as exc:  # the loaders raise anything (ImportError for SDF models)
+                raise RobotError(
+                    f"example-robot-data cannot load {source!r}: {type(exc).__name__}: {exc}"
+                ) from None
+            return wrapper.model, wrapper.visual_model, wrapper.collision_model
+        choices = sorted(shipped) + erd_names
+        raise RobotError(
+            f"unknown robot {source!r}.{_did_you_mean(source, choices)} Give a URDF path, a "
+            f"shipped robot ({', '.join(sorted(shipped))}) or an example-robot-data name "
+            f"({', '.join(erd_names)})."
+        )
+
+    @staticmethod
+    def _parse_urdf(path: Path, package_dirs: list[str]):
+        with _native_stderr() as native:
+            try:
+                model = pin.buildModelFromUrdf(str(path))
+            except (RuntimeError, ValueError) as exc:
+                detail = " ".join(line.strip() for line in native.text().splitlines()[:1])
+                detail = f" ({detail})" if detail else ""
+                raise RobotError(f"URDF {str(path)!r} does not parse: {exc}{detail}") from exc
+        try:
+            visual = pin.buildGeomFromUrdf(
+                model, str(path), pin.GeometryType.VISUAL, package_dirs=package_dirs
+            )
+            collision = pin.buildGeomFromUrdf(
+                model, str(path), pin.GeometryType.COLLISION, package_dirs=package_dirs
+            )
+        except (RuntimeError, ValueError):
+            visual = collision = None  # meshes are optional: dynamics do not need them
+        return model, visual, collision
+
+    @staticmethod
+    def _lock(source, model, visual, collision, names, configuration):
+        q_ref = pin.neutral(model)
+        ids = []
+        for name in names:
+            if not model.existJointName(name):
+                joints = list(model.names)[1:]
+                raise RobotError(
+                    f"robot {source!r}: cannot lock unknown joint {name!r}."
+                    f"{_did_you_mean(name, joints)} Joints: {', '.join(joints)}",
+                    key="locked_joints",
+                )
+            jid = model.getJointId(name)
+            ids.append(jid)
+            if name in configuration:
+                joint = model.joints[jid]
+                q_ref[joint.idx_q : joint.idx_q + joint.nq] = _locked_q(
+                    source, name, joint, configuration[name]
+                )
+        unknown = set(configuration) - set(names)
+        if unknown:
+            raise RobotError(
+                f"robot {source!r}: lock_configuration names joints that are not locked: "
+                f"{', '.join(sorted(unknown))}",
+                key="lock_configuration",
+            )
+        try:
+            if visual is not None and collision is not None:
+                model, (visual, collision) = pin.buildReducedModel(
+                    model, [visual, collision], ids, q_ref
+                )
+                return model, visual, collision
+            return pin.buildReducedModel(model, ids, q_ref), None, None
+        except ValueError as exc:  # e.g. two frames of one name: Pinocchio cannot reduce
+            raise RobotError(
+                f"robot {source!r}: Pinocchio cannot lock {', '.join(names)}: {exc}",
+                key="locked_joints",
+            ) from None
+
+    # ------------------------------------------------------------------ kinematics
+    def new_data(self) -> pin.Data:
+        """A fresh Pinocchio workspace for this model (one per role)."""
+        return self.model.createData()
+
+    def target_kinematics(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        data: pin.Data,
+        *,
+        jacobian: bool = False,
+        jacobian_dot: bool = False,
+    ) -> TargetKinematics:
+        """Target position, velocity and (optionally) Jacobian and its rate, in one pass.
+
+        Cost (UR5): ≈ 1 µs for p and ṗ, ≈ 2 µs with J, ≈ 3 µs with J and J̇.
+
+        ``J_dot`` is the time derivative of J along v, so that the target's classical
+        acceleration is ``p̈ = J q̈ + J̇ q̇``.
+        """
+        model, fid = self.model, self.target_frame_id
+        if jacobian_dot:
+            pin.computeJointJacobiansTimeVariation(model, data, q, v)
+            pin.updateFramePlacement(model, data, fid)
+            J = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
+            J_dot = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)[:3]
+            p_dot = J @ v
+        elif jacobian:
+            pin.forwardKinematics(model, data, q, v)
+            pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacement(model, data, fid)
+            J = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
+            J_dot = None
+            p_dot = J @ v
+        else:
+            pin.forwardKinematics(model, data, q, v)
+            pin.updateFramePlacement(model, data, fid)
+            J = J_dot = None
+            p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
+        p = data.oMf[fid].translation.copy()
+        return TargetKinematics(q, v, p, p_dot, J, J_dot, data)
+
+    def target_position(self, q: np.ndarray) -> np.ndarray:
+        """Target position ``k(q)`` in the base frame [m]."""
+        return self.target_kinematics(q, np.zeros(self.n), self._scratch).p
+
+    def target_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Translational Jacobian ``J(q) = ∂k/∂q`` (3×n) [m/rad]."""
+        return self.target_kinematics(q, np.zeros(self.n), self._scratch, jacobian=True).J.copy()
+
+    def target_jacobian_dot(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``J̇(q, v) = Σ_k ∂J/∂q_k v_k`` (3×n)."""
+        kin = self.target_kinematics(q, v, self._scratch, jacobian_dot=True)
+        return kin.J_dot.copy()
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: np.ndarray, data: pin.Data | None = None) -> np.ndarray:
+        """Joint-space inertia M(q) (n×n, symmetric) from CRBA."""
+        data = data or self._scratch
+        M = pin.crba(self.model, data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def gravity(self, q: np.ndarray, data: pin.Data | None = None) -> np.ndarray:
+        """Generalized gravity g(q) [N·m]."""
+        return pin.computeGeneralizedGravity(self.model, data or self._scratch, q).copy()
+
+    def coriolis_matrix(self, q: np.ndarray, v: np.ndarray, data=None) -> np.ndarray:
+        """Christoffel Coriolis matrix C(q, v): Ṁ − 2C is skew-symmetric."""
+        return pin.computeCoriolisMatrix(self.model, data or self._scratch, q, v).copy()
+
+    def forward_dynamics(self, q, v, tau, data: pin.Data | None = None) -> np.ndarray:
+        """Joint accelerations q̈ = M⁻¹(τ − C q̇ − g) by ABA [rad/s²]."""
+        return pin.aba(self.model, data or self._scratch, q, v, tau)
+
+    def neutral(self) -> np.ndarray:
+        """Neutral configuration (zeros for revolute arms)."""
+        return pin.neutral(self.model)
+
+    def __repr__(self) -> str:
+        return (
+            f"Robot({self.name!r}, n={self.n}, target_frame={self.target_frame!r}, "
+            f"offset={self.target_offset.tolist()})"
+        )

@@ -1,0 +1,176 @@
+"""What is available: controllers per loop, parameterizations, robots and shipped configs.
+
+The data behind ``vservo list``; also usable from Python::
+
+    >>> from vservo.reports.catalog import catalog
+    >>> sorted(catalog()["controllers"])
+    ['dynamic', 'kinematic']
+
+Controllers come from the registry (:func:`vservo.controllers.registry.register`) and from installed
+plugins (entry-point group ``vservo.controllers``; a plugin that fails to load is listed with
+its error instead of breaking the listing). Each has its registered name, class, one-line
+description (the first line of its docstring) and constructor parameters with defaults.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import textwrap
+from typing import Any, TextIO
+
+import yaml
+
+from vservo.controllers import registry
+from vservo.controllers.base import Controller
+from vservo.experiments.shipped import shipped_folder
+from vservo.model.dynamic_regressors import DYNAMIC_REGRESSORS
+from vservo.model.kinematic_regressors import KINEMATIC_REGRESSORS
+from vservo.model.robot import available_robots
+
+__all__ = ["SECTIONS", "catalog", "controller_info", "format_catalog"]
+
+SECTIONS = ("controllers", "parameterizations", "robots", "configs")
+REQUIRED = "<required>"
+
+
+def _summary(obj: Any) -> str:
+    doc = inspect.getdoc(obj) or ""
+    return doc.strip().splitlines()[0].strip() if doc.strip() else ""
+
+
+def controller_info(name: str, cls: type[Controller], origin: str = "builtin") -> dict[str, Any]:
+    """Name, loop, class path, one-line description and ``{parameter: default}`` of a class.
+
+    A parameter without a default has the value ``"<required>"``.
+    """
+    params = {}
+    for pname, p in inspect.signature(cls.__init__).parameters.items():
+        if pname == "self" or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+            continue
+        params[pname] = REQUIRED if p.default is inspect.Parameter.empty else p.default
+    return {
+        "name": name,
+        "loop": cls.loop,
+        "class": f"{cls.__module__}:{cls.__qualname__}",
+        "description": _summary(cls),
+        "params": params,
+        "origin": origin,
+    }
+
+
+def _plugins() -> list[dict[str, Any]]:
+    out = []
+    for name, ep in sorted(registry.CONTROLLERS["kinematic"].entry_points().items()):
+        try:
+            cls = ep.load()
+            if not (inspect.isclass(cls) and issubclass(cls, Controller) and cls.loop):
+                raise TypeError(f"{ep.value} is not a controller class")
+        except Exception as exc:  # a broken plugin is reported, never fatal
+            out.append(
+                {
+                    "name": name,
+                    "loop": "?",
+                    "class": ep.value,
+                    "description": f"plugin failed to load: {type(exc).__name__}: {exc}",
+                    "params": {},
+                    "origin": "plugin (broken)",
+                }
+            )
+            continue
+        out.append(controller_info(name, cls, origin=f"plugin ({ep.value})"))
+    return out
+
+
+def _configs() -> list[dict[str, str]]:
+    out = []
+    folder = shipped_folder("configs")
+    for entry in sorted(folder.iterdir(), key=lambda e: e.name):
+        if not entry.name.endswith(".yaml"):
+            continue
+        try:
+            data = yaml.safe_load(entry.read_text()) or {}
+            description = " ".join(str(data.get("description", "")).split())
+        except yaml.YAMLError:
+            data, description = {}, "(invalid YAML)"
+        if "kinematic_loop" in data:
+            kind = "run"
+        elif "parameters" in data or "overrides" in data:
+            kind = "sweep"
+        elif "variants" in data:
+            kind = "compare"
+        else:
+            kind = "?"
+        out.append({"name": entry.name, "kind": kind, "description": description})
+    return out
+
+
+def catalog() -> dict[str, Any]:
+    """Everything ``vservo list`` prints, as plain data (JSON-serializable except defaults)."""
+    controllers: dict[str, list[dict[str, Any]]] = {"kinematic": [], "dynamic": []}
+    for loop in controllers:
+        for name, cls in sorted(registry.available(loop).items()):
+            controllers[loop].append(controller_info(name, cls))
+    for info in _plugins():
+        controllers.setdefault(info["loop"], []).append(info)
+    return {
+        "controllers": controllers,
+        "parameterizations": {
+            "kinematic": KINEMATIC_REGRESSORS.describe(_summary),
+            "dynamic": DYNAMIC_REGRESSORS.describe(_summary),
+        },
+        "robots": available_robots(),
+        "configs": _configs(),
+    }
+
+
+def _fmt_default(value: Any) -> str:
+    if value is REQUIRED:
+        return REQUIRED
+    return repr(value)
+
+
+def format_catalog(
+    data: dict[str, Any], stream: TextIO, sections=SECTIONS, as_json: bool = False
+) -> None:
+    """Write the catalog (or the chosen ``sections``) as text or JSON."""
+    if as_json:
+        json.dump({k: data[k] for k in sections}, stream, indent=2, default=repr)
+        stream.write("\n")
+        return
+    w = stream.write
+    if "controllers" in sections:
+        for loop, items in data["controllers"].items():
+            w(f"{loop} controllers ({loop}_loop.type)\n")
+            for info in items:
+                origin = "" if info["origin"] == "builtin" else f"  [{info['origin']}]"
+                w(f"  {info['name']:<24} {info['class']}{origin}\n")
+                if info["description"]:
+                    w(f"      {info['description']}\n")
+                if info["params"]:
+                    params = ", ".join(f"{k}={_fmt_default(v)}" for k, v in info["params"].items())
+                    w(f"      params: {params}\n")
+            w("\n")
+    if "parameterizations" in sections:
+        labels = {
+            "kinematic": "kinematic parameterizations (kinematic_loop.params.parameterization)",
+            "dynamic": "dynamic regressors (dynamic_loop.params.regressor)",
+        }
+        for kind, items in data["parameterizations"].items():
+            w(labels[kind] + "\n")
+            for name, summary in items.items():
+                w(f"  {name:<24} {summary}\n")
+            w("\n")
+    if "robots" in sections:
+        w("robots (robot.source; or a URDF path)\n")
+        for group, names in data["robots"].items():
+            lines = textwrap.wrap(", ".join(names), 92)
+            w(f"  {group}:\n" + "".join(f"    {line}\n" for line in lines))
+        w("  (vservo list robots --check loads each and marks those vservo can servo)\n\n")
+    if "configs" in sections:
+        w("shipped configs (vservo run|compare|sweep <name>)\n")
+        for cfg in data["configs"]:
+            desc = cfg["description"]
+            if len(desc) > 62:
+                desc = desc[:59] + "..."
+            w(f"  {cfg['name']:<28} {cfg['kind']:<8} {desc}\n")

@@ -1,0 +1,166 @@
+"""The ideal cascade's right-hand side through the compiled kernels (the integrators' hot path).
+
+For a :class:`~vservo.simulation.runner.CascadeRunner` (no realism option) whose kinematic loop is
+the
+built-in :class:`~vservo.controllers.indirect_ibvs.IndirectAdaptiveIBVS` with its standard
+options, with the law (7) camera and a :class:`~vservo.model.reference.SumOfSines` reference, one
+evaluation ``ẋ = f(t, x)`` makes four calls instead of some forty:
+
+1. Pinocchio: the target's position and velocity on the plant;
+2. ``_kernels.cascade_kinematic``: the features and area rate, the reference, the kinematic
+   regressor tensors (the paper 3R closed form in C; other parameterizations pass the tensors
+   their ``tensors`` computes) and the indirect loop with its closed-form u̇;
+3. the dynamic loop's ``compute`` (any dynamic loop; Slotine-Li runs its compiled kernel);
+4. Pinocchio: the plant's ABA.
+
+It computes the same equations as the runner's Python evaluation
+(``CascadeRunner._evaluate_full``), to rounding; ``tests/test_compiled.py`` holds them to 1e-9.
+Anything else (a plugin loop, an option outside the kernel, any sensing, actuation or
+sampled-data option) uses the Python evaluation, unchanged. A state where the kernel reports a
+singular Ĵ* or a target not in front of the camera is re-evaluated by the Python path, which
+raises the stop with its usual reason.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from vservo.controllers.base import DynamicInput, VelocityReference
+from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
+from vservo.kernels import compiled as kernels
+from vservo.model.camera import Camera
+from vservo.model.kinematic_regressors import Paper3R
+from vservo.model.reference import SumOfSines
+from vservo.model.robot import TargetKinematics
+
+__all__ = ["CompiledRHS"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class CompiledRHS:
+    """``ẋ = f(t, x)`` of an eligible runner through the kernels (module docs).
+
+    Build it with :meth:`for_runner`, which returns None for a runner it cannot serve.
+    """
+
+    def __init__(self, runner: Any) -> None:
+        kin = runner.kinematic
+        cam = runner.camera
+        self.runner = runner
+        self.n = runner.plant.n
+        self.p, self.q = kin.regressor_.n_perp, kin.regressor_.n_z
+        self.m = self.p + self.q
+        self.cam = np.array([*cam._r, *cam._c, *cam._f])  # R, centre, fα, O (Camera.measure)
+        self.beta = float(runner.beta)
+        self.terms = np.ascontiguousarray(runner.reference._terms_array)
+        self.offset = np.ascontiguousarray(runner.reference.offset, float)
+        self.paper_sign = kin.regressor_._sign if type(kin.regressor_) is Paper3R else 0.0
+        none = np.zeros(0)
+        self.tensors = (none, none, none, none)  # the paper 3R's are computed in the kernel
+        self.sk, self.sd = runner._sk, runner._sd
+        self.model, self.data = runner.plant.model, runner._data
+        self.fid = runner.plant.target_frame_id
+        self.out = np.empty(2 * self.n + 17 + self.m)
+
+    @classmethod
+    def for_runner(cls, runner: Any) -> CompiledRHS | None:
+        """The compiled right-hand side of ``runner``, or None when it does not apply."""
+        from vservo.simulation.runner import CascadeRunner
+
+        kin = runner.kinematic
+        eligible = (
+            kernels is not None
+            and type(runner) is CascadeRunner
+            and not runner.realistic
+            and type(kin) is IndirectAdaptiveIBVS
+            and kin.kernel_ is not None
+            and type(runner.camera) is Camera
+            and type(runner.reference) is SumOfSines
+        )
+        return cls(runner) if eligible else None
+
+    def _kinematic(self, t: float, x: np.ndarray):
+        """The plant's target kinematics and the kernel's kinematic side at ``(t, x)``:
+        ``(x, status, ratio, proj_perp, proj_z, p, p_dot)``, the kernel's outputs in
+        ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d)."""
+        n = self.n
+        x = np.ascontiguousarray(x, dtype=float)  # the kernels read raw float64 buffers
+        q, v = x[:n], x[n : 2 * n]
+        model, data, fid = self.model, self.data, self.fid
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacement(model, data, fid)
+        p = data.oMf[fid].translation
+        p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
+        kin = self.runner.kinematic
+        if self.paper_sign:
+            B = self.tensors
+        else:  # the kernel reads raw C-ordered buffers: Pinocchio's Jacobians may be F-ordered
+            B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
+        status, ratio, proj_perp, proj_z = kernels.cascade_kinematic(
+            float(t),
+            x[self.sk],
+            q,
+            v,
+            p,
+            p_dot,
+            self.cam,
+            self.beta,
+            self.terms,
+            self.offset,
+            *B,
+            kin.kernel_par_,
+            kin.gamma_,
+            self.out,
+            n,
+            self.p,
+            self.q,
+            kin.kernel_flags_,
+            self.paper_sign,
+        )
+        return x, status, ratio, proj_perp, proj_z, p, p_dot
+
+    def _dynamic(self, t: float, x: np.ndarray, out: np.ndarray):
+        """The dynamic loop on the kernel's ``(u, u̇)`` and the plant's ABA: ``(ẋ, τ,
+        ddiag)``."""
+        n = self.n
+        q, v = x[:n], x[n : 2 * n]
+        inp = DynamicInput(q, v, out[:n], out[n : 2 * n])
+        tau, xd_dot, ddiag = self.runner.dynamic.compute(t, x[self.sd], inp)
+        x_dot = np.empty(x.size)
+        x_dot[:n] = v
+        x_dot[n : 2 * n] = pin.aba(self.model, self.data, q, v, tau)
+        x_dot[self.sk] = out[2 * n : 2 * n + 2 + self.m]
+        x_dot[self.sd] = xd_dot
+        return x_dot, tau, ddiag
+
+    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        """``ẋ = f(t, x)`` alone (the integrators' hot path: no diagnostics)."""
+        x, status = self._kinematic(t, x)[:2]
+        if status:  # singular Ĵ* or target not in view: the Python path raises the stop
+            return self.runner._evaluate_full(t, x)[0]
+        out = self.out.copy()  # the dynamic loop may keep its inputs (u, u̇ views)
+        return self._dynamic(t, x, out)[0]
+
+    def evaluate(self, t: float, x: np.ndarray):
+        """``(ẋ, (kin, p_v, p_d, ref, τ, kdiag, ddiag))`` at ``(t, x)``, as
+        ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
+        x, status, ratio, proj_perp, proj_z, p, p_dot = self._kinematic(t, x)
+        if status:  # singular Ĵ* or target not in view: the Python path raises the stop
+            return self.runner._evaluate_full(t, x)[:2]
+        out = self.out.copy()
+        x_dot, tau, ddiag = self._dynamic(t, x, out)
+        n = self.n
+        ref = VelocityReference(out[:n], out[n : 2 * n])
+        target = TargetKinematics(x[:n], x[n : 2 * n], p.copy(), p_dot, None, None, self.data)
+        at = 2 * n + 2 + self.m  # e_o, then p_v and ȧ, then p_d
+        kdiag = {
+            "e_o": out[at : at + 2],
+            "jacobian_ratio": ratio,
+            "projection_perp": proj_perp,
+            "projection_z": proj_z,
+        }
+        return x_dot, (target, out[at + 2 : at + 5], out[at + 6 : at + 9], ref, tau, kdiag, ddiag)

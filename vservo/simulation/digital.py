@@ -1,0 +1,290 @@
+"""The cascade as a digital controller: one call per control tick, the same code in simulation
+and on a robot, for the sphere and for image points.
+
+A :class:`DigitalController` holds the controllers' discrete state (observer, estimates,
+filters) and, at each tick ``t_k = k T_c``, takes what a real controller has — the time, the
+joint encoders ``(q, θ̇)`` and the latest camera measurement ``[x, y, a]`` (with its area rate,
+or none) — evaluates the kinematic then the dynamic loop (the runner's one evaluation,
+``CascadeRunner._loops``) and returns the command to hold until the next tick. Its own state
+advances over the period with the inputs held: forward Euler (``"euler"``, what a real digital
+controller runs) or classical RK4 with the reference at the stage times (``"rk4"``).
+
+The runner's sampled-data clock (:mod:`vservo.simulation.sampled`) drives the plant simulation with
+this object, so what is simulated is what a robot would run::
+
+    ctrl = DigitalController.from_experiment(load_experiment("my.yaml"), rate=1000.0)
+    while running:
+        cmd = ctrl.step(t, q, v, features)   # sphere [x px, y px, a px²], or image points
+        send_torque(cmd.tau)
+
+With ``area_rate_filter`` set the area rate is a dirty derivative of the measured area (a
+first-order filter of time constant ``T_f`` [s]): ``ȧ ≈ (a − w) / T_f``, ``ẇ = (a − w) / T_f``,
+for a camera that gives no area rate.
+
+Two options make the loop consistent with a camera whose frames are old when they are used
+(both off by default; with both off the tick is the runner's one evaluation, unchanged):
+
+**Kinematic lag** ``L`` [s] (``kinematic_lag`` in a config; set it to the camera latency).
+A frame captured at ``t_j`` arrives ``L`` later. The kinematic loop then runs at the
+lagged time ``s = t − L`` on the encoders recorded at ``s`` (the controller keeps their
+history), so its observer and adaptation compare a frame with the joint motion of the same
+instant; its command is extrapolated to now with its own closed-form rate,
+``u(t) = u(s) + L u̇(s)``, and the dynamic loop tracks that at ``t`` on the current
+encoders. Without it, the observer error ``e_o`` of the indirect scheme carries a bias
+``≈ ṗ L`` during the fast first-second transient, which the adaptation reads as a model
+error (measured: the estimated Jacobian turns by more than 90° and the run diverges at
+0.4 s with 3 ms of latency).
+
+**Frame prediction** (``frame_prediction: model``). Between frames the kinematic loop's
+time moves on while the frame does not; the frame is carried from its capture time
+``t_j`` to the loop's time ``s`` along the measured joint motion with the loop's own
+estimate of the feature Jacobian (:meth:`~vservo.controllers.base.KinematicController.
+feature_jacobian`):
+
+    p̂(s) = p(t_j) + Ĵ*(θ(s), p(t_j)) (θ(s) − θ(t_j))
+
+(the area rate stays the frame's, or the filter's). A frame captured at the loop's time is
+used unchanged.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vservo.controllers.base import StopSimulation, VelocityReference
+
+__all__ = ["INTEGRATIONS", "Command", "DigitalController"]
+
+INTEGRATIONS = ("euler", "rk4")
+
+
+@dataclass(frozen=True)
+class Command:
+    """What one tick returns (held until the next tick).
+
+    ``u``, ``u_dot`` the joint-velocity reference [rad/s, rad/s²]; ``tau_cmd`` the dynamic
+    loop's torque and ``tau`` the one to apply (after saturation) [N·m]; ``x`` the controller
+    state the tick used; ``p`` and ``a_dot`` the features [px, px, px²] and area rate [px²/s]
+    the kinematic loop used (after prediction or filtering); diagnostics per loop.
+    """
+
+    u: np.ndarray
+    u_dot: np.ndarray
+    tau_cmd: np.ndarray
+    tau: np.ndarray
+    x: np.ndarray
+    p: np.ndarray
+    a_dot: float | None
+    kinematic_diagnostics: dict[str, Any]
+    dynamic_diagnostics: dict[str, Any]
+
+
+class DigitalController:
+    """The kinematic + dynamic loops run at a fixed rate with held inputs (module docs).
+
+    Parameters
+    ----------
+    cascade : CascadeRunner
+        Evaluates the loops: its ``kinematic_step``, ``dynamic_step`` and (for prediction)
+        ``feature_jacobian``.
+    x0 : ndarray
+        Initial controller state (kinematic blocks, then dynamic ones).
+    n_kinematic : int
+        Size of the kinematic loop's part of ``x0``.
+    rate : float
+        Control rate [Hz].
+    integration : {"euler", "rk4"}
+    area_rate_filter : float, optional
+        Time constant [s] of the dirty-derivative area rate (None: use the measured rate).
+    saturate : callable, optional
+        ``tau_cmd → tau`` (torque limits); default the identity.
+    lag : float
+        Kinematic lag ``L`` [s] (module docs); 0 = off.
+    prediction : bool
+        Frame prediction (module docs); then :meth:`step` needs each frame's capture time.
+    history : float
+        How far back [s] the encoder history reaches (beyond ``L`` plus a frame period, the
+        oldest entry stands in).
+    """
+
+    def __init__(
+        self,
+        cascade: Any,
+        x0: np.ndarray,
+        n_kinematic: int,
+        rate: float,
+        integration: str = "euler",
+        area_rate_filter: float | None = None,
+        saturate: Callable[[np.ndarray], np.ndarray] | None = None,
+        lag: float = 0.0,
+        prediction: bool = False,
+        history: float = 1.0,
+    ) -> None:
+        if integration not in INTEGRATIONS:
+            raise ValueError(
+                f"integration {integration!r} is not one of: {', '.join(INTEGRATIONS)}"
+            )
+        if not (np.isfinite(rate) and rate > 0):
+            raise ValueError(f"rate must be > 0 Hz, got {rate}")
+        if not (np.isfinite(lag) and lag >= 0):
+            raise ValueError(f"lag must be >= 0 s, got {lag}")
+        self._cascade = cascade
+        self.lag = float(lag)
+        self.prediction = bool(prediction)
+        self._nk = int(n_kinematic)
+        self.period = 1.0 / float(rate)
+        self.integration = integration
+        self.area_rate_filter = area_rate_filter
+        self._saturate = saturate or (lambda tau: tau)
+        self.x = np.asarray(x0, float).copy()
+        self._w: float | None = None  # the area filter's state
+        self.ticks = 0
+        # encoders at past ticks (lag, prediction): (t, q), newest last, bounded
+        self._encoders: deque[tuple[float, np.ndarray, np.ndarray]] = deque(
+            maxlen=int(np.ceil(max(history, self.lag) * rate)) + 2
+        )
+
+    @classmethod
+    def from_experiment(
+        cls, exp: Any, rate: float | None = None, integration: str | None = None
+    ) -> DigitalController:
+        """The controller of an experiment, configured as its run would be (its nominal robot,
+        priors, gains, saturation); ``rate`` defaults to ``simulation.controller_rate``."""
+        runner = exp.runner()
+        rate = rate or exp.controller_rate
+        if rate is None:
+            raise ValueError("give the control rate [Hz] (the experiment has no controller_rate)")
+        n = exp.plant.n
+        x0 = runner.initial_state()[2 * n :]
+        sensing = runner.sensing
+        filtered = sensing.area_rate == "filtered"
+        return cls(
+            runner,
+            x0,
+            runner._sk.stop - runner._sk.start,
+            rate,
+            integration or exp.controller_integration,
+            sensing.area_rate_filter if filtered else None,
+            runner.actuator.apply,
+            lag=exp.kinematic_lag,
+            prediction=exp.frame_prediction == "model",
+        )
+
+    def step(
+        self,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        p: np.ndarray,
+        a_dot: float | None = None,
+        p_time: float | None = None,
+    ) -> Command:
+        """One control tick at time ``t`` [s] with encoders ``q, v`` and the latest features
+        ``p``, captured at ``p_time`` [s] (needed with frame prediction): the sphere's
+        ``[x, y, a]`` [px, px, px²] with their area rate ``a_dot`` [px²/s] (unless filtered),
+        or image points ``[u_0, v_0, ...]`` [px] (no area rate).
+
+        Raises
+        ------
+        StopSimulation
+            A loop stops the run (e.g. a singular Ĵ*), or the command or state is not finite.
+        """
+        h = self.period
+        if self.prediction and p_time is None:
+            raise ValueError("frame prediction needs the frame's capture time p_time [s]")
+        s_k = t - self.lag  # the kinematic loop's time
+        if self.lag or self.prediction:
+            self._encoders.append((t, np.asarray(q, float), np.asarray(v, float)))
+            q_k, v_k = self._encoders_at(s_k)
+        else:
+            q_k, v_k = q, v
+        if self.prediction:
+            p = self._predicted(s_k, q_k, v_k, np.asarray(p, float), float(p_time))
+        if self.area_rate_filter is not None:
+            T_f = self.area_rate_filter
+            a_m = float(p[2])
+            w = a_m if self._w is None else self._w
+            a_dot = (a_m - w) / T_f
+            self._w = w + h * (a_m - w) / T_f
+        elif a_dot is None and self._cascade.sensor.kind == "sphere":
+            raise ValueError("a_dot is needed unless the controller filters the area rate")
+        x_now = self.x
+        a_dot = None if a_dot is None else float(a_dot)
+        inputs = (q, v, q_k, v_k, p, a_dot)
+        ref, tau, x_dot, kdiag, ddiag = self._evaluate(t, x_now, *inputs)
+        if self.integration == "euler":
+            x_next = x_now + h * x_dot
+        else:
+            k2 = self._evaluate(t + 0.5 * h, x_now + 0.5 * h * x_dot, *inputs)[2]
+            k3 = self._evaluate(t + 0.5 * h, x_now + 0.5 * h * k2, *inputs)[2]
+            k4 = self._evaluate(t + h, x_now + h * k3, *inputs)[2]
+            x_next = x_now + (h / 6.0) * (x_dot + 2.0 * (k2 + k3) + k4)
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(x_next))):
+            raise StopSimulation(f"non-finite controller output at t = {t:.4f} s")
+        self.x = x_next
+        self.ticks += 1
+        return Command(
+            np.asarray(ref.u, float),
+            np.asarray(ref.u_dot, float),
+            tau,
+            self._saturate(tau),
+            x_now,
+            np.asarray(p, float),
+            a_dot,
+            kdiag,
+            ddiag,
+        )
+
+    def _encoders_at(self, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, θ̇)`` at time ``s`` from the history, linear between ticks (before the first
+        tick: the first; older than the history: the oldest)."""
+        hist = self._encoders
+        newer = None
+        for entry in reversed(hist):
+            if entry[0] <= s + 1e-12:
+                if newer is None or s - entry[0] <= 1e-12:
+                    return entry[1], entry[2]
+                w = (s - entry[0]) / (newer[0] - entry[0])
+                return (
+                    entry[1] + w * (newer[1] - entry[1]),
+                    entry[2] + w * (newer[2] - entry[2]),
+                )
+            newer = entry
+        return hist[0][1], hist[0][2]
+
+    def _predicted(self, s, q_s, v_s, p, p_time) -> np.ndarray:
+        """The frame carried from its capture time to ``s``: ``p + Ĵ*(θ(s), p) (θ(s) −
+        θ(t_j))`` (module docs)."""
+        if p_time >= s - 1e-12:
+            return p
+        nk = self._nk
+        J = self._cascade.feature_jacobian(s, q_s, v_s, p, self.x[:nk])
+        if J is None:
+            raise ValueError(
+                "frame prediction needs a kinematic loop with a model of its feature "
+                "Jacobian (feature_jacobian returns None)"
+            )
+        q_j = self._encoders_at(p_time)[0]
+        out = p + J @ (q_s - q_j)
+        if not out[2] > 0.0:
+            raise StopSimulation(
+                f"predicted area {out[2]:.3g} px² is not positive at t = {s + self.lag:.4f} s"
+            )
+        return out
+
+    def _evaluate(self, t, x, q, v, q_k, v_k, p, a_dot):
+        """Both loops on held inputs: the kinematic one at ``t − L`` on ``(q_k, v_k)``, its
+        command extrapolated by ``L u̇``; the dynamic one at ``t`` on ``(q, v)``."""
+        nk = self._nk
+        cascade, lag = self._cascade, self.lag
+        ref, xk_dot, _, kdiag = cascade.kinematic_step(t - lag, q_k, v_k, p, a_dot, x[:nk])
+        if lag:
+            ref = VelocityReference(ref.u + lag * ref.u_dot, ref.u_dot)
+        tau, xd_dot, ddiag = cascade.dynamic_step(t, q, v, ref, x[nk:])
+        x_dot = np.concatenate([np.asarray(xk_dot, float), np.asarray(xd_dot, float)])
+        return ref, np.asarray(tau, float), x_dot, kdiag, ddiag
