@@ -9,16 +9,18 @@
 #   start 0.1-0.2 rad away: the square on the tool watched by a fixed camera (eye-to-hand), or
 #   on the floor watched by a camera on the flange (eye-in-hand);
 # - the eye-in-hand points with the uncalibrated adaptive scheme (adaptive_point_ibvs: wrong
-#   intrinsics and hand-eye rotation, as ur5_eye_in_hand_points.yaml).
+#   intrinsics and hand-eye rotation, as ur5_eye_in_hand_points.yaml);
+# - the sphere eye-in-hand with the paper's scheme on the hand frame (hand-eye rotation and
+#   focal wrong, as ur5_eye_in_hand_sphere.yaml; its dynamic loop has K_D 30, see there).
 #
 # The tasks differ (tracking vs regulation), so compare like with like: the point variants
 # against each other, and the table's error columns per feature (sphere: e_xy and e_a; points:
 # the RMS point error). Run: vservo compare compare_features.yaml
 name: compare_features
 description: >-
-  UR5: the sphere with indirect adaptive IBVS, four image points with classical IBVS
-  (eye-to-hand and eye-in-hand) and with uncalibrated adaptive IBVS (eye-in-hand), all in
-  cascade with adaptive Slotine-Li.
+  UR5: the sphere with indirect adaptive IBVS (eye-to-hand and eye-in-hand), four image
+  points with classical IBVS (eye-to-hand and eye-in-hand) and with uncalibrated adaptive
+  IBVS (eye-in-hand), all in cascade with adaptive Slotine-Li.
 base: ur5_camera_only.yaml
 
 variants:
@@ -88,3 +90,29 @@ variants:
         rotation: [[z, 15], [x, 5]]
         position: [0.0, 0.0, 0.03]
         K_k: 3.0
+
+  sphere, eye-in-hand, indirect adaptive:   # = ur5_eye_in_hand_sphere.yaml
+    robot:
+      target_frame: universe
+      target_offset: [0.61, 0.11, -0.3]
+      q0: [0.05, -1.25, 1.65, -1.92, -1.62, 0.1]
+    camera:
+      __replace__: true
+      focal: [600.0, 600.0]
+      principal_point: [0.0, 0.0]
+      image_bounds: [[-320.0, 320.0], [-240.0, 240.0]]
+      mount: {frame: tool0, rotation: [[z, 0]], position: [0.0, 0.0, 0.05]}
+    target: {radius: 0.01}
+    reference:
+      __replace__: true
+      offset: initial
+      terms:
+        - {amplitude: [30, 30, 40], omega: [0.5, 0.5, 0.3], phase: [0.0, 1.6, 0.0]}
+    kinematic_loop:
+      prior:
+        __replace__: true
+        rotate: {axis: [0.3, 1, 0.2], angle: 15, frame: camera}
+        focal_scale: 1.2
+        beta: radius
+      params: {gamma_z: 1.0e-6}
+    dynamic_loop: {params: {K_D: 30.0}}

@@ -78,3 +78,20 @@ def test_converges_and_keeps_the_target_in_view(case):
     assert s["peak_exy"] >= 8.0  # ... and there was one
     assert s["min_jacobian_ratio"] >= 0.05  # Ĵ* stays away from singular (measured ≈ 0.1)
     assert np.all(np.isfinite(result["tau"]))
+
+
+def test_the_eye_in_hand_sphere_converges_with_an_uncalibrated_hand_eye_rotation():
+    exp = experiment_from_dict(*load_yaml("ur5_eye_in_hand_sphere.yaml"))
+    assert exp.camera.frame == "tool0" and exp.plant.target_frame == "universe"
+    beta = exp.target.beta_for(exp.camera)
+    reg = CameraOnly(exp.nominal)
+    reg.in_frame("tool0")
+    a_perp, _ = reg.true_parameters(exp.camera, beta)
+    prior = np.asarray(exp.kinematic.get_params()["a_perp0"])
+    cos = prior @ a_perp / (np.linalg.norm(prior) * np.linalg.norm(a_perp))
+    assert cos < np.cos(np.deg2rad(10.0))  # the hand-eye prior is wrong by more than 10°
+    s = exp.run().summary
+    assert s["stop_reason"] is None and s["converged"]
+    assert s["rms_exy_window"] <= 0.5 and s["rms_ea_window"] <= 0.45  # measured 0.33, 0.35
+    assert s["peak_exy"] >= 5.0 and s["over_effort_limit"] == {}
+    assert s["min_jacobian_ratio"] >= 0.05

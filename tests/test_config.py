@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 import yaml
 
-from vservo.experiments.config import ConfigError
-from vservo.experiments.experiment import Experiment, load_experiment
+from vservo.experiments.config import ConfigError, load_yaml
+from vservo.experiments.experiment import Experiment, experiment_from_dict, load_experiment
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "paper_3r.yaml"
@@ -505,3 +505,54 @@ def test_relative_urdf_missing_next_to_the_config(tmp_path: Path, monkeypatch) -
     assert str(path) in message
     assert str(tmp_path / "models" / "arm.urdf") in message
     assert "does not exist" in message
+
+
+EYE_IN_HAND_BAD = [  # (what to change in ur5_eye_in_hand_sphere.yaml, the message's pattern)
+    (
+        {"camera": {"mount": {"frame": "hand", "position": [0, 0, 0.05]}}},
+        r"camera\.mount\.frame: robot 'ur5' has no frame 'hand'",
+    ),
+    (
+        {"camera": {"mount": {"frame": "tool0"}}},
+        r"camera\.mount\.position: missing",
+    ),
+    (
+        {"camera": {"rotation": [["z", 0]]}},
+        r"camera\.rotation: unknown key",
+    ),
+    (
+        {"kinematic_loop": {"params": {"parameterization": "camera_geometry"}}},
+        r"kinematic_loop\.params\.parameterization: robot 'ur5': the target is fixed to the base",
+    ),
+    (
+        {
+            "kinematic_loop": {
+                "type": "calibrated_ibvs",
+                "params": {
+                    "focal": [600, 600],
+                    "rotation": [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                    "position": [0, 0, 0.05],
+                    "radius": 0.01,
+                },
+                "prior": None,
+            }
+        },
+        r"CalibratedIBVS assumes a camera fixed in the world; the camera rides the robot frame "
+        r"'tool0'",
+    ),
+]
+
+
+@pytest.mark.parametrize(("change", "message"), EYE_IN_HAND_BAD)
+def test_a_camera_on_the_hand_gets_clear_errors(change, message):
+    data, _ = load_yaml("ur5_eye_in_hand_sphere.yaml")
+    for section, values in change.items():
+        for key, value in values.items():
+            if value is None:
+                data[section].pop(key, None)
+            elif key == "mount":
+                data[section]["mount"] = value
+            else:
+                data[section][key] = value
+    with pytest.raises(ConfigError, match=message):
+        experiment_from_dict(data, "eye_in_hand.yaml")

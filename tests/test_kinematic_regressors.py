@@ -185,9 +185,16 @@ def test_regressors_rebuild_the_feature_jacobian(robots):
 
 
 # ---------------------------------------------------------------------------- tensors
+def on_the_hand(robot: Robot) -> CameraOnly:
+    reg = CameraOnly(robot)
+    reg.in_frame("tool0")
+    return reg
+
+
 def families(robots):
     return [
         ("camera_only/ur5", CameraOnly(robots["ur5"])),
+        ("camera_only/ur5 eye-in-hand", on_the_hand(robots["ur5"])),
         ("camera_only/panda", CameraOnly(robots["panda"])),
         ("camera_geometry/ur5", CameraGeometry(robots["ur5"])),
         ("camera_geometry/panda", CameraGeometry(robots["panda"])),
@@ -222,6 +229,39 @@ def test_tensor_rates_vs_central_differences(robots):
             scale = np.abs(fd_perp).max() + 1.0
             np.testing.assert_allclose(B_perp_dot, fd_perp, atol=1e-8 * scale, err_msg=label)
             np.testing.assert_allclose(B_z_dot, fd_z, atol=1e-8 * scale, err_msg=label)
+
+
+def test_camera_only_on_the_hand_reproduces_the_features_jacobian(robots):
+    """Eye-in-hand: J_r (the target relative to tool0) in place of J, R_cf in place of R."""
+    robot = Robot.load("ur5", target_frame="universe", target_offset=[0.61, 0.11, -0.3])
+    reg = on_the_hand(robot)
+    fid = robot.frame_id("tool0")
+    camera = Camera(
+        [600.0, 620.0],
+        [10.0, -5.0],
+        random_rotation(np.random.default_rng(1)),
+        [0.0, 0.0, 0.05],
+        frame="tool0",
+    )
+    a_perp, a_z = reg.true_parameters(camera, BETA)
+    rng = np.random.default_rng(2)
+    for _ in range(4):
+        q, zeta = rng.uniform(-math.pi, math.pi, 6), rng.standard_normal(6)
+        kin = robot.target_kinematics(q, np.zeros(6), robot.new_data(), jacobian=True, frame_id=fid)
+        w = kin.J @ zeta
+        np.testing.assert_allclose(
+            reg.Y_perp(q, zeta) @ a_perp, BETA * camera.K_perp @ w, atol=1e-12
+        )
+        assert reg.Y_z(q, zeta) @ a_z == pytest.approx(BETA * camera.K_z @ w, abs=1e-14)
+
+
+def test_only_camera_only_takes_a_camera_on_a_robot_frame(robots):
+    for reg in (CameraGeometry(robots["ur5"]), Paper3R(robots["paper_3r"])):
+        with pytest.raises(RegressorError, match="assumes a camera fixed in the world"):
+            reg.in_frame("tool0" if reg.n == 6 else "link3")
+        reg.in_frame("universe")  # the world is always fine
+    with pytest.raises(ValueError, match="no frame 'hand'"):
+        CameraOnly(robots["ur5"]).in_frame("hand")
 
 
 # ---------------------------------------------------------------------------- errors

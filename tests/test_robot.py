@@ -378,3 +378,58 @@ def test_a_target_frame_name_shared_by_two_frames_is_refused(tmp_path):
     with pytest.raises(RobotError, match="Pinocchio cannot lock spin") as info:
         Robot.load(str(urdf), "tip", locked_joints=["spin"])
     assert info.value.key == "locked_joints"
+
+
+# ------------------------------------------------------------------ relative to a frame
+@pytest.mark.parametrize(
+    ("target_frame", "offset", "frame"),
+    [("universe", [0.61, 0.11, -0.3], "tool0"), ("tool0", [0, 0, 0.1], "forearm_link")],
+    ids=["world sphere, camera on the hand", "both on the arm"],
+)
+def test_kinematics_relative_to_a_frame_match_central_differences(target_frame, offset, frame):
+    robot = Robot.load("ur5", target_frame=target_frame, target_offset=offset)
+    fid = robot.frame_id(frame)
+    rng = np.random.default_rng(4)
+    h = 1e-6
+
+    def at(q, **kw):
+        return robot.target_kinematics(q, np.zeros(6), robot.new_data(), frame_id=fid, **kw)
+
+    for _ in range(3):
+        q, v = rng.uniform(-1.5, 1.5, 6), rng.normal(size=6)
+        kin = robot.target_kinematics(
+            q, v, robot.new_data(), jacobian=True, jacobian_dot=True, frame_id=fid
+        )
+        np.testing.assert_allclose(
+            kin.p_dot, (at(q + h * v).p - at(q - h * v).p) / (2 * h), atol=1e-8
+        )
+        np.testing.assert_allclose(kin.J @ v, kin.p_dot, atol=1e-12)
+        cols = [(at(q + h * e).p - at(q - h * e).p) / (2 * h) for e in np.eye(6)]
+        np.testing.assert_allclose(kin.J, np.column_stack(cols), atol=1e-8)
+        J_dot = (at(q + h * v, jacobian=True).J - at(q - h * v, jacobian=True).J) / (2 * h)
+        np.testing.assert_allclose(kin.J_dot, J_dot, atol=1e-7)
+        # r = R_Fᵀ (p − o_F): the world position taken into the frame
+        data = robot.new_data()
+        world = robot.target_kinematics(q, v, data)
+        placement = pin.updateFramePlacement(robot.model, data, fid)
+        np.testing.assert_allclose(
+            kin.p, placement.rotation.T @ (world.p - placement.translation), atol=1e-12
+        )
+
+
+def test_kinematics_relative_to_the_world_are_the_world_ones(robots):
+    robot = robots["ur5"]
+    q, v = np.linspace(-1, 1, 6), np.linspace(0.5, -0.5, 6)
+    for world in ("universe", "base_link"):  # base_link is welded to the world at the origin
+        rel = robot.target_kinematics(
+            q, v, robot.new_data(), jacobian=True, jacobian_dot=True, frame_id=robot.frame_id(world)
+        )
+        ref = robot.target_kinematics(q, v, robot.new_data(), jacobian=True, jacobian_dot=True)
+        for name in ("p", "p_dot", "J", "J_dot"):
+            np.testing.assert_allclose(getattr(rel, name), getattr(ref, name), atol=1e-12)
+
+
+def test_an_unknown_frame_is_named_with_the_choices(robots):
+    with pytest.raises(RobotError, match=r"no frame 'tool1'\. Did you mean 'tool0'\?") as info:
+        robots["ur5"].frame_id("tool1")
+    assert info.value.key == "frame"

@@ -5,13 +5,15 @@ and measure exactly what the continuous cascade measures."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
 import pytest
 from test_scene import FEATURES, Q_STAR, eye_to_hand
 
-from vservo.experiments.experiment import load_experiment
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict, load_experiment
 from vservo.model.robot import Robot
 from vservo.simulation.sensing import SensingError, SensingOptions
 from vservo.simulation.sensors import PointSensor, SphereSensor
@@ -144,3 +146,30 @@ def test_point_context_configures_on_the_nominal_scene(ur5) -> None:
     ctx = sensor.context(ur5, Q_STAR, np.zeros(6))
     np.testing.assert_array_equal(ctx.initial_features, sensor.scene.features_at(Q_STAR))
     assert ctx.scene.robot is ur5 and ctx.scene.features is FEATURES
+
+
+# ------------------------------------------------------------------ a camera on a frame
+def test_a_camera_on_a_frame_welded_to_the_world_is_the_fixed_camera() -> None:
+    """The eye-in-hand sphere reduces to the fixed camera when the frame does not move."""
+    data, label = load_yaml("ur5_camera_only.yaml")
+    data["simulation"]["duration"] = 2.0
+    fixed = experiment_from_dict(copy.deepcopy(data), label)
+    camera = data["camera"]
+    camera["mount"] = {
+        "frame": "base_link",  # UR5's base_link sits at the world origin, welded to it
+        "rotation": fixed.camera.rotation.tolist(),
+        "position": fixed.camera.position.tolist(),
+    }
+    del camera["rotation"], camera["position"]
+    mounted = experiment_from_dict(data, label)
+    assert mounted.camera.frame == "base_link"
+    a, b = sphere(fixed), sphere(mounted)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, v = fixed.q0 + rng.uniform(-0.2, 0.2, 6), rng.normal(size=6)
+        (s_a, rate_a, _), (s_b, rate_b, _) = a.measure(q, v), b.measure(q, v)
+        np.testing.assert_allclose(s_b, s_a, rtol=0, atol=1e-10)
+        assert rate_b == pytest.approx(rate_a, abs=1e-9)
+    run_a, run_b = fixed.run(), mounted.run()  # compiled kernels against the Python path
+    assert run_a.stop_reason is None and run_b.stop_reason is None
+    np.testing.assert_allclose(run_b["p_v"], run_a["p_v"], rtol=0, atol=1e-6)

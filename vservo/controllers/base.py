@@ -115,12 +115,17 @@ class ControllerContext:
         controller believes them, on the nominal robot (:class:`~vservo.model.scene.PointScene`).
     q0 : np.ndarray, optional
         The measured joint positions at t = 0 [rad].
+    camera_frame : str
+        For sphere loops: the frame the camera is fixed in (``"universe"``, the world, unless
+        it rides the arm: then the target's kinematics relative to that frame replace the
+        world ones, :meth:`~vservo.model.robot.Robot.target_kinematics` with ``frame_id``).
     """
 
     robot: Robot
     initial_features: np.ndarray | None = None
     scene: Any = None
     q0: np.ndarray | None = None
+    camera_frame: str = "universe"
 
     @property
     def n(self) -> int:
@@ -310,6 +315,9 @@ class KinematicController(Controller):
     whose features the experiment's target does not give."""
     u_dot_exact: ClassVar[bool] = True
     """``u̇`` is the exact rate of ``u`` along the known rates (checked by check_controller)."""
+    camera_mounts: ClassVar[bool] = False
+    """A sphere loop that handles a camera on a robot frame (``ControllerContext.camera_frame``);
+    the runner refuses the others with such a camera."""
 
     @abstractmethod
     def compute(

@@ -57,7 +57,7 @@ Both safeguards can be combined as a list. ``u̇`` is exact for whatever is enab
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -111,6 +111,10 @@ def _S_dot(r_o: np.ndarray, r_o_dot: np.ndarray, a: float, a_dot: float) -> np.n
 class IndirectAdaptiveIBVS(KinematicController):
     """The paper's indirect adaptive kinematic loop (observer + adaptation + projection).
 
+    With the camera on a robot frame (eye-in-hand; ``ControllerContext.camera_frame``) the
+    law is unchanged, with the target's kinematics relative to that frame (the
+    ``camera_only`` parameterization; docs/math.md §9).
+
     Parameters
     ----------
     a_perp0, a_z0 : array_like
@@ -148,6 +152,8 @@ class IndirectAdaptiveIBVS(KinematicController):
         controller's own estimate ``ȧ_c ≈ −2 a_c^{3/2} ĵ_z θ̇`` (eq. 8 with ``β J_z ≈ ĵ_z``),
         for a camera that gives no area rate. It enters only u̇ (via ν̇ and d/dt Ĵ*).
     """
+
+    camera_mounts: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -196,6 +202,10 @@ class IndirectAdaptiveIBVS(KinematicController):
                 self.regressor_ = make_kinematic_regressor(self.parameterization, ctx.robot)
             except ValueError as exc:
                 raise ParameterError("parameterization", str(exc)) from exc
+        try:
+            self.regressor_.in_frame(ctx.camera_frame)
+        except ValueError as exc:
+            raise ParameterError("parameterization", str(exc)) from exc
         reg = self.regressor_
         self.n_ = ctx.n
         p, q = reg.n_perp, reg.n_z

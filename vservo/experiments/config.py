@@ -311,21 +311,46 @@ def load_robot(sec: Section) -> Robot:
         raise sec.error(exc.key, str(exc)) from None
 
 
+def camera_frame(sec: Section, robot: Robot) -> str:
+    """The frame ``camera:`` is fixed in: ``mount.frame``, checked on ``robot``, or the world."""
+    if "mount" not in sec.data:
+        return WORLD_FRAME
+    msec = sec.section("mount")
+    frame = msec.get("frame")
+    if not isinstance(frame, str):
+        raise msec.error("frame", f"expected a frame name, got {frame!r}")
+    try:
+        robot.frame_id(frame)
+    except RobotError as exc:
+        raise msec.error("frame", str(exc)) from None
+    return frame
+
+
 def parse_camera(sec: Section, target_position: np.ndarray | None = None) -> Camera:
     """``camera:`` → Camera.
 
     ``rotation`` is ``[[axis, degrees], ...]`` (composed left to right), a 3×3 matrix, or
     ``{look_at: [x, y, z], up: [0, 0, 1]}`` (optical axis toward a point of the base frame;
-    ``look_at: target`` aims at ``target_position``, the target at ``q0``).
+    ``look_at: target`` aims at ``target_position``, the target at ``q0``). Or, for a camera
+    on a robot frame (eye-in-hand), ``mount: {frame, rotation, position}``: the pose in that
+    frame (``rotation`` frame → camera, ``position`` the optical centre), and then
+    ``target_position`` is the target relative to the frame (:func:`camera_frame`).
     """
-    sec.check_keys(("focal", "position", "rotation"), ("principal_point", "image_bounds"))
+    if "mount" in sec.data:
+        sec.check_keys(("focal", "mount"), ("principal_point", "image_bounds"))
+        pose = sec.section("mount")
+        pose.check_keys(("frame", "position"), ("rotation",))
+        frame = pose.get("frame")
+    else:
+        sec.check_keys(("focal", "position", "rotation"), ("principal_point", "image_bounds"))
+        frame, pose = WORLD_FRAME, sec
     focal = sec.vector("focal", 2)
     principal = sec.vector("principal_point", 2, default=[0.0, 0.0])
-    position = sec.vector("position", 3)
-    rot = sec.get("rotation")
+    position = pose.vector("position", 3)
+    rot = pose.get("rotation", _IDENTITY)
     try:
         if isinstance(rot, dict):
-            rsec = Section.of(sec, rot, "rotation", sec.file)
+            rsec = Section.of(pose, rot, "rotation", sec.file)
             rsec.check_keys(("look_at",), ("up",))
             up = rsec.vector("up", 3, [0.0, 0.0, 1.0])
             if rsec.get("look_at") == "target":
@@ -349,11 +374,12 @@ def parse_camera(sec: Section, target_position: np.ndarray | None = None) -> Cam
                     f"got {rot!r}"
                 )
     except (TypeError, ValueError) as exc:
-        raise sec.error("rotation", str(exc)) from None
+        raise pose.error("rotation", str(exc)) from None
     try:
-        return Camera(focal, principal, R, position, sec.get("image_bounds"))
+        return Camera(focal, principal, R, position, sec.get("image_bounds"), frame)
     except CameraError as exc:
-        raise sec.error(exc.key or "rotation", str(exc)) from None
+        where = pose if exc.key in ("rotation", "position", "frame", None) else sec
+        raise where.error(exc.key or "rotation", str(exc)) from None
 
 
 def _rotation_value(sec: Section, key: str) -> np.ndarray:

@@ -21,6 +21,7 @@ from vservo.controllers.registry import RegistryError, make_controller, resolve
 from vservo.experiments.config import (
     ConfigError,
     Section,
+    camera_frame,
     load_robot,
     load_yaml,
     parse_actuation,
@@ -34,7 +35,7 @@ from vservo.experiments.config import (
     target_type,
 )
 from vservo.experiments.priors import resolve_loop_vectors
-from vservo.model.camera import Camera, CameraError, SphereTarget
+from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.reference import ConstantFeatures, SumOfSines
 from vservo.model.robot import Robot
 from vservo.model.scene import PointScene
@@ -81,6 +82,11 @@ class Experiment:
     kinematic_lag: float = 0.0
     scene: PointScene | None = None
     """The image-point scene (then ``camera`` and ``target`` are None), or None: the sphere."""
+
+    def target_position(self, q: np.ndarray) -> np.ndarray:
+        """The sphere's centre at ``q`` in the camera's frame [m]: the base frame, or the
+        robot frame the camera rides (relative to it, in its coordinates)."""
+        return _target_in(self.plant, np.asarray(q, float), self.camera.frame)
 
     def runner(self) -> CascadeRunner:
         """A runner with freshly cloned (unconfigured) controllers and this experiment's
@@ -146,9 +152,17 @@ def _initial_features(
 ) -> np.ndarray | None:
     """Features ``[x, y, a]`` at ``q0`` under the ideal law (7), or None if not in front."""
     try:
-        return camera.features(plant.target_position(q0), target.beta_for(camera))
+        return camera.features(_target_in(plant, q0, camera.frame), target.beta_for(camera))
     except CameraError:
         return None
+
+
+def _target_in(plant: Robot, q0: np.ndarray, frame: str) -> np.ndarray:
+    """The target at ``q0`` in the camera's frame (the world, or the frame it rides) [m]."""
+    if frame == WORLD_FRAME:
+        return plant.target_position(q0)
+    zero = np.zeros(plant.n)
+    return plant.target_kinematics(q0, zero, plant.new_data(), frame_id=plant.frame_id(frame)).p
 
 
 def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
@@ -276,7 +290,8 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
         camera = target = None
         reference = parse_set_point(top.section("reference"), scene)
     else:
-        camera = parse_camera(top.section("camera"), plant.target_position(q0))
+        frame = camera_frame(top.section("camera"), plant)
+        camera = parse_camera(top.section("camera"), _target_in(plant, q0, frame))
         target = parse_target(top.section("target"))
         reference = parse_reference(
             top.section("reference"), _initial_features(top, plant, q0, camera, target)

@@ -19,8 +19,9 @@ Kinematic loop (any loop with a ``parameterization`` and ``a_perp0``/``a_z0``)::
 ``rotate`` is also ``[[axis, degrees], ...]`` (x/y/z of ``frame``, composed left to right).
 With ``R`` the true base → camera rotation and ``Q`` the rotation, the prior camera has
 ``R̂ = Qᵀ R`` (``frame: camera``, the default: ``Q`` about the camera's own axes, z = optical
-axis) or ``R̂ = R Qᵀ`` (``frame: world``). ``beta`` is ``radius`` (β̂ = 1/(r √(π f̂α_x f̂α_y))
-with the target's true radius), a number, or absent with ``beta_scale`` (default 1: β̂ = β).
+axis) or ``R̂ = R Qᵀ`` (``frame: world``; for a camera on a robot frame, that frame).
+``beta`` is ``radius`` (β̂ = 1/(r √(π f̂α_x f̂α_y)) with the target's true radius), a
+number, or absent with ``beta_scale`` (default 1: β̂ = β).
 Then ``(a_perp0, a_z0) = regressor.true_parameters(prior camera, β̂, nominal robot)``.
 
 Dynamic loop (any loop with a ``regressor`` and ``a_d0``)::

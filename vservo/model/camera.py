@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 __all__ = [
+    "WORLD_FRAME",
     "Camera",
     "CameraError",
     "SphereTarget",
@@ -161,9 +162,13 @@ def _float_array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> np.ndar
     return array
 
 
+WORLD_FRAME = "universe"
+"""The name of the world (base) frame in every Pinocchio model."""
+
+
 @dataclass(frozen=True, eq=False)
 class Camera:
-    """Pinhole camera fixed in the base frame.
+    """Pinhole camera fixed in the base frame, or in a frame of the robot (eye-in-hand).
 
     Parameters
     ----------
@@ -178,6 +183,11 @@ class Camera:
         Optical centre ``p_bc`` in the base frame [m].
     image_bounds : (2, 2) array_like or None
         ``[[x_min, x_max], [y_min, y_max]]`` [px] for :meth:`visibility`; None = unbounded.
+    frame : str
+        The frame the camera is fixed in (default :data:`WORLD_FRAME`). On a robot frame F
+        (eye-in-hand), ``rotation`` is F → camera, ``position`` the optical centre in F, and
+        every "base frame" position given to the methods is the target relative to F, in F's
+        coordinates (:meth:`~vservo.model.robot.Robot.target_kinematics` with ``frame_id``).
 
     Attributes
     ----------
@@ -197,8 +207,11 @@ class Camera:
     rotation: np.ndarray
     position: np.ndarray
     image_bounds: np.ndarray | None = None
+    frame: str = WORLD_FRAME
 
     def __post_init__(self) -> None:
+        if not isinstance(self.frame, str) or not self.frame:
+            raise CameraError(f"camera frame must be a frame name, got {self.frame!r}", key="frame")
         focal = _float_array("focal", self.focal, (2,))
         if np.any(focal <= 0.0):
             raise CameraError(

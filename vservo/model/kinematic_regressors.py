@@ -32,7 +32,7 @@ import numpy as np
 
 from vservo.kernels import compiled as kernels
 from vservo.model.basis import BasisError, independent_columns
-from vservo.model.camera import Camera
+from vservo.model.camera import WORLD_FRAME, Camera
 from vservo.model.robot import Robot
 from vservo.plugins import Registry
 
@@ -82,11 +82,30 @@ class KinematicRegressor(ABC):
     n_z: int
     perp_names: list[str]
     z_names: list[str]
+    mountable: bool = False
+    """Whether the family holds for a camera on a robot frame (:meth:`in_frame`)."""
 
     def __init__(self, robot: Robot) -> None:
         self.robot = robot
         self.n = robot.n
         self._data = robot.new_data()
+        self.frame = WORLD_FRAME
+        self._frame_id: int | None = None
+
+    def in_frame(self, frame: str) -> None:
+        """Take the camera as fixed in the robot frame ``frame`` (eye-in-hand): ``J`` becomes
+        the target's Jacobian relative to that frame, ``J_r`` (docs/math.md §9), and the
+        camera's rotation is the hand-eye one. Only for a :attr:`mountable` family."""
+        if frame == WORLD_FRAME:
+            self.frame, self._frame_id = frame, None
+            return
+        if not self.mountable:
+            raise RegressorError(
+                f"{type(self).__name__} assumes a camera fixed in the world; for a camera on "
+                f"the robot frame {frame!r} use camera_only (the kinematics known)"
+            )
+        self._frame_id = self.robot.frame_id(frame)
+        self.frame = frame
 
     @abstractmethod
     def tensors(self, q: np.ndarray, v: np.ndarray) -> Tensors:
@@ -158,6 +177,7 @@ class CameraOnly(KinematicRegressor):
 
     n_perp = 6
     n_z = 3
+    mountable = True
 
     def __init__(self, robot: Robot) -> None:
         super().__init__(robot)
@@ -168,7 +188,9 @@ class CameraOnly(KinematicRegressor):
 
     def tensors(self, q: np.ndarray, v: np.ndarray) -> Tensors:
         """See :meth:`KinematicRegressor.tensors`; one Pinocchio pass for J and J̇."""
-        kin = self.robot.target_kinematics(q, v, self._data, jacobian=True, jacobian_dot=True)
+        kin = self.robot.target_kinematics(
+            q, v, self._data, jacobian=True, jacobian_dot=True, frame_id=self._frame_id
+        )
         J, J_dot = kin.J, kin.J_dot
         B = np.zeros((2, 2, 6, self.n))
         B[0, 0, :3] = B[0, 1, 3:] = J

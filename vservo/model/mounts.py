@@ -44,13 +44,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from vservo.model.camera import CameraError
+from vservo.model.camera import WORLD_FRAME, CameraError
 from vservo.model.robot import Robot
 
 __all__ = ["WORLD_FRAME", "CameraMount", "TargetMount", "View", "ViewKinematics"]
-
-WORLD_FRAME = "universe"
-"""The name of the world (base) frame in every Pinocchio model: a mount on it never moves."""
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _ROTATION_TOL = 1e-9

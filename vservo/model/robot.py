@@ -39,6 +39,11 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 TARGET_FRAME = "vservo_target"
 
 
+def _skew(w: np.ndarray) -> np.ndarray:
+    """``[w]×``, the cross-product matrix: ``[w]× x = w × x``."""
+    return np.array(((0.0, -w[2], w[1]), (w[2], 0.0, -w[0]), (-w[1], w[0], 0.0)))
+
+
 def _locked_q(source: str, name: str, joint: pin.JointModel, value) -> np.ndarray:
     """The configuration entries of a locked joint from its ``lock_configuration`` value.
 
@@ -87,7 +92,8 @@ class TargetKinematics:
     Attributes
     ----------
     q, v : (n,) joint positions [rad] and velocities [rad/s].
-    p : (3,) target position in the base frame [m].
+    p : (3,) target position in the base frame [m] (or relative to a frame, in its coordinates:
+        :meth:`Robot.target_kinematics` with ``frame_id``).
     p_dot : (3,) target velocity ``J q̇`` [m/s].
     J : (3, n) translational Jacobian, or None when not requested.
     J_dot : (3, n) its time derivative along ``v``, or None when not requested.
@@ -414,6 +420,7 @@ class Robot:
         *,
         jacobian: bool = False,
         jacobian_dot: bool = False,
+        frame_id: int | None = None,
     ) -> TargetKinematics:
         """Target position, velocity and (optionally) Jacobian and its rate, in one pass.
 
@@ -421,7 +428,21 @@ class Robot:
 
         ``J_dot`` is the time derivative of J along v, so that the target's classical
         acceleration is ``p̈ = J q̈ + J̇ q̇``.
+
+        With ``frame_id`` (a frame of the model, e.g. the one a camera is mounted on, from
+        :meth:`frame_id`) every quantity is of the target **relative to that frame**, in its
+        coordinates: with the frame's pose ``(R_F, o_F)``, its velocity ``v_F``, angular
+        velocity ``ω_F`` and Jacobian rows ``J_vF``, ``J_ωF`` (world-aligned), and
+        ``d = p − o_F``::
+
+            r = R_Fᵀ d,   ṙ = R_Fᵀ (ṗ − v_F − ω_F × d) = J_r q̇,
+            J_r = R_Fᵀ A,  A = J − J_vF + [d]× J_ωF,   J̇_r = R_Fᵀ (Ȧ − [ω_F]× A),
+            Ȧ = J̇ − J̇_vF + [ḋ]× J_ωF + [d]× J̇_ωF,   ḋ = ṗ − v_F.
+
+        For a frame fixed in the world this is the target in that frame's coordinates.
         """
+        if frame_id is not None:
+            return self._relative_kinematics(q, v, data, frame_id, jacobian, jacobian_dot)
         model, fid = self.model, self.target_frame_id
         if jacobian_dot:
             pin.computeJointJacobiansTimeVariation(model, data, q, v)
@@ -443,6 +464,55 @@ class Robot:
             p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
         p = data.oMf[fid].translation.copy()
         return TargetKinematics(q, v, p, p_dot, J, J_dot, data)
+
+    def frame_id(self, name: str) -> int:
+        """The id of the frame ``name`` (``"universe"`` is the world); RobotError naming the
+        frames when there is none, or several."""
+        model = self.model
+        named = [f for f in model.frames if f.name == name]
+        if len(named) != 1:
+            frames = [f.name for f in model.frames]
+            what = "no frame" if not named else f"{len(named)} frames named"
+            raise RobotError(
+                f"robot {self.source!r} has {what} {name!r}.{_did_you_mean(name, frames)} "
+                f"Available frames: {', '.join(frames)}",
+                key="frame",
+            )
+        return model.getFrameId(name)
+
+    def _relative_kinematics(self, q, v, data, frame_id, jacobian, jacobian_dot):
+        """:meth:`target_kinematics` relative to the frame ``frame_id`` (its docstring)."""
+        model, tid = self.model, self.target_frame_id
+        if jacobian_dot:
+            pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        pin.forwardKinematics(model, data, q, v)
+        if jacobian and not jacobian_dot:
+            pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, frame_id)
+        pin.updateFramePlacement(model, data, tid)
+        R = data.oMf[frame_id].rotation
+        d = data.oMf[tid].translation - data.oMf[frame_id].translation
+        vel = pin.getFrameVelocity(model, data, frame_id, _LWA)
+        v_F, w_F = vel.linear, vel.angular
+        p_dot = pin.getFrameVelocity(model, data, tid, _LWA).linear
+        d_dot = p_dot - v_F
+        r = R.T @ d
+        r_dot = R.T @ (d_dot - np.cross(w_F, d))
+        J_r = J_r_dot = None
+        if jacobian or jacobian_dot:
+            JF = pin.getFrameJacobian(model, data, frame_id, _LWA)
+            A = pin.getFrameJacobian(model, data, tid, _LWA)[:3] - JF[:3] + _skew(d) @ JF[3:]
+            J_r = R.T @ A
+            if jacobian_dot:
+                JF_dot = pin.getFrameJacobianTimeVariation(model, data, frame_id, _LWA)
+                A_dot = (
+                    pin.getFrameJacobianTimeVariation(model, data, tid, _LWA)[:3]
+                    - JF_dot[:3]
+                    + _skew(d_dot) @ JF[3:]
+                    + _skew(d) @ JF_dot[3:]
+                )
+                J_r_dot = R.T @ (A_dot - _skew(w_F) @ A)
+        return TargetKinematics(q, v, r, r_dot, J_r, J_r_dot, data)
 
     def target_position(self, q: np.ndarray) -> np.ndarray:
         """Target position ``k(q)`` in the base frame [m]."""

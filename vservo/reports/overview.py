@@ -15,6 +15,7 @@ import pinocchio as pin
 
 from vservo.controllers.base import StopSimulation
 from vservo.experiments.experiment import Experiment
+from vservo.model.camera import WORLD_FRAME
 
 __all__ = ["overview"]
 
@@ -39,12 +40,18 @@ def _vector(values: np.ndarray, unit: str = "") -> str:
 
 
 def _sphere_start(exp: Experiment) -> list[str]:
-    p0 = exp.plant.target_position(exp.q0)  # in view: experiment_from_dict checked it
+    p0 = exp.target_position(exp.q0)  # in view: experiment_from_dict checked it
     beta = exp.target.beta_for(exp.camera)
     s0 = exp.camera.features(p0, beta)
     p_d = exp.reference(0.0)[0]
+    frame = exp.camera.frame
+    where = (
+        "in the base frame"
+        if frame == WORLD_FRAME
+        else f"relative to {frame!r}, which the camera rides (eye-in-hand)"
+    )
     return [
-        f"target at q0: {_vector(p0, 'm')} in the base frame",
+        f"target at q0: {_vector(p0, 'm')} {where}",
         f"initial features: x = {s0[0]:.2f} px, y = {s0[1]:.2f} px, a = {s0[2]:.2f} px² "
         f"(in view; β = {beta:.6g} 1/(m·px), depth {1.0 / (beta * np.sqrt(s0[2])):.4f} m)",
         f"reference at t = 0: {_vector(p_d)} (minus the features: {_vector(p_d - s0)})",

@@ -31,7 +31,7 @@ import pinocchio as pin
 from vservo.controllers.base import DynamicInput, VelocityReference
 from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
 from vservo.kernels import compiled as kernels
-from vservo.model.camera import Camera
+from vservo.model.camera import WORLD_FRAME, Camera
 from vservo.model.kinematic_regressors import Paper3R
 from vservo.model.reference import SumOfSines
 from vservo.model.robot import TargetKinematics
@@ -79,6 +79,7 @@ class CompiledRHS:
             and type(kin) is IndirectAdaptiveIBVS
             and kin.kernel_ is not None
             and type(runner.camera) is Camera
+            and runner.camera.frame == WORLD_FRAME
             and type(runner.reference) is SumOfSines
         )
         return cls(runner) if eligible else None

@@ -47,7 +47,7 @@ from vservo.controllers.base import (
     StopSimulation,
 )
 from vservo.experiments.provenance import provenance
-from vservo.model.camera import Camera, CameraError, SphereTarget
+from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.reference import SumOfSines
 from vservo.model.robot import Robot
 from vservo.model.scene import PointScene
@@ -146,6 +146,12 @@ class CascadeRunner:
                 f"features but the target gives {wanted}"
             )
         self.camera = camera
+        if camera is not None and camera.frame != WORLD_FRAME and not type(kinematic).camera_mounts:
+            raise ValueError(
+                f"kinematic loop {type(kinematic).__name__} assumes a camera fixed in the "
+                f"world; the camera rides the robot frame {camera.frame!r} (use "
+                "indirect_adaptive_ibvs with the camera_only parameterization)"
+            )
         self.reference = reference
         self.kinematic = kinematic
         self.dynamic = dynamic

@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from vservo.controllers.base import ControllerContext, KinematicInput, PointInput
-from vservo.model.camera import Camera, CameraError, SphereTarget
+from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.robot import Robot
 from vservo.model.scene import PointScene
 from vservo.simulation.sensing import (
@@ -89,6 +89,7 @@ class SphereSensor:
         data: pin.Data,
     ) -> None:
         self.plant, self.camera, self.options, self.data = plant, camera, options, data
+        self.frame_id = None if camera.frame == WORLD_FRAME else plant.frame_id(camera.frame)
         self.beta = target.beta_for(camera)
         self.radius = target.radius_for(camera)
         self._exact = options.projection == "exact"
@@ -104,22 +105,30 @@ class SphereSensor:
             return exact_sphere_features(self.camera, p_b, p_b_dot, self.radius)
         return self.camera.measure(p_b, p_b_dot, self.beta)
 
+    def kinematics(self, q: np.ndarray, v: np.ndarray):
+        """The plant's target position and velocity in the camera's frame (the world, or the
+        robot frame a mounted camera rides)."""
+        return self.plant.target_kinematics(q, v, self.data, frame_id=self.frame_id)
+
     def measure(self, q: np.ndarray, v: np.ndarray):
         """``(s, ȧ_c, target kinematics)`` of the plant at ``(q, v)``."""
-        kin = self.plant.target_kinematics(q, v, self.data)
+        kin = self.kinematics(q, v)
         s, a_dot = self.true_features(kin.p, kin.p_dot)
         return s, a_dot, kin
 
     def visibility(self, q: np.ndarray, v: np.ndarray) -> str | None:
         """None when the sphere's centre is imaged at ``q``, else why not."""
-        return self.camera.visibility(self.plant.target_kinematics(q, v, self.data).p)
+        return self.camera.visibility(self.kinematics(q, v).p)
 
     def context(self, nominal: Robot, q0: np.ndarray, v0: np.ndarray) -> ControllerContext:
-        """What the controllers are configured with: the nominal robot and the features at
-        ``q0`` under law (7) (the tracker's first frame, whatever the projection)."""
-        kin = self.plant.target_kinematics(q0, v0, self.data)
+        """What the controllers are configured with: the nominal robot, the features at ``q0``
+        under law (7) (the tracker's first frame, whatever the projection) and the frame the
+        camera is fixed in."""
+        kin = self.kinematics(q0, v0)
         return ControllerContext(
-            nominal, initial_features=self.camera.measure(kin.p, kin.p_dot, self.beta)[0]
+            nominal,
+            initial_features=self.camera.measure(kin.p, kin.p_dot, self.beta)[0],
+            camera_frame=self.camera.frame,
         )
 
     @staticmethod
@@ -136,7 +145,7 @@ class SphereSensor:
     def true_signals(self, q, v, s_d) -> tuple[dict[str, Any], bool]:
         """:meth:`signals` at a state where the target may not be imaged (then the features
         are NaN), and whether it is."""
-        kin = self.plant.target_kinematics(q, v, self.data)
+        kin = self.kinematics(q, v)
         visible = self.camera.visibility(kin.p) is None
         try:
             s = self.true_features(kin.p, kin.p_dot)[0] if visible else None
@@ -157,7 +166,7 @@ class SphereSensor:
         """The frame taken at ``t`` of the plant at ``(q, v)``; None when the target is not
         visible in it."""
         opt = self.options
-        kin = self.plant.target_kinematics(q, v, self.data)
+        kin = self.kinematics(q, v)
         if self.camera.visibility(kin.p) is not None:
             return None
         try:

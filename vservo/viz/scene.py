@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from vservo.model.camera import Camera, SphereTarget
+from vservo.model.camera import WORLD_FRAME, Camera, SphereTarget
 from vservo.model.robot import Robot
 from vservo.simulation.results import Result
 
@@ -371,6 +371,12 @@ class Scene:
             robot = robot or exp.plant
             camera = camera or exp.camera
             target = target or exp.target
+        if camera.frame != WORLD_FRAME:
+            raise VizError(
+                f"the sphere replay draws a camera fixed in the world; this run's camera rides "
+                f"the robot frame {camera.frame!r} (eye-in-hand), which it does not draw yet. "
+                "The image-point replay draws mounted cameras; plots (--plot) show this run"
+            )
         self.result = result
         self.robot = robot
         self.camera = camera
