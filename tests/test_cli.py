@@ -346,16 +346,6 @@ def test_missing_viz_extra_is_reported_before_the_run(tmp_path, monkeypatch, cap
     assert not (tmp_path / "o").exists()  # nothing was simulated
 
 
-def test_a_replay_of_an_eye_in_hand_sphere_is_refused_before_the_run(tmp_path, capsys):
-    from vservo import cli
-
-    out = tmp_path / "o"
-    code = cli.main(["run", "ur5_eye_in_hand_sphere.yaml", "--html", "x.html", "--out", str(out)])
-    assert code == 2
-    assert "does not draw a camera on a robot frame yet" in capsys.readouterr().err
-    assert not out.exists()  # nothing was simulated
-
-
 def test_same_config_twice_gives_a_bit_identical_result(work: Path) -> None:
     """Two processes, one config (the UR5 scene: base parameters, priors by meaning)."""
     data, _ = load_yaml("ur5_camera_only.yaml")

@@ -363,3 +363,41 @@ def test_eye_in_hand_point_replay_renders_offline(browser_context, tmp_path):
     finally:
         page.close()
     assert np.linalg.norm(centres[SEEK_TIME] - centres[0.0]) > 0.02  # the camera moved with the arm
+
+
+def test_eye_in_hand_sphere_replay_renders_offline(browser_context, tmp_path):
+    """The paper's sphere with the camera on the hand: the camera's visuals ride the flange
+    (the node moves by the camera's motion since the first frame), the sphere stays where it
+    is on the table, and each image marker lies on the moving image plane, on the ray of its
+    pixel through the camera of that frame."""
+    exp = load_experiment("ur5_eye_in_hand_sphere.yaml")
+    exp.duration = 1.5
+    result = exp.run()
+    assert result.stop_reason is None
+    html = export_html(result, tmp_path / "eye_in_hand_sphere.html")
+    scene = Scene(result)
+    assert scene.mounted and not _external_urls(html.read_text(encoding="utf-8"))
+    page = browser_context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    moved = []
+    try:
+        page.goto(html.resolve().as_uri())
+        page.wait_for_function("window.vservoReady === true", timeout=30_000)
+        for t in (0.0, SEEK_TIME):
+            page.evaluate(JS_SEEK, t)
+            k = round(t * scene.fps)
+            page.wait_for_function(f"window.vservoImageFrame === {k}", timeout=10_000)
+            camera = np.array(page.evaluate(JS_NODE_POSITION, ["vservo", "camera"]))
+            np.testing.assert_allclose(camera, scene.camera_motion(k)[:3, 3], atol=1e-6)
+            sphere = np.array(page.evaluate(JS_NODE_POSITION, ["vservo", "target"]))
+            np.testing.assert_allclose(sphere, exp.plant.target_offset, atol=1e-6)
+            marker = np.array(page.evaluate(JS_NODE_POSITION, ["vservo", "image", "centroid"]))
+            xy, z = scene.frames.cameras[k].project(marker)  # the frame's own camera
+            np.testing.assert_allclose(xy, scene.frames.image["centroid"][k], atol=1e-4)
+            assert z == pytest.approx(scene.image_depth, rel=1e-6)
+            moved.append(scene.frames.cameras[k].position)
+        assert not errors, errors
+    finally:
+        page.close()
+    assert np.linalg.norm(moved[1] - moved[0]) > 0.003  # it moved with the arm (6.1 mm in 1 s)

@@ -32,7 +32,6 @@ from vservo import __version__
 from vservo.experiments.config import ConfigError, load_yaml
 from vservo.experiments.experiment import experiment_from_dict
 from vservo.experiments.output import claim_folder, safe_name
-from vservo.model.camera import WORLD_FRAME
 from vservo.simulation.results import Result
 
 __all__ = ["main"]
@@ -159,12 +158,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     exp = experiment_from_dict(data, label)
     if (args.viz or args.html) and (missing := _viz_missing()):
         sys.stderr.write(f"vservo: error: {missing}\n")  # before the run, not after it
-        return 2
-    if (args.viz or args.html) and exp.camera is not None and exp.camera.frame != WORLD_FRAME:
-        sys.stderr.write(
-            f"vservo: error: --viz/--html: the sphere replay does not draw a camera on a robot "
-            f"frame yet (this one rides {exp.camera.frame!r}); run with --plot instead\n"
-        )
         return 2
     with claim_folder(args.out, exp.name, args.force) as out:
         return _run_into(args, exp, out)

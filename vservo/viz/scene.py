@@ -11,8 +11,10 @@ Contents (Meshcat paths under ``/meshcat``):
   mesh copy (``meshPath`` cleared: complete UR5 visuals, 3× smaller files), or, for a robot
   without visuals (the paper 3R), cylinders between joint origins, joint spheres and a post;
 * ``vservo/target`` — the sphere at its true radius (``SphereTarget.radius_for(camera)``);
-* ``vservo/model/camera/*`` — the camera frustum (edges to the image border at a display depth),
-  its optical axis and the image plane with the image border;
+* ``vservo/camera/*`` — the camera frustum (edges to the image border at a display depth),
+  its optical axis and the image plane with the image border; a camera on a robot frame
+  (eye-in-hand) is drawn at its first pose and the node moves with it frame by frame
+  (:meth:`Scene.camera_motion`);
 * ``vservo/image/{centroid,reference,estimate}`` — the measured centroid ``p_v[:2]``, the
   reference ``p_d[:2]`` and the observer estimate ``p_xyo`` drawn on that image plane;
 * ``vservo/paths/{travelled,desired}`` — the target's path and the desired path: ``p_d``
@@ -25,6 +27,7 @@ Colours: centroid / travelled path red, reference / desired path green, estimate
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -204,6 +207,9 @@ class Frames:
     p_desired : (F, 3) desired target point: ``p_d`` back-projected at the current depth [m].
     image : dict name → (F, 2) pixels: ``centroid`` (p_v), ``reference`` (p_d) and, when
         recorded, ``estimate`` (p_xyo) [px].
+    cameras : list of Camera
+        The camera in the base frame at each frame: the same one for a fixed camera; for one
+        on a robot frame (eye-in-hand), posed by that frame at ``q``.
     """
 
     t: np.ndarray
@@ -211,6 +217,7 @@ class Frames:
     p: np.ndarray
     p_desired: np.ndarray
     image: dict[str, np.ndarray]
+    cameras: list[Camera]
 
     def __len__(self) -> int:
         return len(self.t)
@@ -223,11 +230,30 @@ def _interp(t_new: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
     return out.reshape((len(t_new), *values.shape[1:]))
 
 
-def sample_frames(result: Result, camera: Camera, fps: float = DEFAULT_FPS) -> Frames:
+def world_camera(camera: Camera, robot: Robot, q: np.ndarray, data: pin.Data) -> Camera:
+    """The camera in the base frame at ``q``: itself when fixed in the world; on a robot frame
+    F (pose ``R_f, o_f``), rotation ``R_cf R_fᵀ`` and optical centre ``o_f + R_f c_f``."""
+    if camera.frame == WORLD_FRAME:
+        return camera
+    pin.framesForwardKinematics(robot.model, data, q)
+    placement = data.oMf[robot.frame_id(camera.frame)]
+    R_f, o_f = placement.rotation, placement.translation
+    return dataclasses.replace(
+        camera,
+        rotation=camera.rotation @ R_f.T,
+        position=o_f + R_f @ camera.position,
+        frame=WORLD_FRAME,
+    )
+
+
+def sample_frames(
+    result: Result, camera: Camera, fps: float = DEFAULT_FPS, robot: Robot | None = None
+) -> Frames:
     """Resample a result at ``fps`` frames per second (linear interpolation between samples).
 
     Frame k is at ``t = k / fps``; frames that coincide with recorded samples carry them
-    exactly.
+    exactly. A camera on a robot frame needs the ``robot`` (the plant) to pose it and the
+    target in the base frame at every frame.
     """
     if not (math.isfinite(fps) and fps > 0):
         raise VizError(f"fps must be > 0, got {fps!r}")
@@ -245,14 +271,25 @@ def sample_frames(result: Result, camera: Camera, fps: float = DEFAULT_FPS) -> F
     n_frames = math.floor((t[-1] - t[0]) * fps + 1e-9) + 1
     times = t[0] + np.arange(n_frames) / fps
     q = _interp(times, t, result["q"])
-    p = _interp(times, t, result["p"])
     p_v = _interp(times, t, result["p_v"])
     p_d = _interp(times, t, result["p_d"])
     image = {"centroid": p_v[:, :2], "reference": p_d[:, :2]}
     if "p_xyo" in result:
         image["estimate"] = _interp(times, t, result["p_xyo"])
-    p_desired = back_project(camera, p_d[:, :2], depth_of(camera, p))
-    return Frames(times, q, p, p_desired, image)
+    if camera.frame == WORLD_FRAME:
+        p = _interp(times, t, result["p"])
+        cameras = [camera] * len(times)
+        p_desired = back_project(camera, p_d[:, :2], depth_of(camera, p))
+    else:  # the recorded p is relative to the camera's frame: pose both in the base frame
+        if robot is None:
+            raise VizError(f"a camera on the robot frame {camera.frame!r} needs the robot")
+        data = robot.new_data()
+        cameras = [world_camera(camera, robot, qk, data) for qk in q]
+        p = np.array([robot.target_position(qk) for qk in q])
+        p_desired = np.array(
+            [back_project(cam, p_d[k, :2], depth_of(cam, p[k])) for k, cam in enumerate(cameras)]
+        )
+    return Frames(times, q, p, p_desired, image, cameras)
 
 
 # ---------------------------------------------------------------------------- scene
@@ -371,21 +408,22 @@ class Scene:
             robot = robot or exp.plant
             camera = camera or exp.camera
             target = target or exp.target
-        if camera.frame != WORLD_FRAME:
-            raise VizError(
-                f"the sphere replay draws a camera fixed in the world; this run's camera rides "
-                f"the robot frame {camera.frame!r} (eye-in-hand), which it does not draw yet. "
-                "The image-point replay draws mounted cameras; plots (--plot) show this run"
-            )
         self.result = result
         self.robot = robot
-        self.camera = camera
-        self.target = target
+        self.mounted = camera.frame != WORLD_FRAME
         self.fps = float(fps)
-        self.frames = sample_frames(result, camera, fps)
+        self.frames = sample_frames(result, camera, fps, robot)
+        self.camera = self.frames.cameras[0]  # in the base frame, at the first frame
+        self.target = target
         self.visual_model = _visuals(robot, meshes)
         self.radius = target.radius_for(camera)
-        depths = depth_of(camera, self.frames.p)
+        if self.mounted:
+            depths = np.array(
+                [depth_of(c, p) for c, p in zip(self.frames.cameras, self.frames.p, strict=True)]
+            )
+        else:
+            depths = depth_of(self.camera, self.frames.p)
+        self.depths = depths
         self.image_depth = 0.35 * float(np.nanmedian(depths)) if np.any(depths > 0) else 0.3
         self.border = image_border(camera, *self.frames.image.values())
         self._pin = None
@@ -396,10 +434,24 @@ class Scene:
         return self.camera.principal_point
 
     # ------------------------------------------------------------------ geometry helpers
-    def image_point(self, xy: np.ndarray) -> np.ndarray:
-        """Where pixel(s) ``xy`` lie on the displayed image plane, base frame [m]."""
+    def image_point(self, xy: np.ndarray, k: int = 0) -> np.ndarray:
+        """Where pixel(s) ``xy`` lie on the displayed image plane at frame ``k``, base frame
+        [m] (the plane moves with a camera on the robot)."""
         xy = np.asarray(xy, float)
-        return back_project(self.camera, xy, np.full(xy.shape[:-1], self.image_depth))
+        camera = self.frames.cameras[k]
+        return back_project(camera, xy, np.full(xy.shape[:-1], self.image_depth))
+
+    def camera_motion(self, k: int) -> np.ndarray:
+        """The 4×4 rigid motion taking the camera at the first frame to frame ``k`` (the
+        identity for a fixed camera): the camera's visuals, drawn at the first frame, move
+        by it."""
+
+        def pose(camera: Camera) -> np.ndarray:
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = camera.rotation.T, camera.position
+            return T
+
+        return pose(self.frames.cameras[k]) @ np.linalg.inv(pose(self.frames.cameras[0]))
 
     def _image_corners(self) -> np.ndarray:
         (x0, x1), (y0, y1) = self.border
@@ -428,7 +480,7 @@ class Scene:
                 self.joint_origins(),
                 self.frames.p,
                 self.frames.p_desired,
-                self.camera.position[None],
+                np.array([c.position for c in self.frames.cameras]),
                 self._image_corners(),
             ]
         )
@@ -479,7 +531,7 @@ class Scene:
             edges += [c, corners[k], corners[k], corners[(k + 1) % 4]]
         cam = root["camera"]
         cam["frustum"].set_object(_line(np.array(edges), CAMERA_COLOR, segments=True))
-        depth = float(np.nanmax(depth_of(self.camera, self.frames.p)))
+        depth = float(np.nanmax(self.depths))
         axis_end = c + self.camera.K_z * depth
         cam["axis"].set_object(_line(np.array([c, axis_end]), AXIS_COLOR))
         (x0, x1), (y0, y1) = self.border
@@ -522,8 +574,10 @@ class Scene:
         root = vis["vservo"]
         _set_position(root["target"], f.p[k])
         _set_position(root["desired"], f.p_desired[k])
+        if self.mounted:
+            root["camera"].set_transform(self.camera_motion(k))
         for name, xy in f.image.items():
-            _set_position(root["image"][name], self.image_point(xy[k]))
+            _set_position(root["image"][name], self.image_point(xy[k], k))
 
     def animation(self, vis) -> Any:
         """A ``meshcat.animation.Animation`` of every frame at :attr:`fps`."""
