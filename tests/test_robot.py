@@ -3,6 +3,7 @@ errors."""
 
 from __future__ import annotations
 
+import os
 from importlib import resources
 
 import numpy as np
@@ -433,3 +434,23 @@ def test_an_unknown_frame_is_named_with_the_choices(robots):
     with pytest.raises(RobotError, match=r"no frame 'tool1'\. Did you mean 'tool0'\?") as info:
         robots["ur5"].frame_id("tool1")
     assert info.value.key == "frame"
+
+
+def test_a_urdf_is_parsed_once_and_again_when_it_changes(tmp_path):
+    text = (resources.files("vservo.robots") / "paper_3r.urdf").read_text()
+    path = tmp_path / "arm.urdf"
+    path.write_text(text)
+    first, second = Robot.load(str(path)), Robot.load(str(path))
+    assert first.model is not second.model  # each robot owns its model ...
+    parsed = Robot._load_model(str(path), [])
+    assert Robot._load_model(str(path), [])[0] is parsed[0]  # ... parsed once
+    q = np.array([0.3, -0.2, 0.7])
+    np.testing.assert_array_equal(first.target_position(q), second.target_position(q))
+    # an edited URDF (here link 2 made 10 cm longer) is read again
+    longer = text.replace('<origin xyz="0.26 0 0"', '<origin xyz="0.36 0 0"', 1)
+    assert longer != text
+    path.write_text(longer)
+    os.utime(path, ns=(path.stat().st_atime_ns, path.stat().st_mtime_ns + 10**9))
+    edited = Robot.load(str(path))
+    assert Robot._load_model(str(path), [])[0] is not parsed[0]
+    assert np.linalg.norm(edited.target_position(q) - first.target_position(q)) > 0.05

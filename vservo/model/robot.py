@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import difflib
+import functools
 import os
 import sys
 import tempfile
@@ -319,6 +320,22 @@ class Robot:
 
     @staticmethod
     def _load_model(source: str, package_dirs: list[str]):
+        """``(model, visual, collision)`` of ``source``, parsed once per process: a sweep or a
+        comparison builds one experiment per run, and parsing the UR5's URDF with its meshes
+        costs ≈ 0.37 s (the Panda's 0.65 s) against ≈ 5 ms for everything else. The cached
+        objects are never modified (a :class:`Robot` copies its model; reductions make new
+        ones); a URDF file is re-read when its size or modification time changes."""
+        path = Path(source).expanduser()
+        stamp = None
+        if path.is_file():
+            info = path.stat()
+            stamp = (str(path.resolve()), info.st_mtime_ns, info.st_size)
+        return Robot._load_model_cached(source, tuple(package_dirs), stamp)
+
+    @staticmethod
+    @functools.lru_cache(maxsize=8)
+    def _load_model_cached(source: str, package_dirs: tuple[str, ...], stamp):
+        package_dirs = list(package_dirs)
         path = Path(source).expanduser()
         if path.suffix.lower() == ".urdf" or path.is_file():
             if not path.is_file():
