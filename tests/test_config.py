@@ -517,6 +517,15 @@ EYE_IN_HAND_BAD = [  # (what to change in ur5_eye_in_hand_sphere.yaml, the messa
         r"camera\.mount\.position: missing",
     ),
     (
+        {
+            "camera": {
+                "mount": {"frame": "tool0", "position": [0, 0, 0.05], "rotation": [["x", 180]]}
+            }
+        },
+        r"camera: initial configuration: target behind the camera \(z_c = -0\.50 m\) \(check "
+        r"camera\.mount, robot\.q0\)",
+    ),
+    (
         {"camera": {"rotation": [["z", 0]]}},
         r"camera\.rotation: unknown key",
     ),

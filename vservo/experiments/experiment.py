@@ -292,6 +292,12 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     else:
         frame = camera_frame(top.section("camera"), plant)
         camera = parse_camera(top.section("camera"), _target_in(plant, q0, frame))
+        reason = camera.visibility(_target_in(plant, q0, frame))
+        if reason is not None:  # before the reference, which may start at the first image
+            where = "camera.mount" if frame != WORLD_FRAME else "camera.position, camera.rotation"
+            raise ConfigError(
+                f"{source}: camera: initial configuration: {reason} (check {where}, robot.q0)"
+            )
         target = parse_target(top.section("target"))
         reference = parse_reference(
             top.section("reference"), _initial_features(top, plant, q0, camera, target)
