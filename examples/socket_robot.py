@@ -126,7 +126,7 @@ def control(ctrl: DigitalController, obs: np.ndarray, n: int) -> np.ndarray:
 def run(config: str, duration: float, realtime: bool, in_process: bool) -> dict:
     """Run the loop; returns the joint trajectory, the final error and per-tick times [µs]."""
     exp = load_experiment(config)
-    rate = exp.controller_rate or 1000.0
+    rate = (exp.clock.rate if exp.clock else None) or 1000.0
     ctrl = DigitalController.from_experiment(exp, rate=rate)
     n = exp.plant.n
     ticks = round(duration * rate)

@@ -9,6 +9,7 @@ same trajectory as the simulator's sampled run, to rounding.
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -39,7 +40,7 @@ def paper(rate: float = 1000.0, duration: float = 0.3, **sensing):
 @pytest.mark.parametrize("integration", ["euler", "rk4"])
 def test_a_plain_control_loop_reproduces_the_simulator(integration):
     exp = paper()
-    exp.controller_integration = integration
+    exp.clock = dataclasses.replace(exp.clock, integration=integration)
     simulated = exp.run()
 
     ctrl = DigitalController.from_experiment(exp)

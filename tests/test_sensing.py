@@ -19,6 +19,7 @@ from vservo.experiments.config import ConfigError, load_yaml
 from vservo.experiments.experiment import experiment_from_dict, load_experiment
 from vservo.model.camera import Camera
 from vservo.simulation.runner import CascadeRunner
+from vservo.simulation.sampled import ControllerClock
 from vservo.simulation.sensing import (
     ActuationOptions,
     SensingError,
@@ -92,7 +93,7 @@ def test_explicit_default_options_are_bit_identical_to_the_ideal_run(ideal_short
         exp.nominal,
         sensing=SensingOptions(),
         actuation=ActuationOptions(),
-        controller_integration="rk4",  # only used by a sampled clock
+        clock=ControllerClock(integration="rk4"),  # only used when sampled
     )
     assert not runner.sampled and not runner.realistic
     r = runner.run(0.4, exp.integrator, exp.record_dt)
@@ -320,7 +321,7 @@ def test_sensing_and_actuation_keys_parse():
     s = exp.sensing
     assert (s.frame_rate, s.delay, s.quantize, s.supersample, s.seed) == (60.0, 0.01, 1.0, 2, 4)
     assert (s.outlier_probability, s.outlier_scale) == (0.01, 10.0)
-    assert exp.controller_rate == 500.0 and exp.controller_integration == "rk4"
+    assert exp.clock.rate == 500.0 and exp.clock.integration == "rk4"
     runner = exp.runner()
     assert runner.sampled and runner.realistic
     assert runner.frame_rate == 60.0

@@ -90,6 +90,7 @@ from vservo.simulation.integrators import RK4, EmbeddedRK, Integrator, make_inte
 from vservo.simulation.metrics import run_metrics
 from vservo.simulation.results import Result
 from vservo.simulation.runner import CascadeRunner
+from vservo.simulation.sampled import ControllerClock
 from vservo.simulation.sensing import ActuationOptions, Actuator, SensingOptions
 from vservo.simulation.sensors import PointSensor, SphereSensor
 
@@ -113,6 +114,7 @@ __all__ = [
     "ConfigError",
     "ConstantFeatures",
     "Controller",
+    "ControllerClock",
     "ControllerContext",
     "DigitalController",
     "DirectMRACIBVS",

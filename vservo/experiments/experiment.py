@@ -43,7 +43,7 @@ from vservo.simulation.integrators import Integrator, make_integrator
 from vservo.simulation.metrics import DEFAULT_WINDOW
 from vservo.simulation.results import Result
 from vservo.simulation.runner import CascadeRunner
-from vservo.simulation.sampled import CONTROLLER_INTEGRATIONS, FRAME_PREDICTIONS
+from vservo.simulation.sampled import CONTROLLER_INTEGRATIONS, FRAME_PREDICTIONS, ControllerClock
 from vservo.simulation.sensing import ActuationOptions, SensingError, SensingOptions
 
 __all__ = ["Experiment", "experiment_from_dict", "load_experiment"]
@@ -76,10 +76,8 @@ class Experiment:
     source: str
     sensing: SensingOptions | None = None
     actuation: ActuationOptions | None = None
-    controller_rate: float | None = None
-    controller_integration: str = "euler"
-    frame_prediction: str = "none"
-    kinematic_lag: float = 0.0
+    clock: ControllerClock | None = None
+    """The controller rate and digital-controller options (None: continuous control)."""
     scene: PointScene | None = None
     """The image-point scene (then ``camera`` and ``target`` are None), or None: the sphere."""
 
@@ -104,10 +102,7 @@ class Experiment:
             self.scene,
             sensing=self.sensing,
             actuation=self.actuation,
-            controller_rate=self.controller_rate,
-            controller_integration=self.controller_integration,
-            frame_prediction=self.frame_prediction,
-            kinematic_lag=self.kinematic_lag,
+            clock=self.clock,
         )
 
     def run(self, progress: Callable[[float, float], None] | None = None) -> Result:
@@ -215,9 +210,9 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
 
 def _realism(
     top: Section, plant: Robot
-) -> tuple[SensingOptions | None, ActuationOptions | None, float | None, str, str, float]:
-    """``sensing:``, ``actuation:``, ``simulation.controller_rate`` / ``controller_integration``
-    / ``frame_prediction``."""
+) -> tuple[SensingOptions | None, ActuationOptions | None, ControllerClock | None]:
+    """``sensing:``, ``actuation:``, and the clock: ``simulation.controller_rate`` /
+    ``controller_integration`` / ``frame_prediction`` / ``kinematic_lag``."""
     sensing = parse_sensing(top.section("sensing")) if "sensing" in top.data else None
     actuation = None
     if "actuation" in top.data:
@@ -242,7 +237,10 @@ def _realism(
         lag = sim.number("kinematic_lag", default=0.0)
         if lag < 0:
             raise sim.error("kinematic_lag", f"must be >= 0 s or 'latency', got {lag:g}")
-    return sensing, actuation, rate, integration, prediction, lag
+    keys = ("controller_rate", "controller_integration", "frame_prediction", "kinematic_lag")
+    if not any(sim.get(key) is not None for key in keys):
+        return sensing, actuation, None
+    return sensing, actuation, ControllerClock(rate, integration, prediction, lag)
 
 
 def _check_features(sec: Section, cls: type, target: str) -> None:
@@ -306,8 +304,7 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     dynamic, dsec = _controller(top, "dynamic_loop", "dynamic", nominal, camera, target)
     duration, integrator, record_dt, window = _simulation(top)
     realism = _realism(top, plant)
-    sensing, actuation, controller_rate, controller_integration = realism[:4]
-    frame_prediction, kinematic_lag = realism[4:]
+    sensing, actuation, clock = realism
     name = data.get("name") or Path(source).stem.strip("<>")
     exp = Experiment(
         name=str(name),
@@ -329,10 +326,7 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
         source=source,
         sensing=sensing,
         actuation=actuation,
-        controller_rate=controller_rate,
-        controller_integration=controller_integration,
-        frame_prediction=frame_prediction,
-        kinematic_lag=kinematic_lag,
+        clock=clock,
         scene=scene,
     )
     try:  # configure once now, so parameter errors surface before any run

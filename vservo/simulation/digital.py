@@ -156,7 +156,7 @@ class DigitalController:
         """The controller of an experiment, configured as its run would be (its nominal robot,
         priors, gains, saturation); ``rate`` defaults to ``simulation.controller_rate``."""
         runner = exp.runner()
-        rate = rate or exp.controller_rate
+        rate = rate or runner.clock.rate
         if rate is None:
             raise ValueError("give the control rate [Hz] (the experiment has no controller_rate)")
         n = exp.plant.n
@@ -168,11 +168,11 @@ class DigitalController:
             x0,
             runner._sk.stop - runner._sk.start,
             rate,
-            integration or exp.controller_integration,
+            integration or runner.clock.integration,
             sensing.area_rate_filter if filtered else None,
             runner.actuator.apply,
-            lag=exp.kinematic_lag,
-            prediction=exp.frame_prediction == "model",
+            lag=runner.clock.lag(sensing.delay),
+            prediction=runner.clock.frame_prediction == "model",
         )
 
     def step(

@@ -13,8 +13,9 @@ believe), never the plant. Around that evaluation, four policies:
 * the **sensor** (:mod:`vservo.simulation.sensors`): the sphere's ``[x_c, y_c, a_c]`` (law 7 or the
   exact projection, rendered or not) or a planar target's image points, measured
   continuously or captured one frame at a time with noise;
-* the **controller clock**: continuous (``controller_rate=None`` and no frame-based sensing
-  option: the closed loop is one ODE, Drake-style)
+* the **controller clock** (:class:`~vservo.simulation.sampled.ControllerClock`):
+  continuous (no rate and no frame-based sensing option: the closed loop is one ODE,
+  Drake-style)
 
       ẋ = [v,  ABA_plant(q, v, τ_applied),  ẋ_kinematic,  ẋ_dynamic]
 
@@ -56,12 +57,7 @@ from vservo.simulation.integrators import IntegrationStats, Integrator
 from vservo.simulation.metrics import DEFAULT_WINDOW, summarize
 from vservo.simulation.recording import Progress, Recorder, RunStop, record_times
 from vservo.simulation.results import Result
-from vservo.simulation.sampled import (
-    CONTROLLER_INTEGRATIONS,
-    DEFAULT_CONTROLLER_RATE,
-    FRAME_PREDICTIONS,
-    SampledRun,
-)
+from vservo.simulation.sampled import DEFAULT_CONTROLLER_RATE, ControllerClock, SampledRun
 from vservo.simulation.sensing import ActuationOptions, Actuator, SensingError, SensingOptions
 from vservo.simulation.sensors import RESERVED, RESERVED_POINTS, PointSensor, SphereSensor
 
@@ -93,16 +89,10 @@ class CascadeRunner:
         Projection, camera timing and the tracker's errors (:mod:`vservo.simulation.sensing`).
     actuation : ActuationOptions, optional
         Torque saturation, friction, limit reporting.
-    controller_rate : float, optional
-        Digital controller rate [Hz]; None = continuous control unless a sensing option
-        needs frames (then :data:`~vservo.simulation.sampled.DEFAULT_CONTROLLER_RATE`).
-    controller_integration : {"euler", "rk4"}
-        How the digital controller integrates its own states between ticks.
-    frame_prediction : {"none", "model"}
-        Carry each frame to the kinematic loop's time with its Jacobian
-        (:mod:`vservo.simulation.digital`).
-    kinematic_lag : float or "latency"
-        Run the kinematic loop that many seconds in the past (``"latency"``: the camera's).
+    clock : ControllerClock, optional
+        The controller rate and the digital controller's options
+        (:class:`~vservo.simulation.sampled.ControllerClock`); default continuous control
+        unless a sensing option needs camera frames.
 
     Raises
     ------
@@ -127,10 +117,7 @@ class CascadeRunner:
         *,
         sensing: SensingOptions | None = None,
         actuation: ActuationOptions | None = None,
-        controller_rate: float | None = None,
-        controller_integration: str = "euler",
-        frame_prediction: str = "none",
-        kinematic_lag: float | str = 0.0,
+        clock: ControllerClock | None = None,
     ) -> None:
         self.plant = plant
         self.nominal = nominal or plant
@@ -171,9 +158,8 @@ class CascadeRunner:
             self.sensor = PointSensor(scene, self.sensing, self._data)
         self.beta = getattr(self.sensor, "beta", None)
         self.actuator = Actuator(self.actuation, plant.model)
-        self._clock(
-            controller_rate, controller_integration, frame_prediction, kinematic_lag, kinematic
-        )
+        self.clock = clock or ControllerClock()
+        self._clock(kinematic)
         reason = self.sensor.visibility(self.q0, self.v0)
         if reason is not None:
             raise ValueError(f"initial configuration: {reason}")
@@ -188,24 +174,15 @@ class CascadeRunner:
         self._check_diagnostic_names()
         self._compiled = CompiledRHS.for_runner(self)
 
-    def _clock(self, rate, integration, prediction, lag, kinematic) -> None:
-        """Validate and set the controller clock: continuous, or sampled at ``rate`` [Hz]."""
-        if rate is not None and not (np.isfinite(rate) and rate > 0):
-            raise ValueError(f"controller_rate must be > 0 Hz, got {rate}")
-        if integration not in CONTROLLER_INTEGRATIONS:
-            raise ValueError(
-                f"controller_integration {integration!r} is not one of: "
-                f"{', '.join(CONTROLLER_INTEGRATIONS)}"
-            )
-        if prediction not in FRAME_PREDICTIONS:
-            raise ValueError(
-                f"frame_prediction {prediction!r} is not one of: {', '.join(FRAME_PREDICTIONS)}"
-            )
-        self.sampled = rate is not None or self.sensing.sampled
-        self.controller_rate = float(rate or DEFAULT_CONTROLLER_RATE) if self.sampled else None
+    def _clock(self, kinematic: KinematicController) -> None:
+        """Resolve the controller clock: continuous, or sampled at a rate [Hz]."""
+        clock = self.clock
+        self.sampled = clock.rate is not None or self.sensing.sampled
+        rate = clock.rate or DEFAULT_CONTROLLER_RATE
+        self.controller_rate = float(rate) if self.sampled else None
         self.frame_rate = self.sensing.frame_rate or self.controller_rate if self.sampled else None
-        self.controller_integration = integration
-        self.frame_prediction = prediction if self.sampled else "none"
+        self.controller_integration = clock.integration
+        self.frame_prediction = clock.frame_prediction if self.sampled else "none"
         if (
             self.frame_prediction == "model"
             and type(kinematic).feature_jacobian is KinematicController.feature_jacobian
@@ -214,11 +191,7 @@ class CascadeRunner:
                 f"frame_prediction: model needs a kinematic loop with a model of its feature "
                 f"Jacobian; {type(kinematic).__name__} has none (no feature_jacobian)"
             )
-        if lag == "latency":
-            lag = self.sensing.delay
-        if not (isinstance(lag, (int, float)) and lag >= 0):
-            raise ValueError(f"kinematic_lag must be >= 0 s or 'latency', got {lag!r}")
-        self.kinematic_lag = float(lag) if self.sampled else 0.0
+        self.kinematic_lag = clock.lag(self.sensing.delay) if self.sampled else 0.0
         if self.sensing.area_rate == "filtered" and self.sampled:
             if 1.0 / self.controller_rate >= 2.0 * self.sensing.area_rate_filter:
                 raise SensingError(

@@ -60,6 +60,7 @@ outside the image (``on_target_lost: stop``), a controller's
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -73,6 +74,7 @@ __all__ = [
     "CONTROLLER_INTEGRATIONS",
     "DEFAULT_CONTROLLER_RATE",
     "FRAME_PREDICTIONS",
+    "ControllerClock",
     "SampledRun",
 ]
 
@@ -80,6 +82,59 @@ DEFAULT_CONTROLLER_RATE = 4000.0
 CONTROLLER_INTEGRATIONS = ("euler", "rk4")
 FRAME_PREDICTIONS = ("none", "model")
 _TOL = 1e-9  # [s] two event times closer than this are the same instant
+
+
+@dataclass(frozen=True)
+class ControllerClock:
+    """When the controllers run (``simulation:`` keys in a config; all off by default).
+
+    Parameters
+    ----------
+    rate : float, optional
+        Digital controller rate [Hz] (``controller_rate``). None: continuous control, unless
+        a sensing option needs camera frames (then :data:`DEFAULT_CONTROLLER_RATE`).
+    integration : {"euler", "rk4"}
+        How the digital controller advances its own states over a period
+        (``controller_integration``).
+    frame_prediction : {"none", "model"}
+        Carry each frame to the kinematic loop's time with its Jacobian
+        (:mod:`vservo.simulation.digital`).
+    kinematic_lag : float or "latency"
+        Run the kinematic loop that many seconds in the past; ``"latency"``: the camera's.
+
+    Raises
+    ------
+    ValueError
+        A rate that is not > 0, an unknown choice, or a negative lag (named).
+    """
+
+    rate: float | None = None
+    integration: str = "euler"
+    frame_prediction: str = "none"
+    kinematic_lag: float | str = 0.0
+
+    def __post_init__(self) -> None:
+        if self.rate is not None and not (np.isfinite(self.rate) and self.rate > 0):
+            raise ValueError(f"controller_rate must be > 0 Hz, got {self.rate}")
+        if self.integration not in CONTROLLER_INTEGRATIONS:
+            raise ValueError(
+                f"controller_integration {self.integration!r} is not one of: "
+                f"{', '.join(CONTROLLER_INTEGRATIONS)}"
+            )
+        if self.frame_prediction not in FRAME_PREDICTIONS:
+            raise ValueError(
+                f"frame_prediction {self.frame_prediction!r} is not one of: "
+                f"{', '.join(FRAME_PREDICTIONS)}"
+            )
+        lag = self.kinematic_lag
+        if lag != "latency" and not (
+            isinstance(lag, (int, float)) and not isinstance(lag, bool) and lag >= 0
+        ):
+            raise ValueError(f"kinematic_lag must be >= 0 s or 'latency', got {lag!r}")
+
+    def lag(self, delay: float) -> float:
+        """The kinematic lag [s], with ``"latency"`` read as the camera's ``delay`` [s]."""
+        return float(delay if self.kinematic_lag == "latency" else self.kinematic_lag)
 
 
 class SampledRun:
