@@ -513,8 +513,8 @@ EYE_IN_HAND_BAD = [  # (what to change in ur5_eye_in_hand_sphere.yaml, the messa
         r"camera\.mount\.frame: robot 'ur5' has no frame 'hand'",
     ),
     (
-        {"camera": {"mount": {"frame": "tool0"}}},
-        r"camera\.mount\.position: missing",
+        {"camera": {"mount": {"frame": "tool0", "position": [0, 0]}}},
+        r"camera\.mount\.position: expected 3 numbers",
     ),
     (
         {
@@ -527,7 +527,7 @@ EYE_IN_HAND_BAD = [  # (what to change in ur5_eye_in_hand_sphere.yaml, the messa
     ),
     (
         {"camera": {"rotation": [["z", 0]]}},
-        r"camera\.rotation: unknown key",
+        r"camera\.rotation: give the camera's pose under mount",
     ),
     (
         {"kinematic_loop": {"params": {"parameterization": "camera_geometry"}}},

@@ -179,3 +179,20 @@ def test_errors_name_the_problem(ur5: Robot) -> None:
         TargetMount("tool0", offset=[0.0, np.nan, 0.0])
     with pytest.raises(CameraError, match=r"\(N, 3\)"):
         View(ur5, CameraMount(), TargetMount("tool0"), [[0.0, 0.0]])
+
+
+def test_a_camera_gives_its_mount_and_a_point_config_takes_the_spheres_camera_grammar() -> None:
+    from vservo.experiments.config import load_yaml
+    from vservo.experiments.experiment import experiment_from_dict
+
+    camera = Camera([600.0, 600.0], [0.0, 0.0], np.eye(3), [0.0, 0.0, 0.05], frame="tool0")
+    mount = CameraMount.of(camera)
+    assert mount.frame == "tool0" and not mount.fixed
+    np.testing.assert_array_equal(mount.rotation, camera.rotation)
+    np.testing.assert_array_equal(mount.position, camera.position)
+    # rotation: {look_at: ...}, so far the sphere's only, now aims a point camera too
+    data, label = load_yaml("ur5_eye_to_hand_points.yaml")
+    data["camera"]["rotation"] = {"look_at": [0.6, 0.1, 0.0], "up": [0, 1, 0]}
+    scene = experiment_from_dict(data, label).scene
+    assert scene.camera.fixed
+    np.testing.assert_allclose(scene.camera.rotation[2], [0.0, 0.0, -1.0], atol=1e-12)

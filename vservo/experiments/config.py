@@ -337,16 +337,31 @@ def parse_camera(sec: Section, target_position: np.ndarray | None = None) -> Cam
     ``target_position`` is the target relative to the frame (:func:`camera_frame`).
     """
     if "mount" in sec.data:
+        for key in ("rotation", "position"):
+            if key in sec.data:
+                raise sec.error(
+                    key, "give the camera's pose under mount: (frame, rotation, position)"
+                )
         sec.check_keys(("focal", "mount"), ("principal_point", "image_bounds"))
         pose = sec.section("mount")
-        pose.check_keys(("frame", "position"), ("rotation",))
+        pose.check_keys(("frame",), ("rotation", "position"))
         frame = pose.get("frame")
+        if not isinstance(frame, str):
+            raise pose.error("frame", f"expected a frame name, got {frame!r}")
+        position = pose.vector("position", 3, default=[0.0, 0.0, 0.0])
     else:
+        for key in ("position", "rotation"):
+            if key not in sec.data:
+                raise sec.error(
+                    key,
+                    "missing: give rotation and position (a camera fixed in the world) or "
+                    "mount: {frame, rotation, position} (a camera on a robot frame)",
+                )
         sec.check_keys(("focal", "position", "rotation"), ("principal_point", "image_bounds"))
         frame, pose = WORLD_FRAME, sec
+        position = pose.vector("position", 3)
     focal = sec.vector("focal", 2)
     principal = sec.vector("principal_point", 2, default=[0.0, 0.0])
-    position = pose.vector("position", 3)
     rot = pose.get("rotation", _IDENTITY)
     try:
         if isinstance(rot, dict):
@@ -420,40 +435,10 @@ def parse_point_scene(camera: Section, target: Section, robot: Robot) -> PointSc
     coplanar, target frame) and ``mount: {frame, rotation, offset}`` (``rotation`` target →
     frame; default the world frame).
     """
-    camera.check_keys(
-        ("focal",), ("principal_point", "image_bounds", "rotation", "position", "mount")
-    )
-    focal = camera.vector("focal", 2)
-    principal = camera.vector("principal_point", 2, default=[0.0, 0.0])
-    if "mount" in camera.data:
-        for key in ("rotation", "position"):
-            if key in camera.data:
-                raise camera.error(
-                    key, "give the camera's pose under mount: (frame, rotation, position)"
-                )
-        msec = camera.section("mount")
-        msec.check_keys(("frame",), ("rotation", "position"))
-        frame = msec.get("frame")
-        R = _rotation_value(msec, "rotation") if "rotation" in msec.data else np.eye(3)
-        position = msec.vector("position", 3, default=[0.0, 0.0, 0.0])
-        where = msec
-    else:
-        if "rotation" not in camera.data or "position" not in camera.data:
-            raise camera.error(
-                "mount", "give mount: {frame, rotation, position} or rotation and position (fixed)"
-            )
-        frame, R, position, where = (
-            WORLD_FRAME,
-            _rotation_value(camera, "rotation"),
-            camera.vector("position", 3),
-            camera,
-        )
-    if not isinstance(frame, str):
-        raise where.error("frame", f"expected a frame name, got {frame!r}")
-    try:
-        cam_mount = CameraMount(frame, R, position)
-    except CameraError as exc:
-        raise where.error(exc.key or "rotation", str(exc)) from None
+    cam = parse_camera(camera)  # the sphere's grammar: fixed in the world, or mount:
+    cam_mount = CameraMount.of(cam)
+    where = camera.section("mount") if "mount" in camera.data else camera
+    focal, principal = cam.focal, cam.principal_point
     target.check_keys(("type",), ("square", "points", "mount"))
     if ("square" in target.data) == ("points" in target.data):
         raise target.error(
@@ -486,7 +471,7 @@ def parse_point_scene(camera: Section, target: Section, robot: Robot) -> PointSc
         sec = camera if key in ("focal", "principal_point") else target
         raise sec.error(key, str(exc)) from None
     try:
-        return PointScene(robot, cam_mount, t_mount, features, camera.get("image_bounds"))
+        return PointScene(robot, cam_mount, t_mount, features, cam.image_bounds)
     except CameraError as exc:
         if exc.key == "frame":
             sec = where if str(exc).startswith("camera") else tsec

@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from vservo.model.camera import WORLD_FRAME, CameraError
+from vservo.model.camera import WORLD_FRAME, Camera, CameraError
 from vservo.model.robot import Robot
 
 __all__ = ["WORLD_FRAME", "CameraMount", "TargetMount", "View", "ViewKinematics"]
@@ -104,6 +104,12 @@ class CameraMount:
         object.__setattr__(
             self, "position", _vector("camera mount position", self.position, "position")
         )
+
+    @classmethod
+    def of(cls, camera: Camera) -> CameraMount:
+        """The mount of a :class:`~vservo.model.camera.Camera`: its frame, rotation and optical
+        centre (one camera description for the sphere and for image points)."""
+        return cls(camera.frame, camera.rotation, camera.position)
 
     @property
     def fixed(self) -> bool:
