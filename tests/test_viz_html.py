@@ -398,6 +398,12 @@ def test_eye_in_hand_sphere_replay_renders_offline(browser_context, tmp_path):
             assert z == pytest.approx(scene.image_depth, rel=1e-6)
             moved.append(scene.frames.cameras[k].position)
         assert not errors, errors
+        folder = screenshot_dir()
+        if (
+            folder is not None
+        ):  # the frame at SEEK_TIME, as docs/figures/viz_ur5_eye_in_hand_sphere.png
+            page.wait_for_timeout(400)
+            (folder / "ur5_eye_in_hand_sphere.png").write_bytes(page.screenshot())
     finally:
         page.close()
     assert np.linalg.norm(moved[1] - moved[0]) > 0.003  # it moved with the arm (6.1 mm in 1 s)
