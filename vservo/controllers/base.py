@@ -42,6 +42,7 @@ __all__ = [
     "PointInput",
     "SingularJacobianError",
     "StateBlock",
+    "StateLayout",
     "StopSimulation",
     "VelocityReference",
     "rate_along_known_rates",
@@ -97,6 +98,41 @@ class StateBlock:
     @property
     def size(self) -> int:
         return self.initial.size
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Where a controller's declared state blocks sit in its flat state ``x``: named views
+    instead of hand-written offsets (``p_xyo, a_perp, a_z = self.layout_.split(x)``).
+
+    Build it at the end of ``configure`` with :meth:`of` (the block sizes are known then) and
+    keep it; :meth:`split` costs one slice per block.
+    """
+
+    names: tuple[str, ...]
+    slices: tuple[slice, ...]
+
+    @classmethod
+    def of(cls, blocks: list[StateBlock]) -> StateLayout:
+        """The layout of ``blocks``, in order (as :meth:`Controller.initial_state` stacks them)."""
+        slices, start = [], 0
+        for block in blocks:
+            slices.append(slice(start, start + block.size))
+            start += block.size
+        return cls(tuple(b.name for b in blocks), tuple(slices))
+
+    @property
+    def size(self) -> int:
+        """The length of the flat state."""
+        return self.slices[-1].stop if self.slices else 0
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``x`` cut into the blocks (views of ``x``), in declaration order."""
+        return tuple(x[s] for s in self.slices)
+
+    def named(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """``x`` as ``{block name: view}``."""
+        return dict(zip(self.names, self.split(x), strict=True))
 
 
 @dataclass(frozen=True)

@@ -54,6 +54,7 @@ from vservo.controllers.base import (
     KinematicInput,
     ParameterError,
     StateBlock,
+    StateLayout,
     VelocityReference,
 )
 from vservo.controllers.gains import as_spd_matrix, as_vector
@@ -168,6 +169,7 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
             else as_vector(np.atleast_1d(self.theta_a0), 1, "theta_a0")
         )
         self.p_f_init_ = self._filter_initial()
+        self.layout_ = StateLayout.of(self.state_blocks())
 
     def state_blocks(self) -> list[StateBlock]:
         return [
@@ -191,10 +193,9 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
     def compute(
         self, t: float, x: np.ndarray, inp: KinematicInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
-        fx, fy = x[0], x[1]
-        th1 = x[2:7]
-        th2 = x[7:11]
-        th_a = float(x[11])
+        p_f, th1, th2, theta_a = self.layout_.split(x)
+        fx, fy = p_f
+        th_a = float(theta_a[0])
         px, py = inp.p_xy.tolist()
         a, a_dot = float(inp.a), float(inp.a_dot)
         pdx, pdy, pda = inp.p_d.tolist()

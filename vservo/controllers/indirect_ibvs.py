@@ -68,6 +68,7 @@ from vservo.controllers.base import (
     ParameterError,
     SingularJacobianError,
     StateBlock,
+    StateLayout,
     VelocityReference,
 )
 from vservo.controllers.gains import as_bounds, as_spd_matrix, as_vector
@@ -257,6 +258,7 @@ class IndirectAdaptiveIBVS(KinematicController):
         (o00, o01), (o10, o11) = self.K_o_.tolist()
         self.K_o_floats_ = ((o00, o01), (o10, o11))
         self._configure_options(ctx)
+        self.layout_ = StateLayout.of(self.state_blocks())
 
     def _configure_options(self, ctx: ControllerContext) -> None:
         n = ctx.n
@@ -416,7 +418,7 @@ class IndirectAdaptiveIBVS(KinematicController):
         """The paper's equations (module docstring) in plain numpy, every option included:
         the specification the compiled kernel is checked against (tests/test_kernels.py)."""
         p = self.regressor_.n_perp
-        p_xyo, a_perp, a_z = x[:2], x[2 : 2 + p], x[2 + p :]
+        p_xyo, a_perp, a_z = self.layout_.split(x)
         a, a_dot, p_xy = inp.a, inp.a_dot, inp.p_xy
         sa = a**0.5
         O_c = np.asarray(self.O_)
@@ -500,12 +502,12 @@ class IndirectAdaptiveIBVS(KinematicController):
     def feature_jacobian(self, t: float, x: np.ndarray, inp: KinematicInput) -> np.ndarray:
         """``Ĵ*(θ, p) = [a^½ (Ĵ⊥ − (p_xy − O_c) ĵ_z) ; −2 a^{3/2} ĵ_z]`` (eq. 8 with the
         estimates, at the measured centroid; (31) uses the observer's) [px/rad, px²/rad]."""
-        p = self.regressor_.n_perp
         B_perp, B_z, _, _ = self.regressor_.tensors(inp.q, inp.v)
         sa = inp.a**0.5
-        j_z = x[2 + p :] @ B_z  # ĵ_z (n,)
+        _, a_perp, a_z = self.layout_.split(x)
+        j_z = a_z @ B_z  # ĵ_z (n,)
         out = np.empty((3, self.n_))
-        out[:2] = sa * (x[2 : 2 + p] @ B_perp - np.subtract(inp.p_xy, self.O_)[:, None] * j_z)
+        out[:2] = sa * (a_perp @ B_perp - np.subtract(inp.p_xy, self.O_)[:, None] * j_z)
         out[2] = -2.0 * inp.a * sa * j_z
         return out
 
