@@ -263,20 +263,20 @@ class Section:
         return value
 
 
+ROBOT_KEYS = (
+    "target_frame",
+    "target_offset",
+    "locked_joints",
+    "lock_configuration",
+    "package_dirs",
+)
+"""The optional keys of a robot model (``robot:`` adds ``q0`` and ``v0``; ``nominal_robot:``
+takes only these)."""
+
+
 def parse_robot(sec: Section) -> tuple[Robot, np.ndarray, np.ndarray]:
     """``robot:`` → (Robot, q0, v0)."""
-    sec.check_keys(
-        ("source",),
-        (
-            "target_frame",
-            "target_offset",
-            "locked_joints",
-            "lock_configuration",
-            "package_dirs",
-            "q0",
-            "v0",
-        ),
-    )
+    sec.check_keys(("source",), (*ROBOT_KEYS, "q0", "v0"))
     robot = load_robot(sec)
     q0 = sec.vector("q0", robot.n, default=robot.neutral())
     v0 = sec.vector("v0", robot.n, default=np.zeros(robot.n))

@@ -19,6 +19,7 @@ import numpy as np
 from vservo.controllers.base import Controller, ParameterError, StopSimulation
 from vservo.controllers.registry import RegistryError, make_controller, resolve
 from vservo.experiments.config import (
+    ROBOT_KEYS,
     ConfigError,
     Section,
     camera_frame,
@@ -269,16 +270,7 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
     plant, q0, v0 = parse_robot(top.section("robot"))
     if "nominal_robot" in data:
         nsec = top.section("nominal_robot")
-        nsec.check_keys(
-            ("source",),
-            (
-                "target_frame",
-                "target_offset",
-                "locked_joints",
-                "lock_configuration",
-                "package_dirs",
-            ),
-        )
+        nsec.check_keys(("source",), ROBOT_KEYS)
         nominal = load_robot(nsec)
     else:
         nominal = plant

@@ -32,7 +32,6 @@ from vservo.model.scene import PointScene
 from vservo.simulation.results import Result
 from vservo.viz.scene import (
     AXIS_COLOR,
-    CAMERA_COLOR,
     DEFAULT_FPS,
     DEFAULT_IMAGE,
     GREEN,
@@ -41,6 +40,7 @@ from vservo.viz.scene import (
     _interp,
     _line,
     _visuals,
+    draw_camera,
     experiment_of,
     import_meshcat,
     load_robot,
@@ -202,25 +202,12 @@ class PointReplay:
             root["paths"][str(i)].set_object(_line(self.frames.points[:, i], RED))
         root["paths"]["camera"].set_object(_line(self.frames.camera[:, :3, 3], AXIS_COLOR))
         cam = root["camera"]
-        corners = self._image_corners()
-        edges = []
-        for k in range(4):
-            edges += [np.zeros(3), corners[k], corners[k], corners[(k + 1) % 4]]
-        cam["frustum"].set_object(_line(np.array(edges), CAMERA_COLOR, segments=True))
-        cam["axis"].set_object(_line(np.array([np.zeros(3), [0, 0, 2.5 * self.image_depth]]),
-                                     AXIS_COLOR))  # fmt: skip
         (x0, x1), (y0, y1) = self.border
         plane = np.eye(4)
         plane[:3, 3] = self.image_point(np.array([(x0 + x1) / 2, (y0 + y1) / 2]))
-        width = float(np.linalg.norm(corners[1] - corners[0]))
-        height = float(np.linalg.norm(corners[3] - corners[0]))
-        cam["image"].set_object(
-            mg.Box([width, height, 1e-4]),
-            mg.MeshBasicMaterial(color=0xFFFFFF, transparent=True, opacity=0.55),
-        )
-        cam["image"].set_transform(plane)
-        cam["border"].set_object(_line(np.vstack([corners, corners[:1]]), CAMERA_COLOR))
-        marker = 0.015 * max(width, height)
+        axis_end = np.array([0.0, 0.0, 2.5 * self.image_depth])
+        size = draw_camera(cam, np.zeros(3), self._image_corners(), axis_end, plane)
+        marker = 0.015 * size
         for name in self.frames.image:
             color = GREEN if name.startswith(GOAL_TRACK) else RED
             cam["markers"][name].set_object(mg.Sphere(marker), mg.MeshBasicMaterial(color=color))

@@ -321,6 +321,32 @@ def _line(points: np.ndarray, color: int, segments: bool = False):
     return mg.LineSegments(geometry, material) if segments else mg.Line(geometry, material)
 
 
+def draw_camera(
+    node, apex: np.ndarray, corners: np.ndarray, axis_end: np.ndarray, plane: np.ndarray
+) -> float:
+    """Draw a camera under ``node``: the frustum from ``apex`` to the image ``corners`` (4, 3),
+    the optical axis to ``axis_end``, the image plane (a translucent box posed by the 4×4
+    ``plane``) and its border, all in ``node``'s coordinates [m]. Returns the image's larger
+    side [m] (markers on it are sized from it)."""
+    import_meshcat()
+    import meshcat.geometry as mg
+
+    edges = []
+    for k in range(4):
+        edges += [apex, corners[k], corners[k], corners[(k + 1) % 4]]
+    node["frustum"].set_object(_line(np.array(edges), CAMERA_COLOR, segments=True))
+    node["axis"].set_object(_line(np.array([apex, axis_end]), AXIS_COLOR))
+    width = float(np.linalg.norm(corners[1] - corners[0]))
+    height = float(np.linalg.norm(corners[3] - corners[0]))
+    node["image"].set_object(
+        mg.Box([width, height, 1e-4]),
+        mg.MeshBasicMaterial(color=0xFFFFFF, transparent=True, opacity=0.55),
+    )
+    node["image"].set_transform(plane)
+    node["border"].set_object(_line(np.vstack([corners, corners[:1]]), CAMERA_COLOR))
+    return max(width, height)
+
+
 def load_robot(vis, robot: Robot, visual_model: pin.GeometryModel):
     """Send the robot's visuals under ``robot/`` and return the Pinocchio visualizer that
     displays its configurations (``.display(q)``, into ``.viewer``)."""
@@ -525,29 +551,13 @@ class Scene:
         )
         # camera: frustum to the image border at the display depth, optical axis, image plane
         c = self.camera.position
-        corners = self._image_corners()
-        edges = []
-        for k in range(4):
-            edges += [c, corners[k], corners[k], corners[(k + 1) % 4]]
-        cam = root["camera"]
-        cam["frustum"].set_object(_line(np.array(edges), CAMERA_COLOR, segments=True))
-        depth = float(np.nanmax(self.depths))
-        axis_end = c + self.camera.K_z * depth
-        cam["axis"].set_object(_line(np.array([c, axis_end]), AXIS_COLOR))
         (x0, x1), (y0, y1) = self.border
-        centre = self.image_point(np.array([(x0 + x1) / 2, (y0 + y1) / 2]))
-        width = float(np.linalg.norm(corners[1] - corners[0]))
-        height = float(np.linalg.norm(corners[3] - corners[0]))
         plane = np.eye(4)
         plane[:3, :3] = self.camera.rotation.T  # plane axes = image x, y; normal = optical axis
-        plane[:3, 3] = centre
-        cam["image"].set_object(
-            mg.Box([width, height, 1e-4]),
-            mg.MeshBasicMaterial(color=0xFFFFFF, transparent=True, opacity=0.55),
-        )
-        cam["image"].set_transform(plane)
-        cam["border"].set_object(_line(np.vstack([corners, corners[:1]]), CAMERA_COLOR))
-        marker = 0.02 * max(width, height)
+        plane[:3, 3] = self.image_point(np.array([(x0 + x1) / 2, (y0 + y1) / 2]))
+        axis_end = c + self.camera.K_z * float(np.nanmax(self.depths))
+        size = draw_camera(root["camera"], c, self._image_corners(), axis_end, plane)
+        marker = 0.02 * size
         for name in self.frames.image:
             root["image"][name].set_object(
                 mg.Sphere(marker), mg.MeshBasicMaterial(color=IMAGE_MARKERS[name])
