@@ -11,8 +11,20 @@ from typing import Any
 import numpy as np
 
 from vservo.controllers.base import ControllerContext, DynamicController, DynamicInput, StateBlock
+from vservo.experiments.spec import ExperimentSpec
+from vservo.experiments.sweep import SweepEffect
 
-__all__ = ["Exploding", "Overflowing", "sweep_data", "tiny_base"]
+__all__ = ["Exploding", "GainEffect", "Overflowing", "sweep_data", "tiny_base"]
+
+
+class GainEffect(SweepEffect):
+    """A plugin sweep effect: the kinematic gain ``K_k`` becomes the value times ``factor``."""
+
+    unit = "1/s"
+    options = ("factor",)
+
+    def apply(self, spec: ExperimentSpec, value: Any, options: dict[str, Any]) -> ExperimentSpec:
+        return spec.set("kinematic_loop.params.K_k", float(value) * options.get("factor", 1.0))
 
 
 class Exploding(DynamicController):

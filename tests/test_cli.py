@@ -434,3 +434,33 @@ def test_inspect_of_an_image_point_config(work: Path) -> None:
     assert "camera on frame 'tool0' (eye-in-hand), target (4 points) on frame 'universe'" in out
     assert "(RMS point error 147.18 px)" in out
     assert "m_33" in out and "m_34" not in out  # the 11 adapted entries, m_34 fixed
+
+
+def test_set_overrides_are_applied_and_recorded(work: Path) -> None:
+    out = work / "set-out"
+    proc = vservo(
+        "run", "short.yaml", "--quiet", "--out", str(out),
+        "--set", "simulation.duration=0.1", "--set", "kinematic_loop.params.K_o=3",
+        cwd=work,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    config = strict_json((out / "summary.json").read_text())["config"]
+    assert config["simulation"]["duration"] == 0.1
+    assert config["kinematic_loop"]["params"]["K_o"] == 3
+
+
+@pytest.mark.parametrize(
+    ("item", "message"),
+    [
+        ("simulation.durration=1", "--set simulation.durration: "),
+        ("simulation.durration=1", "Did you mean 'duration'?"),
+        ("nonsense", "expected PATH=VALUE"),
+        ("simulation.duration=[1, 2", "invalid YAML"),
+        ("simulation.duration=-1", "simulation.duration: must be > 0"),
+    ],
+)
+def test_a_bad_set_is_a_one_line_usage_error(work: Path, item: str, message: str) -> None:
+    never = work / "never-set"
+    proc = vservo("run", "short.yaml", "--quiet", "--out", str(never), "--set", item, cwd=work)
+    assert message in assert_one_error_line(proc)
+    assert not never.exists()

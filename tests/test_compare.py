@@ -1,5 +1,5 @@
-"""Tests of vservo.experiments.compare: deep-merge overrides, comparison files and `vservo
-compare`."""
+"""Tests of vservo.experiments.compare: comparison files and `vservo compare` (merging is in
+test_spec.py)."""
 
 from __future__ import annotations
 
@@ -13,46 +13,10 @@ import yaml
 from sweep_helpers import tiny_base
 
 from vservo.cli import main
-from vservo.experiments.compare import deep_merge, load_comparison, merge_variant, run_comparison
+from vservo.experiments.compare import load_comparison, run_comparison
 from vservo.experiments.config import ConfigError
 
 TESTS = Path(__file__).parent
-
-
-# ----------------------------------------------------------------------------- deep_merge
-def test_deep_merge_merges_mappings_and_replaces_other_values() -> None:
-    base = {"a": {"x": 1, "y": [1, 2]}, "b": 2}
-    over = {"a": {"y": [3], "z": {"k": 1}}, "c": 3}
-    out = deep_merge(base, over)
-    assert out == {"a": {"x": 1, "y": [3], "z": {"k": 1}}, "b": 2, "c": 3}
-    assert base == {"a": {"x": 1, "y": [1, 2]}, "b": 2}  # inputs untouched
-    out["a"]["y"].append(9)
-    assert over["a"]["y"] == [3]
-
-
-def test_deep_merge_null_deletes_and_replace_marker() -> None:
-    base = {"a": {"x": 1, "y": 2}, "b": 2}
-    assert deep_merge(base, {"a": {"x": None}}) == {"a": {"y": 2}, "b": 2}
-    assert deep_merge(base, {"b": None}) == {"a": {"x": 1, "y": 2}}
-    assert deep_merge(base, {"a": {"__replace__": True, "z": 5}}) == {"a": {"z": 5}, "b": 2}
-
-
-def test_deep_merge_errors_name_the_key_path() -> None:
-    with pytest.raises(ConfigError, match=r"variants\.v\.a\.nope: null deletes a key"):
-        deep_merge({"a": {"x": 1}}, {"a": {"nope": None}}, "variants.v")
-    with pytest.raises(ConfigError, match="__replace__ must be true or false"):
-        deep_merge({"a": {}}, {"a": {"__replace__": "yes"}})
-
-
-def test_merge_variant_drops_params_when_a_loop_type_changes() -> None:
-    base = {
-        "dynamic_loop": {"type": "slotine_li", "params": {"K_D": 2.0, "gamma_d": 1.0}},
-        "kinematic_loop": {"type": "indirect_adaptive_ibvs", "params": {"K_k": 2.0}},
-    }
-    out = merge_variant(base, {"dynamic_loop": {"type": "computed_torque"}})
-    assert out["dynamic_loop"] == {"type": "computed_torque"}
-    out = merge_variant(base, {"kinematic_loop": {"params": {"K_o": 3.0}}})
-    assert out["kinematic_loop"]["params"] == {"K_k": 2.0, "K_o": 3.0}
 
 
 # ----------------------------------------------------------------------------- files
@@ -63,8 +27,8 @@ def write(path: Path, data) -> Path:
 
 def test_base_relative_to_the_file_or_shipped(tmp_path: Path) -> None:
     shipped = load_comparison({"base": "paper_3r.yaml", "variants": {"a": {}}}, "<t>")
-    assert shipped.variants["a"]["robot"]["source"] == "paper_3r"
-    local = dict(shipped.base, name="mine")
+    assert shipped.variants["a"].robot.source == "paper_3r"
+    local = dict(shipped.base.to_dict(), name="mine")
     local["simulation"] = dict(local["simulation"], duration=1.0)
     sub = tmp_path / "sub"
     sub.mkdir()
@@ -72,8 +36,8 @@ def test_base_relative_to_the_file_or_shipped(tmp_path: Path) -> None:
     comp_file = write(tmp_path / "c.yaml", {"base": "sub/base.yaml", "variants": {"v": {}}})
     comp = load_comparison(comp_file)
     assert comp.base_label == str(sub / "base.yaml")
-    assert comp.variants["v"]["simulation"]["duration"] == 1.0
-    assert comp.variants["v"]["name"] == "v"
+    assert comp.variants["v"].simulation.duration == 1.0
+    assert comp.variants["v"].name == "v"
 
 
 def test_variants_must_share_the_time_grid() -> None:

@@ -1,4 +1,4 @@
-"""Tests of vservo.experiments.sweep.effects: config paths and the built-in effects on a run."""
+"""Tests of vservo.experiments.sweep.effects: the built-in effects on a run, and plugin effects."""
 
 from __future__ import annotations
 
@@ -6,15 +6,8 @@ import numpy as np
 import pytest
 from sweep_helpers import sweep_data
 
-from vservo.experiments.sweep import build_run, load_sweep, set_path
-
-
-def test_set_path_sets_scales_and_creates_entries() -> None:
-    cfg = {"robot": {"q0": [1.0, 2.0, 3.0]}, "k": {"v": [1.0, 2.0]}}
-    set_path(cfg, "robot.q0[1]", 5.0)
-    set_path(cfg, "k.v", 2.0, "scale")
-    set_path(cfg, "new.key", 1)
-    assert cfg == {"robot": {"q0": [1.0, 5.0, 3.0]}, "k": {"v": [2.0, 4.0]}, "new": {"key": 1}}
+from vservo.experiments.config import ConfigError
+from vservo.experiments.sweep import build_run, load_sweep
 
 
 def test_effects_change_the_run() -> None:
@@ -39,3 +32,28 @@ def test_effects_change_the_run() -> None:
     assert np.degrees(np.arctan2(prior[2], prior[0])) == pytest.approx(90.0)
     # the plant is twice as heavy, the controllers' nominal model is not
     assert exp.plant.model.inertias[2].mass == pytest.approx(2 * exp.nominal.model.inertias[2].mass)
+
+
+def test_a_plugin_effect_named_module_class_changes_the_run() -> None:
+    data = sweep_data(
+        parameters={"gain": {"values": [3.0], "effect": "sweep_helpers:GainEffect", "factor": 2.0}}
+    )
+    sw = load_sweep(data, "<t>")
+    assert sw.parameters[0].unit == "1/s"  # the effect's own unit
+    bundle = {"variants": sw.variants, "parameters": sw.parameters}
+    exp = build_run(bundle, next(sw.tasks()))
+    assert exp.config["kinematic_loop"]["params"]["K_k"] == 6.0
+    assert exp.kinematic.K_k == 6.0  # the controller built from it
+
+
+@pytest.mark.parametrize(
+    ("param", "match"),
+    [
+        ({"values": [1], "effect": "sweep_helpers:Exploding"}, "is not a SweepEffect subclass"),
+        ({"values": [1], "effect": "mass_scal"}, "Did you mean 'mass_scale'"),
+        ({"values": [1], "effect": "sweep_helpers:GainEffect", "axis": "z"}, "axis: unknown key"),
+    ],
+)
+def test_plugin_effect_errors_name_the_parameter(param, match) -> None:
+    with pytest.raises(ConfigError, match=rf"parameters\.p.*{match}"):
+        load_sweep(sweep_data(parameters={"p": param}), "<t>")

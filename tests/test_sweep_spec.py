@@ -53,14 +53,14 @@ def test_common_draws_share_the_samples_across_grid_points() -> None:
 @pytest.mark.parametrize(
     ("param", "match"),
     [
-        ({"values": [1], "effect": "nope"}, "unknown 'nope'"),
+        ({"values": [1], "effect": "nope"}, "unknown sweep effect 'nope'"),
         ({"effect": "mass_scale"}, "exactly one source"),
         ({"values": [1], "uniform": [0, 1], "set": "a.b"}, "exactly one source"),
         ({"values": [1]}, "exactly one target"),
         ({"grid": {"start": 0, "stop": 1}, "set": "a"}, "grid"),
         ({"uniform": [0], "set": "a"}, r"expected \[a, b\]"),
         ({"values": [1], "set": "a[x]"}, "bad path"),
-        ({"values": [1], "effect": "mass_scale", "axis": "z"}, "unknown key 'axis'"),
+        ({"values": [1], "effect": "mass_scale", "axis": "z"}, r"axis: unknown key\. Valid keys"),
     ],
 )
 def test_parameter_errors(param, match) -> None:

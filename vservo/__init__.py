@@ -15,7 +15,9 @@ The public API, one concept per module:
 * :class:`CascadeRunner` (:mod:`vservo.simulation.runner`), integrators
   (:mod:`vservo.simulation.integrators`),
   :class:`Result` (:mod:`vservo.simulation.results`).
-* YAML experiments (:mod:`vservo.experiments.config`, :mod:`vservo.experiments.experiment`).
+* YAML experiments: the typed :class:`ExperimentSpec` every config change goes through
+  (:mod:`vservo.experiments.spec`), its values checked and built into an :class:`Experiment`
+  (:mod:`vservo.experiments.config`, :mod:`vservo.experiments.experiment`).
 * Run metrics (:mod:`vservo.simulation.metrics`), comparisons (:mod:`vservo.experiments.compare`),
   sweeps
   (:mod:`vservo.experiments.sweep`) and the Dask client they share
@@ -57,7 +59,8 @@ from vservo.experiments.config import ConfigError
 from vservo.experiments.experiment import Experiment, experiment_from_dict, load_experiment
 from vservo.experiments.provenance import provenance
 from vservo.experiments.robustness import perturbed, verdict
-from vservo.experiments.sweep import Sweep, load_sweep, run_sweep
+from vservo.experiments.spec import ExperimentSpec
+from vservo.experiments.sweep import Sweep, SweepEffect, load_sweep, run_sweep
 from vservo.model.basis import BasisError, LinearBasis, independent_columns
 from vservo.model.camera import (
     Camera,
@@ -124,6 +127,7 @@ __all__ = [
     "DynamicRegressor",
     "EmbeddedRK",
     "Experiment",
+    "ExperimentSpec",
     "FeatureModel",
     "FullInertial",
     "ImagePoints",
@@ -157,6 +161,7 @@ __all__ = [
     "StopSimulation",
     "SumOfSines",
     "Sweep",
+    "SweepEffect",
     "TargetKinematics",
     "TargetMount",
     "VSRelayAdaptive",

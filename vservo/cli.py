@@ -29,9 +29,9 @@ from pathlib import Path
 from typing import TextIO
 
 from vservo import __version__
-from vservo.experiments.config import ConfigError, load_yaml
-from vservo.experiments.experiment import experiment_from_dict
+from vservo.experiments.config import ConfigError, parse_value
 from vservo.experiments.output import claim_folder, safe_name
+from vservo.experiments.spec import ExperimentSpec
 from vservo.simulation.results import Result
 
 __all__ = ["main"]
@@ -123,20 +123,32 @@ def _print_table(rows: list[tuple[str, str]], stream: TextIO) -> None:
         stream.write(f"  {label:<{width}}  {value}\n")
 
 
-def _simulation_overrides(data: dict, args: argparse.Namespace) -> None:
-    """``--integrator`` / ``--dt`` into ``data["simulation"]`` (the saved config records them).
+def _spec(args: argparse.Namespace) -> ExperimentSpec:
+    """The experiment file of ``args.config`` with ``--set`` and ``--integrator``/``--dt``
+    applied (through the spec, so the saved config records them)."""
+    spec = ExperimentSpec.load(args.config)
+    for item in getattr(args, "set", None) or ():
+        path, sep, text = item.partition("=")
+        if not sep or not path.strip():
+            raise ConfigError(f"--set {item!r}: expected PATH=VALUE, e.g. simulation.duration=5")
+        value = parse_value(text, f"--set {path}")
+        try:
+            spec = spec.set(path.strip(), value)
+        except ConfigError as exc:
+            raise ConfigError(f"--set {path}: {exc}") from None
+    return _simulation_overrides(spec, args)
+
+
+def _simulation_overrides(spec: ExperimentSpec, args: argparse.Namespace) -> ExperimentSpec:
+    """``--integrator`` / ``--dt`` into ``simulation``.
 
     ``--integrator rk4`` without ``--dt`` takes 1 ms; ``--dt`` alone sets the step of a config
     that already uses RK4; anything else is a usage error (ConfigError: one line, exit 2).
     """
-    if args.integrator is None and args.dt is None:
-        return
-    sim = data.get("simulation")
-    if sim is None:
-        sim = data["simulation"] = {}
-    if not isinstance(sim, dict):
-        raise ConfigError("simulation: expected a mapping (cannot apply --integrator/--dt)")
-    kind = args.integrator or sim.get("integrator", "rk4")
+    if getattr(args, "integrator", None) is None and getattr(args, "dt", None) is None:
+        return spec
+    sim = spec.simulation
+    kind = args.integrator or sim.integrator or "rk4"
     if args.dt is not None:
         if kind != "rk4":
             raise ConfigError(
@@ -144,18 +156,18 @@ def _simulation_overrides(data: dict, args: argparse.Namespace) -> None:
             )
         if not (math.isfinite(args.dt) and args.dt > 0):
             raise ConfigError(f"--dt must be a positive number of seconds, got {args.dt!r}")
-    if args.integrator is not None and args.integrator != sim.get("integrator", "rk4"):
+    changes: dict[str, object] = {}
+    if args.integrator is not None and args.integrator != (sim.integrator or "rk4"):
         for key in ("dt", "method", "rtol", "atol", "min_step"):  # the other integrator's keys
-            sim.pop(key, None)
-        sim["integrator"] = args.integrator
+            changes[f"simulation.{key}"] = None
+        changes["simulation.integrator"] = args.integrator
     if kind == "rk4":
-        sim["dt"] = args.dt if args.dt is not None else sim.get("dt", 1e-3)
+        changes["simulation.dt"] = args.dt if args.dt is not None else (sim.dt or 1e-3)
+    return spec.set(changes)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    data, label = load_yaml(args.config)
-    _simulation_overrides(data, args)
-    exp = experiment_from_dict(data, label)
+    exp = _spec(args).build()
     if (args.viz or args.html) and (missing := _viz_missing()):
         sys.stderr.write(f"vservo: error: {missing}\n")  # before the run, not after it
         return 2
@@ -345,8 +357,7 @@ def _cmd_init(args: argparse.Namespace) -> int:
 def _cmd_inspect(args: argparse.Namespace) -> int:
     from vservo.reports.overview import overview
 
-    data, label = load_yaml(args.config)
-    sys.stdout.write(overview(experiment_from_dict(data, label)))
+    sys.stdout.write(overview(_spec(args).build()))
     return 0
 
 
@@ -433,6 +444,17 @@ def _add_viz_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_set_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="PATH=VALUE",
+        help="change one config entry (repeatable): a dotted path with [i] indices and a YAML "
+        "value, e.g. --set simulation.duration=5 --set 'robot.q0=[0, 0.5, -1]'; an empty "
+        "value removes the key",
+    )
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     if not (args.viz or args.html):
         raise ConfigError("replay: give --viz and/or --html OUT.html")
@@ -473,6 +495,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="override simulation.integrator (with its defaults)",
     )
     run.add_argument("--dt", type=float, help="RK4 step [s] (default 1 ms with --integrator rk4)")
+    _add_set_argument(run)
     _add_viz_arguments(run)
     run.set_defaults(func=_cmd_run)
     replay = sub.add_parser(
@@ -554,6 +577,7 @@ def build_parser() -> argparse.ArgumentParser:
         "the nominal mass-matrix diagonal.",
     )
     inspect.add_argument("config", nargs="?", help="experiment YAML (default: the paper's)")
+    _add_set_argument(inspect)
     inspect.set_defaults(func=_cmd_inspect)
     init = sub.add_parser(
         "init",

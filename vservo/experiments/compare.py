@@ -12,15 +12,16 @@ A comparison file (``configs/compare_paper.yaml`` is the annotated example)::
       indirect + computed torque:
         dynamic_loop: {type: computed_torque, params: {K_v: 10.0}}
 
-Merging (:func:`deep_merge`): mappings merge key by key, any other value replaces the base's,
-``null`` deletes a key, and a mapping with ``__replace__: true`` replaces the base's mapping
-whole. When a variant changes a loop's ``type`` (``kinematic_loop`` / ``dynamic_loop``), the
-base's ``params``, ``prior`` and ``basis`` of that loop are dropped (they belong to the other
-controller).
+Merging (:meth:`vservo.experiments.spec.ExperimentSpec.merge`): mappings merge key by key, any
+other value replaces the base's, ``null`` deletes a key, and a mapping with ``__replace__:
+true`` replaces the base's mapping whole. When a variant changes a loop's ``type``
+(``kinematic_loop`` / ``dynamic_loop``), the base's ``params``, ``prior`` and ``basis`` of that
+loop are dropped (they belong to the other controller).
 
 Every variant runs on the same time grid (``simulation.duration`` and ``record_dt`` of the base;
-a variant may change the integrator but not the grid) through the same runner. A variant whose
-config is invalid, or whose run raises, is recorded as failed with its message; the others run.
+a variant may change the integrator but not the grid) through the same runner. A variant with an
+unknown key stops the file from loading; one whose values are invalid, or whose run raises, is
+recorded as failed with its message; the others run.
 Variants run one after another in this process unless ``workers``/``scheduler`` put them on
 Dask (:mod:`vservo.experiments.cluster`).
 
@@ -33,7 +34,6 @@ of an image-point variant —, |e_a|, ‖τ‖ of all variants on shared axes, l
 
 from __future__ import annotations
 
-import copy
 import csv
 import json
 import math
@@ -47,84 +47,46 @@ from typing import Any, TextIO
 import numpy as np
 
 from vservo.experiments.config import ConfigError, Section, load_yaml
-from vservo.experiments.experiment import Experiment, experiment_from_dict
+from vservo.experiments.experiment import Experiment
 from vservo.experiments.output import safe_name
-from vservo.simulation.metrics import point_error, run_metrics
+from vservo.experiments.spec import ExperimentSpec
+from vservo.simulation.metrics import DEFAULT_WINDOW, point_error, run_metrics
 from vservo.simulation.results import Result, _jsonable
 
 __all__ = [
     "Comparison",
     "VariantOutcome",
-    "deep_merge",
     "load_comparison",
-    "merge_variant",
+    "merge_variants",
     "resolve_base",
     "run_comparison",
 ]
 
-REPLACE = "__replace__"
-LOOPS = ("kinematic_loop", "dynamic_loop")
 GRID_KEYS = ("duration", "record_dt")
 
 
-def deep_merge(base: Any, override: Any, where: str = "") -> Any:
-    """``override`` merged into a deep copy of ``base`` (neither is modified).
+def merge_variants(
+    top: Section, base_data: dict[str, Any], base_label: str
+) -> tuple[ExperimentSpec, dict[str, ExperimentSpec]]:
+    """The base with ``overrides`` merged in, and every variant of a base + variants file as
+    the base with its overrides merged in (:meth:`ExperimentSpec.merge`) and its ``name``.
 
-    Mappings merge key by key; any other override value (lists included) replaces the base's;
-    ``None`` as a value deletes that key (an error when the base has no such key, which
-    catches typos); a mapping containing ``__replace__: true`` replaces the base value whole.
-
-    Raises
-    ------
-    ConfigError
-        Deleting a key the base does not have, or a non-boolean ``__replace__``; the message
-        names the key path (``where`` is the path prefix used in messages).
+    A variant's structural error (an unknown key, say) is raised here, naming the variant:
+    nothing runs from a file with a typo; an invalid value is the variant's failure at its run.
     """
-    if not isinstance(override, dict):
-        return copy.deepcopy(override)
-    override = dict(override)
-    replace = override.pop(REPLACE, False)
-    if not isinstance(replace, bool):
-        raise ConfigError(f"{where or '<top>'}: {REPLACE} must be true or false, got {replace!r}")
-    if replace or not isinstance(base, dict):
-        return {k: deep_merge(None, v, _join(where, k)) for k, v in override.items()}
-    out = copy.deepcopy(base)
-    for key, value in override.items():
-        path = _join(where, key)
-        if value is None:
-            if key not in out:
-                have = ", ".join(map(str, out)) or "none"
-                raise ConfigError(
-                    f"{path}: null deletes a key, but the base has no {key!r} here (keys: {have})"
-                )
-            del out[key]
-        else:
-            out[key] = deep_merge(out.get(key), value, path)
-    return out
-
-
-def _join(where: str, key: Any) -> str:
-    return f"{where}.{key}" if where else str(key)
-
-
-def merge_variant(base: dict[str, Any], override: dict[str, Any], where: str = "") -> dict:
-    """:func:`deep_merge` plus the loop rule: a changed loop ``type`` drops the base's
-    ``params``, ``prior`` and ``basis`` of that loop (they belong to the other controller)."""
-    if not isinstance(override, dict):
-        raise ConfigError(f"{where or '<top>'}: expected a mapping of overrides, got {override!r}")
-    base = copy.deepcopy(base)
-    for loop in LOOPS:
-        new = override.get(loop)
-        old = base.get(loop)
-        if (
-            isinstance(new, dict)
-            and isinstance(old, dict)
-            and "type" in new
-            and new["type"] != old.get("type")
-        ):
-            for key in ("params", "prior", "basis"):
-                old.pop(key, None)
-    return deep_merge(base, override, where)
+    spec = ExperimentSpec.from_dict(base_data, base_label)
+    base = spec.merge(top.get("overrides") or {}, "overrides")
+    variants_raw = top.get("variants")
+    if not isinstance(variants_raw, dict) or not variants_raw:
+        raise top.error("variants", "expected a non-empty mapping of variant name -> overrides")
+    variants: dict[str, ExperimentSpec] = {}
+    for name, ov in variants_raw.items():
+        where = f"variants.{name}"
+        try:
+            variants[str(name)] = base.merge(ov or {}, where).set("name", str(name))
+        except ConfigError as exc:
+            raise ConfigError(f"{top.file}: {where}: {exc}") from None
+    return base, variants
 
 
 def resolve_base(base: Any, relative_to: str | Path | None) -> tuple[dict[str, Any], str]:
@@ -153,8 +115,8 @@ class Comparison:
     description: str
     source: str
     base_label: str
-    base: dict[str, Any]
-    variants: dict[str, dict[str, Any]]
+    base: ExperimentSpec
+    variants: dict[str, ExperimentSpec]
     grid: dict[str, Any] = field(default_factory=dict)
 
 
@@ -178,34 +140,23 @@ def load_comparison(path: str | Path | dict[str, Any], label: str | None = None)
 
 def _build_comparison(top: Section, data: dict[str, Any], label: str) -> Comparison:
     base_data, base_label = resolve_base(data["base"], label)
-    overrides = data.get("overrides") or {}
-    base = merge_variant(base_data, overrides, "overrides")
-    variants_raw = data.get("variants")
-    if not isinstance(variants_raw, dict) or not variants_raw:
-        raise top.error("variants", "expected a non-empty mapping of variant name -> overrides")
-    sim = base.get("simulation") or {}
-    grid = {k: sim.get(k) for k in GRID_KEYS}
-    variants: dict[str, dict[str, Any]] = {}
+    base, variants = merge_variants(top, base_data, base_label)
+    grid = {k: getattr(base.simulation, k) for k in GRID_KEYS}
     slugs: dict[str, str] = {}
-    for name, ov in variants_raw.items():
-        name = str(name)
+    for name, spec in variants.items():
         where = f"variants.{name}"
-        merged = merge_variant(base, ov or {}, where)
-        vsim = merged.get("simulation") or {}
         for key in GRID_KEYS:
-            if vsim.get(key) != grid[key]:
+            if getattr(spec.simulation, key) != grid[key]:
                 raise ConfigError(
                     f"{label}: {where}.simulation.{key}: every variant runs on the base's time "
                     f"grid ({key} = {grid[key]!r}); change it in 'overrides' instead"
                 )
-        merged["name"] = name
         s = slug(name)
         if s in slugs:
             raise ConfigError(
                 f"{label}: {where}: its folder name {s!r} clashes with variant {slugs[s]!r}"
             )
         slugs[s] = name
-        variants[name] = merged
     return Comparison(
         name=str(data.get("name") or Path(label).stem.strip("<>")),
         description=str(data.get("description", "")),
@@ -231,7 +182,7 @@ class VariantOutcome:
 def build_variant(comp: Comparison, name: str) -> Experiment:
     """The validated experiment of one variant (ConfigError names the variant)."""
     try:
-        return experiment_from_dict(comp.variants[name], comp.base_label)
+        return comp.variants[name].build()
     except ConfigError as exc:
         raise ConfigError(f"variant {name!r}: {exc}") from None
 
@@ -418,11 +369,11 @@ def write_tables(comp: Comparison, outcomes: list[VariantOutcome], out: Path) ->
     if comp.description:
         md += [comp.description, ""]
     grid = comp.grid
-    sim = comp.base.get("simulation") or {}
+    window = comp.base.simulation.metrics_window or DEFAULT_WINDOW
     md += [
         f"Base: `{comp.base_label}`; {grid.get('duration') or 30.0:g} s simulated, recorded every "
         f"{grid.get('record_dt') or 0.01:g} s; window = last "
-        f"{sim.get('metrics_window', 10.0):g} s. Metrics: `vservo.simulation.metrics.run_metrics`.",
+        f"{window:g} s. Metrics: `vservo.simulation.metrics.run_metrics`.",
         "",
         markdown_table(outcomes),
     ]

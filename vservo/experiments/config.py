@@ -18,14 +18,15 @@ from __future__ import annotations
 
 import difflib
 import re
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
+from vservo.experiments.section import ConfigError, Section, shorten
 from vservo.experiments.shipped import shipped_folder
+from vservo.experiments.spec import ActuationSpec, RobotSpec, SensingSpec
 from vservo.model.camera import (
     Camera,
     CameraError,
@@ -61,10 +62,6 @@ __all__ = [
 ]
 
 DEFAULT_CONFIG = "paper_3r.yaml"
-
-
-class ConfigError(ValueError):
-    """An experiment file is invalid; the message says where and what is valid."""
 
 
 MAX_CONFIG_BYTES = 1 << 20
@@ -162,8 +159,24 @@ def load_yaml(path: str | Path | None) -> tuple[dict[str, Any], str]:
 
 
 def _parse_text(text: str, label: str) -> dict[str, Any]:
+    data = parse_value(text, label)
+    if data is None:
+        raise ConfigError(f"{label}: the file is empty")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{label}: the top level must be a mapping of sections")
+    return data
+
+
+def parse_value(text: str, label: str) -> Any:
+    """A YAML value read as config files are (``1e9`` a number, aliases bounded; no tags).
+
+    Raises
+    ------
+    ConfigError
+        Invalid YAML (with its line and column) or a value Python cannot hold, after ``label``.
+    """
     try:
-        data = yaml.load(text, Loader=_Loader)
+        return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
@@ -174,102 +187,10 @@ def _parse_text(text: str, label: str) -> dict[str, Any]:
     except RecursionError:
         raise ConfigError(f"{label}: nested too deeply to be a config file") from None
     except ValueError as exc:  # e.g. an integer of more digits than Python converts
-        raise ConfigError(f"{label}: invalid value: {_short(str(exc))}") from None
-    if data is None:
-        raise ConfigError(f"{label}: the file is empty")
-    if not isinstance(data, dict):
-        raise ConfigError(f"{label}: the top level must be a mapping of sections")
-    return data
+        raise ConfigError(f"{label}: invalid value: {shorten(str(exc))}") from None
 
 
-def _short(text: str, limit: int = 200) -> str:
-    """``text`` cut to ``limit`` characters (an error message never echoes a huge value)."""
-    return text if len(text) <= limit else text[: limit - 1] + "…"
-
-
-@dataclass
-class Section:
-    """A mapping inside a config file, with its key path for error messages."""
-
-    data: dict[str, Any]
-    path: str
-    file: str
-
-    @classmethod
-    def of(cls, parent: Section | None, value: Any, key: str, file: str) -> Section:
-        path = key if parent is None or not parent.path else f"{parent.path}.{key}"
-        if not isinstance(value, dict):
-            raise ConfigError(f"{file}: {path}: expected a mapping, got {type(value).__name__}")
-        return cls(value, path, file)
-
-    def where(self, key: str) -> str:
-        return f"{self.file}: {self.path + '.' if self.path else ''}{key}"
-
-    def error(self, key: str, message: str) -> ConfigError:
-        return ConfigError(f"{self.where(_short(str(key), 80))}: {_short(message, 300)}")
-
-    def check_keys(self, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> None:
-        valid = required + optional
-        for key in self.data:
-            if key not in valid:
-                close = difflib.get_close_matches(str(key), valid, n=1)
-                hint = f" Did you mean {close[0]!r}?" if close else ""
-                raise self.error(str(key), f"unknown key.{hint} Valid keys: {', '.join(valid)}")
-        for key in required:
-            if key not in self.data:
-                raise self.error(key, "missing (required)")
-
-    def section(self, key: str, default: dict | None = None) -> Section:
-        value = self.data.get(key, default)
-        if value is None:
-            raise self.error(key, "missing (required)")
-        return Section.of(self, value, key, self.file)
-
-    def get(self, key: str, default: Any = None) -> Any:
-        return self.data.get(key, default)
-
-    def number(self, key: str, default: float | None = None, positive: bool = False) -> float:
-        value = self.data.get(key, default)
-        if value is None:
-            raise self.error(key, "missing (required)")
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(key, f"expected a number, got {value!r}")
-        value = float(value)
-        if not np.isfinite(value):
-            raise self.error(key, f"must be finite, got {value}")
-        if positive and value <= 0.0:
-            raise self.error(key, f"must be > 0, got {value}")
-        return value
-
-    def vector(self, key: str, size: int | None = None, default: Any = None) -> np.ndarray:
-        value = self.data.get(key, default)
-        if value is None:
-            raise self.error(key, "missing (required)")
-        try:
-            arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            raise self.error(key, f"expected a list of numbers, got {value!r}") from None
-        if arr.ndim != 1 or (size is not None and arr.size != size):
-            want = f"{size} numbers" if size is not None else "a list of numbers"
-            raise self.error(key, f"expected {want}, got {value!r}")
-        if not np.all(np.isfinite(arr)):
-            raise self.error(key, f"must be finite, got {value!r}")
-        return arr
-
-    def choice(self, key: str, choices: tuple[str, ...], default: str | None = None) -> str:
-        value = self.data.get(key, default)
-        if value not in choices:
-            raise self.error(key, f"{value!r} is not one of: {', '.join(choices)}")
-        return value
-
-
-ROBOT_KEYS = (
-    "target_frame",
-    "target_offset",
-    "locked_joints",
-    "lock_configuration",
-    "package_dirs",
-)
+ROBOT_KEYS = RobotSpec.MODEL_KEYS
 """The optional keys of a robot model (``robot:`` adds ``q0`` and ``v0``; ``nominal_robot:``
 takes only these)."""
 
@@ -540,22 +461,8 @@ def parse_reference(sec: Section, initial_features: np.ndarray | None = None) ->
         raise ConfigError(f"{sec.file}: {sec.path}: {exc}") from None
 
 
-SENSING_KEYS = (
-    "frame_rate",
-    "latency_frames",
-    "latency",
-    "pixel_noise",
-    "area_noise",
-    "quantize",
-    "outliers",
-    "area_rate",
-    "area_rate_filter",
-    "projection",
-    "image_pipeline",
-    "seed",
-    "on_target_lost",
-)
-ACTUATION_KEYS = ("torque_limit", "velocity_limit", "position_limit", "friction")
+SENSING_KEYS = SensingSpec.keys()
+ACTUATION_KEYS = ActuationSpec.keys()
 
 
 def _integer(sec: Section, key: str, default: int) -> int:

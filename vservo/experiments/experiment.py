@@ -24,7 +24,6 @@ from vservo.experiments.config import (
     Section,
     camera_frame,
     load_robot,
-    load_yaml,
     parse_actuation,
     parse_camera,
     parse_point_scene,
@@ -36,6 +35,7 @@ from vservo.experiments.config import (
     target_type,
 )
 from vservo.experiments.priors import resolve_loop_vectors
+from vservo.experiments.spec import ExperimentSpec, SimulationSpec
 from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.reference import ConstantFeatures, SumOfSines
 from vservo.model.robot import Robot
@@ -47,10 +47,8 @@ from vservo.simulation.runner import CascadeRunner
 from vservo.simulation.sampled import CONTROLLER_INTEGRATIONS, FRAME_PREDICTIONS, ControllerClock
 from vservo.simulation.sensing import ActuationOptions, SensingError, SensingOptions
 
-__all__ = ["Experiment", "experiment_from_dict", "load_experiment"]
+__all__ = ["Experiment", "build_experiment", "experiment_from_dict", "load_experiment"]
 
-TOP_KEYS = ("robot", "camera", "target", "reference", "kinematic_loop", "dynamic_loop")
-OPTIONAL_TOP = ("name", "description", "nominal_robot", "simulation", "sensing", "actuation")
 INTEGRATORS = ("rk4", "adaptive")
 
 
@@ -73,14 +71,25 @@ class Experiment:
     integrator: Integrator
     record_dt: float
     window: float
-    config: dict[str, Any]
-    source: str
+    spec: ExperimentSpec
+    """The typed config this experiment was built from (edit it and :meth:`~ExperimentSpec.build`
+    again to change the experiment)."""
     sensing: SensingOptions | None = None
     actuation: ActuationOptions | None = None
     clock: ControllerClock | None = None
     """The controller rate and digital-controller options (None: continuous control)."""
     scene: PointScene | None = None
     """The image-point scene (then ``camera`` and ``target`` are None), or None: the sphere."""
+
+    @property
+    def source(self) -> str:
+        """Where the config came from: a file path, or ``<dict>``."""
+        return self.spec.source
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The config as a plain mapping (what results save as ``config``)."""
+        return self.spec.to_dict()
 
     def target_position(self, q: np.ndarray) -> np.ndarray:
         """The sphere's centre at ``q`` in the camera's frame [m]: the base frame, or the
@@ -163,24 +172,7 @@ def _target_in(plant: Robot, q0: np.ndarray, frame: str) -> np.ndarray:
 
 def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
     sec = top.section("simulation", default={})
-    sec.check_keys(
-        (),
-        (
-            "duration",
-            "integrator",
-            "dt",
-            "method",
-            "rtol",
-            "atol",
-            "min_step",
-            "record_dt",
-            "metrics_window",
-            "controller_rate",
-            "controller_integration",
-            "frame_prediction",
-            "kinematic_lag",
-        ),
-    )
+    sec.check_keys((), SimulationSpec.keys())
     duration = sec.number("duration", default=30.0, positive=True)
     kind = sec.choice("integrator", INTEGRATORS, default="rk4")
     if kind == "rk4":
@@ -256,17 +248,15 @@ def _check_features(sec: Section, cls: type, target: str) -> None:
 
 
 def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experiment:
-    """Validate a config mapping and build the experiment (see :mod:`vservo.experiments.config`)."""
+    """Validate a config mapping and build the experiment (see :mod:`vservo.experiments.config`):
+    ``ExperimentSpec.from_dict(data, source).build()``."""
+    return ExperimentSpec.from_dict(data, source).build()
+
+
+def build_experiment(spec: ExperimentSpec) -> Experiment:
+    """Check every value of ``spec`` and build its experiment (:meth:`ExperimentSpec.build`)."""
+    data, source = spec.to_dict(), spec.source
     top = Section(data, "", source)
-    if "base" in data and "variants" in data:
-        kind, command = (
-            ("a sweep", "sweep") if "parameters" in data else ("a comparison", "compare")
-        )
-        raise ConfigError(
-            f"{source}: this is {kind} file (base + variants), not an experiment: use "
-            f"`vservo {command} {Path(source.strip('<>').split()[-1]).name}`"
-        )
-    top.check_keys(TOP_KEYS, OPTIONAL_TOP)
     plant, q0, v0 = parse_robot(top.section("robot"))
     if "nominal_robot" in data:
         nsec = top.section("nominal_robot")
@@ -314,8 +304,7 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<dict>") -> Experi
         integrator=integrator,
         record_dt=record_dt,
         window=window,
-        config=data,
-        source=source,
+        spec=spec,
         sensing=sensing,
         actuation=actuation,
         clock=clock,
@@ -362,5 +351,4 @@ def _check_recording_size(exp: Experiment, runner: CascadeRunner, top: Section) 
 
 def load_experiment(path: str | Path | None = None) -> Experiment:
     """Load and validate an experiment file; ``None`` loads the shipped paper scenario."""
-    data, label = load_yaml(path)
-    return experiment_from_dict(data, label)
+    return ExperimentSpec.load(path).build()

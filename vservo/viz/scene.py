@@ -397,9 +397,10 @@ def experiment_of(result: Result, needed: str):
         raise VizError(
             f"the result has no experiment config (summary['config']): pass {needed} explicitly"
         )
-    from vservo.experiments.experiment import experiment_from_dict
+    from vservo.experiments.spec import ExperimentSpec
 
-    return experiment_from_dict(config, str(result.summary.get("config_source", "<result>")))
+    source = str(result.summary.get("config_source", "<result>"))
+    return ExperimentSpec.from_dict(config, source).build()
 
 
 class Scene:
@@ -411,7 +412,7 @@ class Scene:
         What to show; ``q``, ``p``, ``p_v``, ``p_d`` (and ``p_xyo`` if recorded) are used.
     robot, camera, target : optional
         Default: rebuilt from ``result.summary["config"]`` (the experiment config saved with
-        the run) via :func:`vservo.experiments.experiment.experiment_from_dict`.
+        the run) via :class:`vservo.experiments.spec.ExperimentSpec`.
     fps : float
         Display frame rate [1/s]; frames are ``result`` resampled at ``k / fps``.
     meshes : "compact" or "file"

@@ -74,8 +74,8 @@ The package, one concern per module:
 
 * :mod:`vservo.experiments.sweep.spec` — the sweep file: :class:`Sweep`, :func:`load_sweep`, the
   tasks.
-* :mod:`vservo.experiments.sweep.effects` — what a parameter does: :func:`set_path`,
-  :data:`EFFECTS`.
+* :mod:`vservo.experiments.sweep.effects` — what a parameter does: :class:`SweepEffect`, the
+  :data:`EFFECTS` family.
 * :mod:`vservo.experiments.sweep.tasks` — one run: :func:`build_run`, :func:`run_task`.
 * :mod:`vservo.experiments.sweep.storage` — the output folder: run files, :func:`read_index`,
   recovery.
@@ -85,7 +85,7 @@ The package, one concern per module:
 * :mod:`vservo.experiments.sweep.summary` — :func:`summarize_sweep`, ``summary.md``, plots.
 """
 
-from vservo.experiments.sweep.effects import EFFECTS, set_path
+from vservo.experiments.sweep.effects import EFFECTS, SweepEffect
 from vservo.experiments.sweep.execution import SweepReport, run_sweep
 from vservo.experiments.sweep.spec import Sweep, load_sweep
 from vservo.experiments.sweep.storage import read_index
@@ -98,12 +98,12 @@ from vservo.experiments.sweep.tasks import build_run, run_task
 __all__ = [
     "EFFECTS",
     "Sweep",
+    "SweepEffect",
     "SweepReport",
     "build_run",
     "load_sweep",
     "read_index",
     "run_sweep",
     "run_task",
-    "set_path",
     "summarize_sweep",
 ]

@@ -7,7 +7,6 @@ record as it comes back and summarizes at the end.
 
 from __future__ import annotations
 
-import copy
 import itertools
 import json
 import os
@@ -171,12 +170,10 @@ def _invalid_variants(sweep: Sweep, bundle: dict[str, Any]) -> dict[str, str]:
     """Variants whose config (before any swept parameter acts) is invalid, validated here on
     the coordinator before anything reaches a worker, with their error messages. (A config
     naming ``type: package.module:Class`` imports that module here too.)"""
-    from vservo.experiments.experiment import experiment_from_dict
-
     invalid = {}
-    for name, cfg in sweep.variants.items():
+    for name, spec in sweep.variants.items():
         try:
-            experiment_from_dict(copy.deepcopy(cfg), bundle["base_label"])
+            spec.build()
         except Exception as exc:  # recorded as the variant's failure, like run_task does
             invalid[name] = _message(exc)
     return invalid

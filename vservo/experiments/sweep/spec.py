@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from vservo.experiments.compare import _top, merge_variant, resolve_base
+from vservo.experiments.compare import _top, merge_variants, resolve_base
 from vservo.experiments.config import ConfigError
-from vservo.experiments.sweep.effects import EFFECT_UNITS, EFFECTS, _split_path
+from vservo.experiments.spec import ExperimentSpec, check_path
+from vservo.experiments.sweep.effects import EFFECTS
 from vservo.simulation.results import _jsonable
 
 SOURCES_GRID = ("values", "grid")
@@ -84,7 +85,14 @@ def _parameter(name: str, raw: Any, label: str) -> Parameter:
     where = f"{label}: parameters.{name}"
     if not isinstance(raw, dict):
         raise ConfigError(f"{where}: expected a mapping with a source and a target")
-    known = (*SOURCES_GRID, *SOURCES_RANDOM, *TARGETS, "variants", "unit", "prior_angle", "axis")
+    effect = None
+    if isinstance(raw.get("effect"), str):
+        try:
+            effect = EFFECTS.resolve(raw["effect"])
+        except ConfigError as exc:
+            raise ConfigError(f"{where}.effect: {exc}") from None
+    known = (*SOURCES_GRID, *SOURCES_RANDOM, *TARGETS, "variants", "unit")
+    known += effect.options if effect is not None else ()  # the effect's own options
     for key in raw:
         if key not in known:
             close = difflib.get_close_matches(str(key), known, n=1)
@@ -104,21 +112,17 @@ def _parameter(name: str, raw: Any, label: str) -> Parameter:
     if only is not None and not (isinstance(only, list) and all(isinstance(v, str) for v in only)):
         raise ConfigError(f"{where}.variants: expected a list of variant names")
     options = {k: v for k, v in raw.items() if k not in (source, target, "variants", "unit")}
-    unit = raw.get("unit", EFFECT_UNITS.get(arg) if target == "effect" else None)
-    if unit is not None and not isinstance(unit, str):
-        raise ConfigError(f"{where}.unit: expected text such as deg or px, got {unit!r}")
-    allowed = {"paper_camera_angle": ("prior_angle",), "prior_rotation": ("axis",)}
-    if target == "effect":
-        if arg not in EFFECTS:
-            raise ConfigError(f"{where}.effect: unknown {arg!r}; valid: {', '.join(EFFECTS)}")
-        bad = [k for k in options if k not in allowed.get(arg, ())]
+    unit = raw.get("unit")
+    if effect is not None:
+        unit = raw.get("unit", effect.unit)
+    elif target == "effect":
+        raise ConfigError(f"{where}.effect: expected an effect name, got {arg!r}")
     else:
         if not isinstance(arg, str) or not arg:
             raise ConfigError(f"{where}.{target}: expected a config path like robot.q0[0]")
-        _split_path(arg, f"{where}.{target}")
-        bad = list(options)
-    if bad:
-        raise ConfigError(f"{where}: unknown key {bad[0]!r}")
+        check_path(arg, f"{where}.{target}")
+    if unit is not None and not isinstance(unit, str):
+        raise ConfigError(f"{where}.unit: expected text such as deg or px, got {unit!r}")
     if source == "values":
         if not isinstance(spec, list) or not spec:
             raise ConfigError(f"{where}.values: expected a non-empty list")
@@ -159,7 +163,7 @@ class Sweep:
     name: str
     source: str
     base_label: str
-    variants: dict[str, dict[str, Any]]
+    variants: dict[str, ExperimentSpec]
     parameters: list[Parameter]
     seed: int
     samples: int
@@ -228,15 +232,7 @@ def load_sweep(path: str | Path | dict[str, Any], label: str | None = None) -> S
         ("seed", "samples", "parameters", "seed_path", "keep_results", "common_draws"),
     )
     base_data, base_label = resolve_base(data["base"], label)
-    base = merge_variant(base_data, data.get("overrides") or {}, "overrides")
-    variants_raw = data.get("variants")
-    if not isinstance(variants_raw, dict) or not variants_raw:
-        raise top.error("variants", "expected a non-empty mapping of variant name -> overrides")
-    variants = {}
-    for name, ov in variants_raw.items():
-        merged = merge_variant(base, ov or {}, f"variants.{name}")
-        merged["name"] = str(name)
-        variants[str(name)] = merged
+    _, variants = merge_variants(top, base_data, base_label)
     params_raw = data.get("parameters") or {}
     if not isinstance(params_raw, dict):
         raise top.error("parameters", "expected a mapping of parameter name -> spec")
@@ -256,7 +252,7 @@ def load_sweep(path: str | Path | dict[str, Any], label: str | None = None) -> S
         raise top.error("samples", f"expected an integer >= 1, got {samples!r}")
     seed_path = data.get("seed_path")
     if seed_path is not None:
-        _split_path(seed_path, f"{label}: seed_path")
+        check_path(seed_path, f"{label}: seed_path")
     common = data.get("common_draws", False)
     if not isinstance(common, bool):
         raise top.error("common_draws", f"expected true or false, got {common!r}")
@@ -276,6 +272,6 @@ def load_sweep(path: str | Path | dict[str, Any], label: str | None = None) -> S
         samples=samples,
         seed_path=seed_path,
         keep_results=bool(data.get("keep_results", False)),
-        raw={"sweep": data, "variants": variants},
+        raw={"sweep": data, "variants": {n: v.to_dict() for n, v in variants.items()}},
         common_draws=common,
     )

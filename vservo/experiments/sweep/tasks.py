@@ -6,39 +6,37 @@ never raises: a failed run is a record like any other.
 
 from __future__ import annotations
 
-import copy
 import os
 import time
 from pathlib import Path
 from typing import Any
 
 from vservo.experiments.compare import _message
-from vservo.experiments.sweep.effects import _CONFIG_EFFECTS, scale_masses, set_path
+from vservo.experiments.sweep.effects import EFFECTS
 from vservo.simulation.results import _jsonable
 
 
 def build_run(bundle: dict[str, Any], task: dict[str, Any]):
-    """The experiment of one task: the variant's config with every parameter applied."""
-    from vservo.experiments.experiment import experiment_from_dict
-
-    label = bundle["base_label"]
-    cfg = copy.deepcopy(bundle["variants"][task["variant"]])
-    post = []
+    """The experiment of one task: the variant's spec with every parameter applied, built."""
+    spec = bundle["variants"][task["variant"]]
+    after = []
     for p in bundle["parameters"]:
         value = task["params"][p.name]
         if p.only is not None and task["variant"] not in p.only:
             continue
-        if p.target == "effect" and p.arg == "mass_scale":
-            post.append(float(value))
-        elif p.target == "effect":
-            _CONFIG_EFFECTS[p.arg](cfg, value, p.options, label)
+        if p.target == "effect":
+            effect = EFFECTS.resolve(p.arg)()
+            spec = effect.apply(spec, value, p.options)
+            after.append((effect, value, p.options))
+        elif p.target == "set":
+            spec = spec.set(p.arg, value)
         else:
-            set_path(cfg, p.arg, value, p.target)
+            spec = spec.scale(p.arg, value) if p.target == "scale" else spec.add(p.arg, value)
     if bundle.get("seed_path"):
-        set_path(cfg, bundle["seed_path"], task["seed"])
-    exp = experiment_from_dict(cfg, label)
-    for factor in post:
-        exp.plant = scale_masses(exp.plant, factor)
+        spec = spec.set(bundle["seed_path"], task["seed"])
+    exp = spec.build()
+    for effect, value, options in after:
+        effect.after_build(exp, value, options)
     return exp
 
 
