@@ -14,10 +14,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from vservo.controllers.base import StopSimulation
-from vservo.experiments.config import load_yaml
+from vservo.controllers.base import (
+    ControllerContext,
+    DynamicController,
+    StateBlock,
+    StopSimulation,
+)
+from vservo.experiments.config import ConfigError, load_yaml
 from vservo.experiments.experiment import experiment_from_dict
 from vservo.simulation.digital import DigitalController
+from vservo.testing import check_controller
 
 CALIBRATED = {"a_perp0": [15.127216, 15.127216, 0.0, 0.0], "a_z0": [0.026, 0.026]}
 
@@ -278,3 +284,97 @@ def test_the_paper_scenario_converges_with_a_real_controller_and_camera(config, 
     assert s["rms_exy_window"] <= max_exy
     assert s["rms_ea_window"] <= max_ea
     assert np.abs(result["tau"]).max() <= 100.0
+
+
+# ----------------------------------------------------------------------------- discrete time
+class _IntegralDamping(DynamicController):
+    """τ = −K σ − K_I ξ with ξ̇ = σ (continuous time): the discrete twin's reference."""
+
+    def __init__(self, K: float = 5.0, K_I: float = 1.0) -> None:
+        self.K = K
+        self.K_I = K_I
+
+    def configure(self, ctx: ControllerContext) -> None:
+        self.n_, self.period_ = ctx.n, ctx.period
+
+    def state_blocks(self) -> list[StateBlock]:
+        return [StateBlock("xi", np.zeros(self.n_))]
+
+    def compute(self, t, x, inp):
+        sigma = inp.v - inp.u
+        return -self.K * sigma - self.K_I * x, sigma.copy(), {}
+
+
+class _DiscreteIntegralDamping(_IntegralDamping):
+    """The same law in discrete time: ξ⁺ = ξ + T σ."""
+
+    time_domain = "discrete"
+
+    def compute(self, t, x, inp):
+        sigma = inp.v - inp.u
+        return -self.K * sigma - self.K_I * x, x + self.period_ * sigma, {}
+
+
+def _with_dynamic(cls: type, integration: str = "euler", rate: float | None = 1000.0):
+    exp = paper()
+    exp.dynamic = cls()
+    if rate is None:
+        exp.clock = None
+    else:
+        exp.clock = dataclasses.replace(exp.clock, rate=rate, integration=integration)
+    return exp
+
+
+def test_a_discrete_loop_passes_check_controller() -> None:
+    passed = check_controller(_DiscreteIntegralDamping)
+    assert "purity" in passed and "finite" in passed
+
+
+def test_a_discrete_loop_is_its_forward_euler_twin_bit_for_bit() -> None:
+    """ξ⁺ = ξ + Tσ taken as the next state is what Euler integration of ξ̇ = σ gives."""
+    twin = _with_dynamic(_IntegralDamping).run()
+    discrete = _with_dynamic(_DiscreteIntegralDamping).run()
+    assert discrete.stop_reason is None and twin.stop_reason is None
+    for key in ("q", "xi", "a_perp", "tau"):
+        assert np.array_equal(discrete[key], twin[key]), key
+    assert np.abs(discrete["xi"][-1]).max() > 1e-4  # the integral did move
+
+
+def test_a_discrete_state_is_held_through_the_rk4_stages_of_a_continuous_loop() -> None:
+    exp = _with_dynamic(_DiscreteIntegralDamping, integration="rk4")
+    ctrl = DigitalController.from_experiment(exp)
+    runner, nk = exp.runner(), ctrl._nk
+    q, v = exp.q0, exp.v0 + 0.1
+    kin = exp.plant.target_kinematics(q, v, exp.plant.new_data())
+    p, a_dot = exp.camera.measure(kin.p, kin.p_dot, exp.target.beta_for(exp.camera))
+    x0 = ctrl.x.copy()
+    cmd = ctrl.step(0.0, q, v, p, a_dot)
+    sigma = v - cmd.u
+    assert np.array_equal(ctrl.x[nk:], x0[nk:] + ctrl.period * sigma)  # exactly x⁺
+    euler = x0[:nk] + ctrl.period * runner.kinematic_step(0.0, q, v, p, a_dot, x0[:nk])[1]
+    assert not np.allclose(ctrl.x[:nk], euler, rtol=0, atol=1e-15)  # RK4 moved the kinematic one
+
+
+def test_a_discrete_loop_gets_the_period_and_is_refused_in_continuous_time() -> None:
+    exp = _with_dynamic(_DiscreteIntegralDamping, rate=500.0)
+    assert exp.runner().dynamic.period_ == pytest.approx(1 / 500.0)
+    assert _with_dynamic(_IntegralDamping, rate=None).runner().dynamic.period_ is None
+    with pytest.raises(
+        ValueError, match="discrete-time dynamic loop: it runs only at a controller"
+    ):
+        _with_dynamic(_DiscreteIntegralDamping, rate=None).runner()
+
+
+def test_a_discrete_loop_in_a_config_without_a_rate_is_a_config_error() -> None:
+    data, _ = load_yaml("paper_3r.yaml")
+    data["dynamic_loop"] = {"type": "test_digital:_DiscreteIntegralDamping"}
+    with pytest.raises(ConfigError, match=r"<t>: _DiscreteIntegralDamping is a discrete-time"):
+        experiment_from_dict(data, "<t>")
+
+
+def test_an_unknown_time_domain_is_refused() -> None:
+    class Odd(_IntegralDamping):
+        time_domain = "hybrid"
+
+    with pytest.raises(ValueError, match="time_domain = 'hybrid'"):
+        _with_dynamic(Odd).runner()

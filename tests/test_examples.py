@@ -98,3 +98,30 @@ def test_socket_example_drives_a_robot_process_with_the_simulators_controller():
     assert proc.returncode == 0, proc.stderr
     assert "0.200 s at 1000 Hz (robot in another process, TCP 127.0.0.1)" in proc.stdout
     assert re.search(r"round trip per tick: p50 \d+ µs, p99 \d+ µs", proc.stdout)
+
+
+def test_the_readme_discrete_twin_of_the_example_passes_the_checks_and_runs(monkeypatch):
+    """The README's discrete-time snippet, on the example's class, checked and run at 1 kHz."""
+    from vservo import ExperimentSpec
+    from vservo.testing import check_controller
+
+    monkeypatch.syspath_prepend(str(EXAMPLES))
+    import custom_controller
+
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("**Discrete-time laws.**", 1)[1].split("```python\n", 1)[1]
+    namespace = {"IntegralPDGravity": custom_controller.IntegralPDGravity}
+    exec(block.split("```", 1)[0], namespace)  # the README's own code
+    cls = namespace["DiscreteIntegralPDGravity"]
+    check_controller(cls, params={"K_D": [5.0, 5.0, 0.5], "K_I": 1.0})
+    spec = ExperimentSpec.load(EXAMPLES / "custom_controller.yaml").set(
+        {"simulation.duration": 0.5, "simulation.controller_rate": 1000.0}
+    )
+    runs = {}
+    for name, dyn in (("continuous", custom_controller.IntegralPDGravity), ("discrete", cls)):
+        exp = spec.build()
+        exp.dynamic = dyn(K_D=[5.0, 5.0, 0.5], K_I=1.0)
+        runs[name] = exp.run()
+    assert runs["discrete"].stop_reason is None
+    for key in ("q", "sigma_integral"):
+        assert (runs["discrete"][key] == runs["continuous"][key]).all(), key

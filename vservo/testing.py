@@ -32,7 +32,7 @@ whose message starts with ``check_controller[<check>]``):
     that do not clash with recorded signals.
 ``finite``
     Those outputs are finite.
-``u_dot`` (kinematic loops with ``u_dot_exact``)
+``u_dot`` (continuous-time kinematic loops with ``u_dot_exact``)
     The returned ``u̇`` equals the rate of ``u`` along the rates known without image velocity
     (:func:`~vservo.controllers.base.rate_along_known_rates`: t, θ̇, the controller's ẋ, ȧ_c,
     the reference derivatives) to a relative 1e-5 — a hand-derived ``u̇`` is the likeliest
@@ -43,6 +43,11 @@ whose message starts with ``check_controller[<check>]``):
     freshly configured clone (no hidden state carried between calls).
 ``true_state``
     ``true_state`` names only existing blocks, with their sizes.
+
+A discrete-time controller (``time_domain = "discrete"``) is configured with a 1 ms period
+(``ControllerContext.period``), and its state output (``x⁺``, not ``ẋ``) is checked for shape,
+finiteness and purity like a derivative; its ``u̇`` is its own claim about the held command,
+not checked.
 
 Random valid inputs: joint positions near a nominal configuration (the paper's
 ``[0, −π/4, π/2]`` for a 3-joint arm, else a seeded random one), random joint velocities,
@@ -84,6 +89,10 @@ __all__ = ["check_controller"]
 
 _PAPER_Q0 = (0.0, -math.pi / 4, math.pi / 2)
 _BETA = 0.1
+
+
+DISCRETE_PERIOD = 1e-3
+"""The control period [s] a discrete-time controller is checked with."""
 
 
 def _fail(check: str, message: str) -> AssertionError:
@@ -184,16 +193,20 @@ class _Harness:
         )
         self.initial_points = self.scene.measure(self.q_nom, np.zeros(self.n), self.data).s
 
-    def context(self, points: bool) -> ControllerContext:
-        """What a controller is configured with (a points loop also gets the scene)."""
+    def context(self, points: bool, period: float | None = None) -> ControllerContext:
+        """What a controller is configured with (a points loop also gets the scene; a
+        discrete-time one its ``period`` [s])."""
         if points:
             return ControllerContext(
                 self.robot,
                 initial_features=self.initial_points.copy(),
                 scene=self.scene,
                 q0=self.q_nom.copy(),
+                period=period,
             )
-        return ControllerContext(self.robot, initial_features=self.initial_features.copy())
+        return ControllerContext(
+            self.robot, initial_features=self.initial_features.copy(), period=period
+        )
 
     def point_input(self) -> tuple[float, PointInput]:
         rng = self.rng
@@ -312,7 +325,8 @@ def _check_params(ctrl: Controller) -> None:
 
 
 def _configure(ctrl: Controller, harness: _Harness) -> ControllerContext:
-    ctx = harness.context(getattr(ctrl, "features", "sphere") == "points")
+    period = DISCRETE_PERIOD if ctrl.time_domain == "discrete" else None
+    ctx = harness.context(getattr(ctrl, "features", "sphere") == "points", period)
     try:
         ctrl.configure(ctx)
     except Exception as exc:
@@ -555,7 +569,7 @@ def check_controller(
             )
     passed.append("purity")
 
-    if kinematic and cls.u_dot_exact:
+    if kinematic and cls.u_dot_exact and cls.time_domain == "continuous":
         _check_u_dot(ctrl, samples, first_outputs)
         passed.append("u_dot")
 

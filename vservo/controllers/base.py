@@ -14,6 +14,16 @@ values, and **computes** ``(command, state derivative, diagnostics)`` as a pure 
 mutable state: an ODE solver evaluates trial points, rejects steps and interpolates, so
 ``compute`` must give the same outputs for the same arguments, always.
 
+**Discrete-time controllers.** A controller whose law is written in discrete time (a law
+designed for a sampled camera, a digital filter) sets ``time_domain = "discrete"``: its
+``compute`` then returns the state after one control period, ``x⁺ = x_{k+1}``, instead of the
+derivative ``ẋ``; the period ``T`` [s] is :attr:`ControllerContext.period`. It runs only at a
+controller rate (``simulation.controller_rate``, or the stepping API
+:class:`~vservo.simulation.digital.DigitalController`), where the digital controller takes
+``x⁺`` as its next state — a continuous loop in the same cascade is integrated over the period
+as before. In continuous time it is refused with a message. ``compute`` stays a pure function
+of ``(t, x, inputs)``: ``x`` is the state at the tick.
+
 Lifecycle (scikit-learn / ros2_control style): ``__init__`` only stores parameters (so
 :meth:`Controller.get_params` / :meth:`Controller.set_params` / :meth:`Controller.clone` work);
 :meth:`Controller.configure` validates them against the robot it will drive and sets derived
@@ -155,6 +165,10 @@ class ControllerContext:
         For sphere loops: the frame the camera is fixed in (``"universe"``, the world, unless
         it rides the arm: then the target's kinematics relative to that frame replace the
         world ones, :meth:`~vservo.model.robot.Robot.target_kinematics` with ``frame_id``).
+    period : float, optional
+        The control period ``T`` [s] when the cascade runs at a controller rate (sampled-data
+        control, the stepping API); None in continuous time. A discrete-time controller
+        (``time_domain = "discrete"``) always gets one.
     """
 
     robot: Robot
@@ -162,6 +176,7 @@ class ControllerContext:
     scene: Any = None
     q0: np.ndarray | None = None
     camera_frame: str = "universe"
+    period: float | None = None
 
     @property
     def n(self) -> int:
@@ -224,6 +239,9 @@ class Controller(ABC):
 
     loop: ClassVar[str] = ""
     """``"kinematic"`` or ``"dynamic"``."""
+    time_domain: ClassVar[str] = "continuous"
+    """``"continuous"`` (``compute`` returns ``ẋ``) or ``"discrete"`` (it returns the state after
+    one period, ``x⁺``; module docstring)."""
 
     # ----------------------------------------------------------- parameters
     @classmethod
@@ -375,7 +393,8 @@ class KinematicController(Controller):
         command : VelocityReference
             ``u`` and ``u̇``, each (n,).
         x_dot : np.ndarray
-            State derivative, same shape as ``x``.
+            State derivative, same shape as ``x`` (a discrete-time controller: the state after
+            one period, ``x⁺``).
         diagnostics : dict
             Named signals worth recording (arrays or floats); recorded at output times.
         """

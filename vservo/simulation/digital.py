@@ -7,7 +7,9 @@ joint encoders ``(q, θ̇)`` and the latest camera measurement ``[x, y, a]`` (wi
 or none) — evaluates the kinematic then the dynamic loop (the runner's one evaluation,
 ``CascadeRunner._loops``) and returns the command to hold until the next tick. Its own state
 advances over the period with the inputs held: forward Euler (``"euler"``, what a real digital
-controller runs) or classical RK4 with the reference at the stage times (``"rk4"``).
+controller runs) or classical RK4 with the reference at the stage times (``"rk4"``). A
+discrete-time loop (``time_domain = "discrete"``) gives its next state itself, ``x⁺``: that is
+taken as is, and its state is held through the RK4 stages of a continuous loop beside it.
 
 The runner's sampled-data clock (:mod:`vservo.simulation.sampled`) drives the plant simulation with
 this object, so what is simulated is what a robot would run::
@@ -142,6 +144,12 @@ class DigitalController:
         self.area_rate_filter = area_rate_filter
         self._saturate = saturate or (lambda tau: tau)
         self.x = np.asarray(x0, float).copy()
+        discrete = np.zeros(self.x.size, dtype=bool)
+        loops = ((cascade.kinematic, slice(0, self._nk)), (cascade.dynamic, slice(self._nk, None)))
+        for ctrl, part in loops:
+            discrete[part] = getattr(ctrl, "time_domain", "continuous") == "discrete"
+        self._discrete = discrete if discrete.any() else None
+        """Which state entries belong to a discrete-time loop (None: none do)."""
         self._w: float | None = None  # the area filter's state
         self.ticks = 0
         # encoders at past ticks (lag, prediction): (t, q), newest last, bounded
@@ -216,14 +224,8 @@ class DigitalController:
         x_now = self.x
         a_dot = None if a_dot is None else float(a_dot)
         inputs = (q, v, q_k, v_k, p, a_dot)
-        ref, tau, x_dot, kdiag, ddiag = self._evaluate(t, x_now, *inputs)
-        if self.integration == "euler":
-            x_next = x_now + h * x_dot
-        else:
-            k2 = self._evaluate(t + 0.5 * h, x_now + 0.5 * h * x_dot, *inputs)[2]
-            k3 = self._evaluate(t + 0.5 * h, x_now + 0.5 * h * k2, *inputs)[2]
-            k4 = self._evaluate(t + h, x_now + h * k3, *inputs)[2]
-            x_next = x_now + (h / 6.0) * (x_dot + 2.0 * (k2 + k3) + k4)
+        ref, tau, x_out, kdiag, ddiag = self._evaluate(t, x_now, *inputs)
+        x_next = self._advance(t, x_now, x_out, inputs)
         if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(x_next))):
             raise StopSimulation(f"non-finite controller output at t = {t:.4f} s")
         self.x = x_next
@@ -239,6 +241,25 @@ class DigitalController:
             kdiag,
             ddiag,
         )
+
+    def _advance(self, t: float, x_now: np.ndarray, x_out: np.ndarray, inputs: tuple) -> np.ndarray:
+        """The state one period on: continuous loops integrated (Euler or RK4) from their
+        ``ẋ``; a discrete-time loop's entries are its ``x⁺`` (``x_out`` holds both)."""
+        h, D = self.period, self._discrete
+        x_dot = x_out if D is None else np.where(D, 0.0, x_out)  # a discrete state is held
+        if self.integration == "euler":
+            x_next = x_now + h * x_dot
+        else:
+            k2 = self._rate(t + 0.5 * h, x_now + 0.5 * h * x_dot, inputs)
+            k3 = self._rate(t + 0.5 * h, x_now + 0.5 * h * k2, inputs)
+            k4 = self._rate(t + h, x_now + h * k3, inputs)
+            x_next = x_now + (h / 6.0) * (x_dot + 2.0 * (k2 + k3) + k4)
+        return x_next if D is None else np.where(D, x_out, x_next)
+
+    def _rate(self, t: float, x: np.ndarray, inputs: tuple) -> np.ndarray:
+        """The continuous loops' ``ẋ`` at an RK4 stage (zero on a discrete loop's entries)."""
+        x_out = self._evaluate(t, x, *inputs)[2]
+        return x_out if self._discrete is None else np.where(self._discrete, 0.0, x_out)
 
     def _encoders_at(self, s: float) -> tuple[np.ndarray, np.ndarray]:
         """``(q, θ̇)`` at time ``s`` from the history, linear between ticks (before the first

@@ -35,6 +35,7 @@ or a controller raises :class:`~vservo.controllers.base.StopSimulation` (e.g. a 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -164,7 +165,10 @@ class CascadeRunner:
         if reason is not None:
             raise ValueError(f"initial configuration: {reason}")
         ctx = self.sensor.context(self.nominal, self.q0, self.v0)
+        if self.sampled:
+            ctx = dataclasses.replace(ctx, period=1.0 / self.controller_rate)
         for ctrl in (kinematic, dynamic):
+            _check_time_domain(ctrl, self.sampled)
             try:
                 ctrl.configure(ctx)
             except ParameterError as exc:
@@ -475,3 +479,17 @@ class CascadeRunner:
             for name, peak, limit in zip(self.plant.joint_names, peak_tau, limits, strict=True)
             if limit > 0 and np.isfinite(limit) and peak > limit
         }
+
+
+def _check_time_domain(ctrl: Any, sampled: bool) -> None:
+    """A discrete-time loop runs only at a controller rate; refuse it (or an unknown domain)."""
+    domain = getattr(ctrl, "time_domain", "continuous")
+    if domain not in ("continuous", "discrete"):
+        raise ValueError(
+            f"{type(ctrl).__name__}.time_domain = {domain!r}: expected 'continuous' or 'discrete'"
+        )
+    if domain == "discrete" and not sampled:
+        raise ValueError(
+            f"{type(ctrl).__name__} is a discrete-time {ctrl.loop} loop: it runs only at a "
+            "controller rate (set simulation.controller_rate, e.g. 1000 Hz)"
+        )
