@@ -40,8 +40,41 @@ def test_diagnostic_clash_between_loops_is_a_config_error():
 
     exp = load_experiment()
     exp.dynamic = Clashing(**exp.dynamic.get_params())
-    with pytest.raises(ValueError, match="'e_o' clashes"):
+    with pytest.raises(
+        ValueError,
+        match=r"diagnostic 'e_o' of the dynamic loop \(Clashing\) clashes with a signal of the "
+        "kinematic loop: rename it",
+    ):
         exp.runner()
+
+
+def test_a_diagnostic_named_like_a_runner_signal_is_refused_naming_the_runner():
+    from vservo.controllers import SlotineLiAdaptive
+
+    class Shadowing(SlotineLiAdaptive):
+        def compute(self, t, x, inp):
+            tau, x_dot, diag = super().compute(t, x, inp)
+            return tau, x_dot, {**diag, "tau": tau}
+
+    exp = load_experiment()
+    exp.dynamic = Shadowing(**exp.dynamic.get_params())
+    with pytest.raises(ValueError, match=r"'tau' of the dynamic loop .* signal of the runner"):
+        exp.runner()
+
+
+def test_each_loop_owns_its_signals_in_the_result():
+    exp = load_experiment()
+    exp.duration = 0.05
+    result = exp.run()
+    sources = result.summary["signal_sources"]
+    assert sources["kinematic"][:3] == ["p_xyo", "a_perp", "a_z"]  # state blocks first
+    assert "jacobian_ratio" in sources["kinematic"]  # then its diagnostics
+    assert sources["dynamic"] == ["a_d", "sigma"]
+    assert set(result.loop_signals("dynamic")) == {"a_d", "sigma"}
+    assert not set(sources["kinematic"]) & set(sources["dynamic"])
+    assert "q" not in result.loop_signals("kinematic")  # the runner's own
+    with pytest.raises(ValueError, match="loop must be"):
+        result.loop_signals("plant")
 
 
 def test_state_block_clash_is_reported():

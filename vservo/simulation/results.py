@@ -128,6 +128,15 @@ class Result:
     def __contains__(self, name: str) -> bool:
         return name in self.signals
 
+    def loop_signals(self, loop: str) -> dict[str, np.ndarray]:
+        """The signals a loop recorded (``"kinematic"`` or ``"dynamic"``): its state blocks and
+        diagnostics, by name (``summary["signal_sources"]``; the runner's own signals —
+        ``q``, ``tau``, the features, ``u`` … — belong to neither)."""
+        sources = self.summary.get("signal_sources") or {}
+        if loop not in ("kinematic", "dynamic"):
+            raise ValueError(f"loop must be 'kinematic' or 'dynamic', got {loop!r}")
+        return {name: self.signals[name] for name in sources.get(loop, ()) if name in self.signals}
+
     def save(self, folder: str | Path) -> Path:
         """Write ``result.npz``, then ``summary.json`` into ``folder`` (created if needed).
 

@@ -211,7 +211,13 @@ class CascadeRunner:
         return self.sampled or self.sensing.active or self.actuation.active
 
     def _check_diagnostic_names(self) -> None:
-        """Diagnostic names clashing with signals or across loops: an error now, not mid-run."""
+        """Record which loop owns each of its signals (:attr:`signal_sources`: its state
+        blocks and diagnostics), and refuse a diagnostic name clashing with the runner's
+        signals or the other loop's, naming both owners: an error now, not mid-run."""
+        sources: dict[str, list[str]] = {"kinematic": [], "dynamic": []}
+        for loop, ctrl in (("kinematic", self.kinematic), ("dynamic", self.dynamic)):
+            sources[loop] = [b.name for b in ctrl.state_blocks()]
+        self.signal_sources = sources
         x0 = self.initial_state()
         q, v = x0[self._sq], x0[self._sv]
         try:  # the loops alone, at t = 0
@@ -220,12 +226,21 @@ class CascadeRunner:
                 *_, kdiag, ddiag = self._loops(0.0, q, v, s, a_dot, x0[self._sk], x0[self._sd])
         except (StopSimulation, CameraError):
             return  # e.g. a singular initial estimate: run() reports it at t = 0
-        used = set(self._reserved()) | set(self.state_slices)
-        for diag in (kdiag, ddiag):
+        owner = dict.fromkeys(self._reserved(), "the runner")
+        for loop, names in sources.items():
+            owner.update(dict.fromkeys(names, f"the {loop} loop"))
+        for loop, ctrl, diag in (
+            ("kinematic", self.kinematic, kdiag),
+            ("dynamic", self.dynamic, ddiag),
+        ):
             for name in diag:
-                if name in used:
-                    raise ValueError(f"diagnostic {name!r} clashes with a recorded signal")
-                used.add(name)
+                if name in owner:
+                    raise ValueError(
+                        f"diagnostic {name!r} of the {loop} loop ({type(ctrl).__name__}) clashes "
+                        f"with a signal of {owner[name]}: rename it"
+                    )
+                owner[name] = f"the {loop} loop"
+                sources[loop].append(name)
 
     def _reserved(self) -> tuple[str, ...]:
         """The names of the runner's own signals (sphere or image points)."""
@@ -462,6 +477,7 @@ class CascadeRunner:
             rejected_steps=stats.rejected,
             rhs_evaluations=stats.evaluations,
             **facts,
+            signal_sources=self.signal_sources,
             true_parameters=self.true_parameters(),
             provenance=provenance(),
         )
