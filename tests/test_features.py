@@ -4,10 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from feature_plugins import NormalizedPoints
 from scipy.linalg import expm
 
 from vservo.model.camera import Camera, CameraError, SphereTarget, rotation_from_sequence
-from vservo.model.features import FeatureModel, ImagePoints, SphereFeatures, rigid_motion_map
+from vservo.model.features import (
+    FEATURE_MODELS,
+    FeatureModel,
+    ImagePoints,
+    SphereFeatures,
+    rigid_motion_map,
+)
+from vservo.plugins import PluginError
 
 SEEDS = range(5)
 H = 1e-6  # finite-difference step [m], [s]
@@ -39,7 +47,13 @@ def random_points(rng: np.random.Generator) -> tuple[ImagePoints, np.ndarray]:
     return model, points @ random_rotation(rng).T + offset
 
 
-RANDOM_MODELS = {"sphere": random_sphere, "points": random_points}
+def random_normalized(rng: np.random.Generator) -> tuple[NormalizedPoints, np.ndarray]:
+    """A plugin model (tests/feature_plugins.py) on the points of :func:`random_points`."""
+    model, P = random_points(rng)
+    return NormalizedPoints(model.points, model.focal, model.principal_point, gain=2.0), P
+
+
+RANDOM_MODELS = {"sphere": random_sphere, "points": random_points, "plugin": random_normalized}
 
 
 def camera_flow(P: np.ndarray, twist: np.ndarray, t: float) -> np.ndarray:
@@ -326,3 +340,28 @@ def test_depth_dependent_methods_refuse_points_behind_the_camera(method):
 def test_feature_model_is_abstract():
     with pytest.raises(TypeError, match="abstract"):
         FeatureModel(np.zeros((1, 3)), ("x",), ("px",), [1.0, 1.0], [0.0, 0.0])
+
+
+# ---------------------------------------------------------------------------- the family
+def test_feature_models_are_a_plugin_family():
+    assert FEATURE_MODELS.resolve("image_points") is ImagePoints
+    assert FEATURE_MODELS.resolve("feature_plugins:NormalizedPoints") is NormalizedPoints
+    corners = [[-0.05, -0.05, 0.0], [0.05, -0.05, 0.0], [0.05, 0.05, 0.0], [-0.05, 0.05, 0.0]]
+    spec = {"type": "feature_plugins:NormalizedPoints", "gain": 3.0}
+    model = FEATURE_MODELS.build(spec, corners, [500.0, 500.0], [0.0, 0.0], skip=("points",))
+    assert model.gain == 3.0 and model.kind == "normalized_points"
+    with pytest.raises(PluginError, match="Did you mean 'image_points'"):
+        FEATURE_MODELS.resolve("image_point")
+    with pytest.raises(PluginError, match=r"unknown option 'gian'.*Did you mean 'gain'"):
+        FEATURE_MODELS.build({"type": spec["type"], "gian": 1.0}, corners, [1, 1], [0, 0])
+    assert ImagePoints.kind == "points" and SphereFeatures.kind == "sphere"
+
+
+def test_with_intrinsics_is_the_model_through_other_intrinsics():
+    model, P = random_points(np.random.default_rng(3))
+    other = model.with_intrinsics([700.0, 650.0], [10.0, 20.0])
+    assert type(other) is ImagePoints and model.focal.tolist() != [700.0, 650.0]
+    fresh = ImagePoints(model.points, [700.0, 650.0], [10.0, 20.0])
+    np.testing.assert_array_equal(other.measure(P), fresh.measure(P))
+    with pytest.raises(CameraError, match="focal"):
+        model.with_intrinsics([0.0, 1.0], [0.0, 0.0])

@@ -120,3 +120,49 @@ def test_the_sphere_through_a_view_is_the_fixed_camera() -> None:
             np.testing.assert_allclose(model.measure(k.P), p_v, rtol=1e-12)
             rate = model.point_jacobian(k.P) @ k.P_dot.ravel()
             np.testing.assert_allclose(rate[2], a_dot, rtol=1e-10, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- plugin features
+def _plugin_spec(**changes):
+    from vservo import ExperimentSpec
+
+    spec = ExperimentSpec.load("ur5_eye_to_hand_points.yaml").set(
+        {
+            "target.features": {"type": "feature_plugins:NormalizedPoints", "gain": 100.0},
+            "kinematic_loop": {"type": "feature_plugins:JacobianIBVS", "params": {"gain": 2.0}},
+            "simulation.duration": 3.0,
+        }
+    )
+    return spec.set(changes) if changes else spec
+
+
+def test_a_plugin_feature_model_named_in_yaml_runs_with_a_loop_of_its_kind() -> None:
+    exp = _plugin_spec().build()
+    assert type(exp.scene.features).__name__ == "NormalizedPoints"
+    P = exp.scene.view.kinematics(exp.q0, np.zeros(6), exp.plant.new_data()).P
+    np.testing.assert_allclose(exp.scene.features_at(exp.q0), 100.0 * (P[:, :2] / P[:, 2:]).ravel())
+    result = exp.run()
+    assert result.stop_reason is None
+    e = np.linalg.norm(result["e_s"], axis=1)
+    assert e[-1] < 2.0 * np.exp(-2.0 * 3.0) * e[0]  # converged on the plugin's features
+    # exponential at the loop's gain (λ = 2/s) once the arm tracks u (computed torque, 20/s)
+    t, k = result.t, np.searchsorted(result.t, [1.0, 2.0])
+    rate = np.log(e[k[0]] / e[k[1]]) / (t[k[1]] - t[k[0]])
+    assert rate == pytest.approx(2.0, rel=0.01)
+
+
+def test_a_loop_of_another_kind_and_pixel_noise_are_refused_for_a_plugin_model() -> None:
+    from vservo.experiments.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"PointIBVS servoes on points features; this target's "
+                       r"feature model gives 'normalized_points' features"):  # fmt: skip
+        _plugin_spec(**{"kinematic_loop": {"type": "point_ibvs"}}).build()
+    with pytest.raises(
+        ConfigError, match=r"sensing.pixel_noise: is pixel noise; the feature model"
+    ):
+        _plugin_spec(**{"sensing.pixel_noise": 0.5, "simulation.controller_rate": 1000.0}).build()
+    with pytest.raises(ConfigError, match=r"target\.features: unknown option 'gian'"):
+        bad = {"type": "feature_plugins:NormalizedPoints", "gian": 1}
+        _plugin_spec(**{"target.features": bad}).build()
+    with pytest.raises(ConfigError, match=r"target\.features: unknown feature model 'image_point'"):
+        _plugin_spec(**{"target.features": "image_point"}).build()

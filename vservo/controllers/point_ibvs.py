@@ -48,7 +48,6 @@ from vservo.controllers.base import (
     VelocityReference,
 )
 from vservo.controllers.gains import as_spd_matrix
-from vservo.model.features import ImagePoints
 
 __all__ = ["INTERACTIONS", "PointIBVS"]
 
@@ -119,7 +118,7 @@ class PointIBVS(KinematicController):
         focal = truth.focal if self.focal is None else self.focal
         centre = truth.principal_point if self.principal_point is None else self.principal_point
         try:
-            self.features_ = ImagePoints(truth.points, focal, centre)
+            self.features_ = truth.with_intrinsics(focal, centre)
         except ValueError as exc:
             key = "principal_point" if "principal" in str(exc) else "focal"
             raise ParameterError(key, str(exc)) from None

@@ -34,11 +34,12 @@ from vservo.model.camera import (
     look_at_rotation,
     rotation_from_sequence,
 )
-from vservo.model.features import ImagePoints
+from vservo.model.features import FEATURE_MODELS, square_corners
 from vservo.model.mounts import WORLD_FRAME, CameraMount, TargetMount
 from vservo.model.reference import ConstantFeatures, SumOfSines
 from vservo.model.robot import Robot, RobotError
 from vservo.model.scene import PointScene
+from vservo.plugins import PluginError
 from vservo.simulation.sensing import (
     AREA_RATES,
     ON_TARGET_LOST,
@@ -354,13 +355,15 @@ def parse_point_scene(camera: Section, target: Section, robot: Robot) -> PointSc
     position}`` (on a robot frame: ``rotation`` frame → camera, ``position`` the optical centre
     in the frame). ``target``: ``square: side`` [m] or ``points: [[x, y, z], ...]`` (≥ 4
     coplanar, target frame) and ``mount: {frame, rotation, offset}`` (``rotation`` target →
-    frame; default the world frame).
+    frame; default the world frame), and ``features``: the feature model, a name of
+    :data:`~vservo.model.features.FEATURE_MODELS` or ``{type: name, **options}`` (default
+    ``image_points``).
     """
     cam = parse_camera(camera)  # the sphere's grammar: fixed in the world, or mount:
     cam_mount = CameraMount.of(cam)
     where = camera.section("mount") if "mount" in camera.data else camera
     focal, principal = cam.focal, cam.principal_point
-    target.check_keys(("type",), ("square", "points", "mount"))
+    target.check_keys(("type",), ("square", "points", "mount", "features"))
     if ("square" in target.data) == ("points" in target.data):
         raise target.error(
             "points", "give exactly one of square: side [m] or points: [[x, y, z], ...]"
@@ -380,9 +383,18 @@ def parse_point_scene(camera: Section, target: Section, robot: Robot) -> PointSc
         raise tsec.error(exc.key or "rotation", str(exc)) from None
     try:
         if "square" in target.data:
-            features = ImagePoints.square(target.number("square", positive=True), focal, principal)
+            points = square_corners(target.number("square", positive=True))
         else:
-            features = ImagePoints(target.get("points"), focal, principal)
+            points = target.get("points")
+        features = FEATURE_MODELS.build(
+            target.get("features", "image_points"),
+            points,
+            focal,
+            principal,
+            skip=("points", "focal", "principal_point"),
+        )
+    except PluginError as exc:
+        raise target.error("features", str(exc)) from None
     except CameraError as exc:
         key = (
             exc.key

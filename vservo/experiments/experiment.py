@@ -131,6 +131,7 @@ def _controller(
     nominal: Robot,
     camera: Camera | None,
     target: SphereTarget | None,
+    kind: str,
 ) -> tuple[Controller, Section]:
     sec = top.section(key)
     sec.check_keys(("type",), ("params", "prior", "basis"))
@@ -143,7 +144,7 @@ def _controller(
     try:
         cls = resolve(loop, name)
         if loop == "kinematic":
-            _check_features(sec, cls, "sphere" if camera is not None else "points")
+            _check_features(sec, cls, kind)
         params = resolve_loop_vectors(sec, loop, cls, params, nominal, camera, target)
         return make_controller(loop, name, params), sec
     except ParameterError as exc:
@@ -236,14 +237,17 @@ def _realism(
     return sensing, actuation, ControllerClock(rate, integration, prediction, lag)
 
 
-def _check_features(sec: Section, cls: type, target: str) -> None:
-    """The kinematic loop consumes what the target gives (sphere or image points)."""
-    if cls.features == target:
+def _check_features(sec: Section, cls: type, kind: str) -> None:
+    """The kinematic loop consumes the kind of features the target gives (the sphere's,
+    image points, or a plugin feature model's)."""
+    if cls.features == kind:
         return
-    if target == "points":
+    if kind == "points":
         need = "an image-point target needs a point loop, e.g. point_ibvs"
-    else:
+    elif kind == "sphere":
         need = "a sphere target needs a sphere loop, e.g. indirect_adaptive_ibvs"
+    else:
+        need = f"this target's feature model gives {kind!r} features, which it does not consume"
     raise sec.error("type", f"{cls.__name__} servoes on {cls.features} features; {need}")
 
 
@@ -282,8 +286,10 @@ def build_experiment(spec: ExperimentSpec) -> Experiment:
         reference = parse_reference(
             top.section("reference"), _initial_features(top, plant, q0, camera, target)
         )
-    kinematic, ksec = _controller(top, "kinematic_loop", "kinematic", nominal, camera, target)
-    dynamic, dsec = _controller(top, "dynamic_loop", "dynamic", nominal, camera, target)
+    kind = "sphere" if scene is None else scene.features.kind
+    loops = (nominal, camera, target, kind)
+    kinematic, ksec = _controller(top, "kinematic_loop", "kinematic", *loops)
+    dynamic, dsec = _controller(top, "dynamic_loop", "dynamic", *loops)
     duration, integrator, record_dt, window = _simulation(top)
     realism = _realism(top, plant)
     sensing, actuation, clock = realism

@@ -167,7 +167,8 @@ class CameraSpec(SectionSpec):
 @dataclass(frozen=True)
 class TargetSpec(SectionSpec):
     """``target:`` — a sphere (``beta`` or ``radius`` [m]) or ``type: points`` (``square`` [m]
-    or ``points`` [m], and ``mount``)."""
+    or ``points`` [m], ``mount``, and the ``features`` model: a name or ``{type, **options}``,
+    default ``image_points``)."""
 
     NESTED: ClassVar[dict[str, type[SectionSpec]]] = {"mount": PoseSpec}
     STRICT: ClassVar[tuple[str, ...]] = ("mount",)
@@ -177,6 +178,7 @@ class TargetSpec(SectionSpec):
     square: float | None = None
     points: list[list[float]] | None = None
     mount: PoseSpec | None = None
+    features: Any = None
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,13 @@ Models
   features of :class:`vservo.model.camera.Camera` in the camera frame.
 * :class:`ImagePoints` — ``s = [u_0, v_0, u_1, v_1, ...]`` of N ≥ 4 coplanar points.
 
+A point target's model is a plug-in family, :data:`FEATURE_MODELS` (entry-point group
+``vservo.feature_models``): ``target: {type: points, features: name}`` in YAML (default
+``image_points``) builds ``Class(points, focal, principal_point, **options)``. A model's
+:attr:`FeatureModel.kind` names what it gives; a kinematic loop consumes one kind (its
+``features``), and a cascade pairing others is refused. The image-point sensor applies pixel
+noise, outliers and quantization only to models whose features are all in px.
+
 Methods that need the depths (:meth:`~FeatureModel.image_points`, ``measure``,
 ``point_jacobian``, ``interaction_matrix``) raise :class:`~vservo.model.camera.CameraError` when a
 point has ``Z <= 0``, as :class:`~vservo.model.camera.Camera` does; :meth:`FeatureModel.visibility`
@@ -35,20 +42,25 @@ reports it instead.
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from vservo.model.camera import Camera, CameraError, SphereTarget, _float_array
+from vservo.plugins import Registry
 
 __all__ = [
+    "FEATURE_MODELS",
     "FeatureModel",
     "ImagePoints",
     "SphereFeatures",
     "rigid_motion_map",
+    "square_corners",
 ]
 
 _PLANE_TOL = 1e-9
@@ -106,6 +118,10 @@ class FeatureModel(ABC):
 
     Attributes
     ----------
+    kind : str
+        What the features are (class attribute): ``"points"`` (pixel coordinates of points,
+        what the point loops consume), ``"sphere"``, or a plugin's own name; a kinematic loop
+        consumes one kind.
     points : (N, 3) ndarray
         Target-frame points [m] (read-only).
     names, units : tuple of str
@@ -115,6 +131,8 @@ class FeatureModel(ABC):
         Intrinsics [px] (read-only).
     """
 
+    kind: ClassVar[str] = ""
+
     def __init__(
         self,
         points: ArrayLike,
@@ -123,19 +141,29 @@ class FeatureModel(ABC):
         focal: ArrayLike,
         principal_point: ArrayLike,
     ) -> None:
-        focal = _float_array("focal", focal, (2,))
-        if np.any(focal <= 0.0):
-            raise CameraError(
-                f"camera focal (fα_x, fα_y) must be > 0 px, got {focal.tolist()}", key="focal"
-            )
+        self._set_intrinsics(focal, principal_point)
         points = np.array(points, dtype=float)
         points.setflags(write=False)
         self.points = points
         self.names = tuple(names)
         self.units = tuple(units)
         self.size = len(self.names)
+
+    def _set_intrinsics(self, focal: ArrayLike, principal_point: ArrayLike) -> None:
+        focal = _float_array("focal", focal, (2,))
+        if np.any(focal <= 0.0):
+            raise CameraError(
+                f"camera focal (fα_x, fα_y) must be > 0 px, got {focal.tolist()}", key="focal"
+            )
         self.focal = focal
         self.principal_point = _float_array("principal_point", principal_point, (2,))
+
+    def with_intrinsics(self, focal: ArrayLike, principal_point: ArrayLike) -> FeatureModel:
+        """The same model through other intrinsics ``focal``, ``principal_point`` [px] (e.g.
+        what a controller believes the camera is)."""
+        other = copy.copy(self)
+        other._set_intrinsics(focal, principal_point)
+        return other
 
     # ------------------------------------------------------------------ helpers
     def _label(self, i: int) -> str:
@@ -293,6 +321,8 @@ class SphereFeatures(FeatureModel):
         Depth-to-area constant β [1/(m·px)], > 0 (:meth:`SphereTarget.beta_for`).
     """
 
+    kind = "sphere"
+
     def __init__(self, focal: ArrayLike, principal_point: ArrayLike, beta: float) -> None:
         super().__init__(
             np.zeros((1, 3)), ("x", "y", "a"), ("px", "px", "px²"), focal, principal_point
@@ -388,6 +418,8 @@ class ImagePoints(FeatureModel):
         (a ValueError) saying which condition fails, with ``key="points"``.
     """
 
+    kind = "points"
+
     def __init__(self, points: ArrayLike, focal: ArrayLike, principal_point: ArrayLike) -> None:
         points = _planar_points(points)
         names = tuple(f"{axis}{i}" for i in range(len(points)) for axis in "uv")
@@ -401,14 +433,7 @@ class ImagePoints(FeatureModel):
         whose axes are parallel to the target's, top-left, top-right, bottom-right,
         bottom-left in the image.
         """
-        try:
-            h = float(side) / 2.0
-        except (TypeError, ValueError):
-            h = math.nan
-        if not (math.isfinite(h) and h > 0.0):
-            raise CameraError(f"square target: side must be a finite number > 0 m, got {side!r}")
-        corners = [[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]]
-        return cls(corners, focal, principal_point)
+        return cls(square_corners(side), focal, principal_point)
 
     def measure(self, P: ArrayLike) -> np.ndarray:
         """``[u_0, v_0, u_1, v_1, ...]`` [px] of the camera-frame points ``P`` (N, 3) [m]."""
@@ -503,3 +528,23 @@ def _planar_points(points: ArrayLike) -> np.ndarray:
             key="points",
         )
     return array
+
+
+def square_corners(side: float) -> list[list[float]]:
+    """The corners [m] of a square of ``side`` [m] centred on the target origin in its z = 0
+    plane, in the order of :meth:`ImagePoints.square`."""
+    try:
+        h = float(side) / 2.0
+    except (TypeError, ValueError):
+        h = math.nan
+    if not (math.isfinite(h) and h > 0.0):
+        raise CameraError(f"square target: side must be a finite number > 0 m, got {side!r}")
+    return [[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]]
+
+
+FEATURE_MODELS: Registry[FeatureModel] = Registry(
+    "feature model", FeatureModel, "vservo.feature_models"
+)
+"""The point-target feature models: ``image_points`` (:class:`ImagePoints`), plugins; members
+are built as ``Class(points, focal, principal_point, **options)``."""
+FEATURE_MODELS.register("image_points", ImagePoints)

@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from vservo.model.camera import CameraError, _float_array
-from vservo.model.features import ImagePoints
+from vservo.model.features import FeatureModel
 from vservo.model.mounts import CameraMount, TargetMount, View
 from vservo.model.robot import Robot
 
@@ -61,8 +61,9 @@ class PointScene:
         The robot carrying the mounts.
     camera : CameraMount
     target : TargetMount
-    features : ImagePoints
-        The target's points and the camera's intrinsics.
+    features : FeatureModel
+        The target's points and the camera's intrinsics (:class:`ImagePoints`, or a plugin
+        model of :data:`~vservo.model.features.FEATURE_MODELS`).
     image_bounds : (2, 2) array_like or None
         ``[[u_min, u_max], [v_min, v_max]]`` [px]: a point leaving them ends the run.
     """
@@ -72,7 +73,7 @@ class PointScene:
         robot: Robot,
         camera: CameraMount,
         target: TargetMount,
-        features: ImagePoints,
+        features: FeatureModel,
         image_bounds=None,
     ) -> None:
         self.robot = robot

@@ -24,7 +24,9 @@ import yaml
 from vservo.controllers import registry
 from vservo.controllers.base import Controller
 from vservo.experiments.shipped import shipped_folder
+from vservo.experiments.sweep.effects import EFFECTS
 from vservo.model.dynamic_regressors import DYNAMIC_REGRESSORS
+from vservo.model.features import FEATURE_MODELS
 from vservo.model.kinematic_regressors import KINEMATIC_REGRESSORS
 from vservo.model.robot import available_robots
 
@@ -118,6 +120,8 @@ def catalog() -> dict[str, Any]:
         "parameterizations": {
             "kinematic": KINEMATIC_REGRESSORS.describe(_summary),
             "dynamic": DYNAMIC_REGRESSORS.describe(_summary),
+            "features": FEATURE_MODELS.describe(_summary),
+            "effects": EFFECTS.describe(_summary),
         },
         "robots": available_robots(),
         "configs": _configs(),
@@ -155,6 +159,8 @@ def format_catalog(
         labels = {
             "kinematic": "kinematic parameterizations (kinematic_loop.params.parameterization)",
             "dynamic": "dynamic regressors (dynamic_loop.params.regressor)",
+            "features": "point-target feature models (target.features)",
+            "effects": "sweep effects (parameters.<name>.effect)",
         }
         for kind, items in data["parameterizations"].items():
             w(labels[kind] + "\n")

@@ -127,7 +127,7 @@ class CascadeRunner:
                 f"nominal robot has {self.nominal.n} joints, the plant {plant.n}: they must match"
             )
         self.scene = scene
-        wanted = "sphere" if scene is None else "points"
+        wanted = "sphere" if scene is None else scene.features.kind
         if kinematic.features != wanted:
             raise ValueError(
                 f"kinematic loop {type(kinematic).__name__} consumes {kinematic.features} "

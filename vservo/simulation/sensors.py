@@ -226,6 +226,15 @@ class PointSensor:
                 raise SensingError(
                     "is for the sphere target only (an image-point target has no area)", key
                 )
+        pixel = ("pixel_noise", "outlier_probability", "quantize")
+        units = set(scene.features.units)
+        for key in pixel:
+            if getattr(options, key) and units != {"px"}:
+                raise SensingError(
+                    f"is pixel noise; the feature model {type(scene.features).__name__} gives "
+                    f"features in {', '.join(sorted(units))}",
+                    "outliers" if key == "outlier_probability" else key,
+                )
         self.scene, self.options, self.data = scene, options, data
         self.size = scene.size  # 2N coordinates
 

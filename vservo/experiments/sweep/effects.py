@@ -68,8 +68,10 @@ def _rotation_deg(axis: str, deg: float) -> np.ndarray:
 
 @EFFECTS.register("paper_camera_angle")
 class PaperCameraAngle(SweepEffect):
-    """The misalignment ``m = φ̂ − φ`` [deg] between the prior's camera angle and the true one
-    (:mod:`vservo.experiments.sweep`); the image at t = 0 is unchanged."""
+    """The misalignment ``m = φ̂ − φ`` [deg] of the prior's camera angle from the true one.
+
+    Sets the true camera angle φ and turns θ1(0) with it, so the image at t = 0 is unchanged
+    (:mod:`vservo.experiments.sweep`)."""
 
     unit = "deg"
     options = ("prior_angle",)
@@ -98,8 +100,10 @@ class PaperCameraAngle(SweepEffect):
 
 @EFFECTS.register("prior_rotation")
 class PriorRotation(SweepEffect):
-    """The prior ``a_perp0``, ``a_z0`` of a camera rotated by the value [deg] about its own
-    ``axis`` (x, y or z; default z, the optical axis)."""
+    """The prior of the true camera rotated by the value [deg] about its own ``axis``.
+
+    ``a_perp0``, ``a_z0`` become the kinematic regressor's true parameters of that camera
+    (``axis`` x, y or z; default z, the optical axis)."""
 
     unit = "deg"
     options = ("axis",)
@@ -171,8 +175,9 @@ class PriorBetaError(_PriorScale):
 
 @EFFECTS.register("mass_scale")
 class MassScale(SweepEffect):
-    """The plant's link masses and rotational inertias times the value (the controllers'
-    nominal model is unchanged)."""
+    """The plant's link masses and rotational inertias times the value.
+
+    The controllers' nominal model is unchanged."""
 
     unit = "×"
 
