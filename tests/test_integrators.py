@@ -440,3 +440,50 @@ def test_make_integrator_unknown_option_is_named() -> None:
         ValueError, match=r"unknown option 'rtol' for integrator 'rk4'\. Valid options: dt"
     ):
         make_integrator("rk4", dt=1e-3, rtol=1e-6)
+
+
+class HalvedRK4(RK4):
+    """A plugin integrator: RK4 at half the ``dt`` it is given (named in YAML by module:Class)."""
+
+    def __init__(self, dt: float = 4e-3) -> None:
+        super().__init__(dt / 2.0)
+
+
+def _paper_with(**simulation):
+    from vservo import ExperimentSpec
+
+    spec = ExperimentSpec.load("paper_3r.yaml").set("simulation.duration", 0.2)
+    sim = {
+        k: v for k, v in spec.simulation.to_dict().items() if k not in ("method", "rtol", "atol")
+    }
+    return spec.set("simulation", {**sim, **simulation})
+
+
+def test_a_plugin_integrator_named_in_yaml_runs_the_experiment():
+    plugin = _paper_with(integrator={"type": "test_integrators:HalvedRK4", "dt": 0.004}).build()
+    assert type(plugin.integrator) is HalvedRK4
+    plain = _paper_with(integrator="rk4", dt=0.002).build()
+    a, b = plugin.run(), plain.run()
+    for key in ("q", "p_v", "a_perp"):
+        assert np.array_equal(a[key], b[key]), key
+
+
+@pytest.mark.parametrize(
+    ("simulation", "message"),
+    [
+        (
+            {"integrator": {"type": "test_integrators:HalvedRK4", "step": 1}},
+            "unknown option 'step'",
+        ),
+        ({"integrator": "rk5"}, "unknown integrator 'rk5'.*built in: rk4, adaptive"),
+        (
+            {"integrator": {"type": "test_integrators:HalvedRK4"}, "dt": 0.001},
+            "simulation.dt: only used with",
+        ),
+    ],
+)
+def test_plugin_integrator_errors_name_the_key(simulation, message):
+    from vservo.experiments.config import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        _paper_with(**simulation).build()

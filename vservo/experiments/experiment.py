@@ -40,6 +40,7 @@ from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.reference import ConstantFeatures, SumOfSines
 from vservo.model.robot import Robot
 from vservo.model.scene import PointScene
+from vservo.simulation.integrators import INTEGRATORS as INTEGRATOR_FAMILY
 from vservo.simulation.integrators import Integrator, make_integrator
 from vservo.simulation.metrics import DEFAULT_WINDOW
 from vservo.simulation.results import Result
@@ -175,8 +176,10 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
     sec = top.section("simulation", default={})
     sec.check_keys((), SimulationSpec.keys())
     duration = sec.number("duration", default=30.0, positive=True)
-    kind = sec.choice("integrator", INTEGRATORS, default="rk4")
-    if kind == "rk4":
+    chosen = sec.get("integrator", "rk4")
+    if isinstance(chosen, dict) or (isinstance(chosen, str) and chosen not in INTEGRATORS):
+        integrator = _plugin_integrator(sec, chosen)
+    elif sec.choice("integrator", INTEGRATORS, default="rk4") == "rk4":
         for key in ("method", "rtol", "atol", "min_step"):
             if key in sec.data:
                 raise sec.error(key, "only used with integrator: adaptive")
@@ -200,6 +203,24 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
         )
     window = sec.number("metrics_window", default=DEFAULT_WINDOW, positive=True)
     return duration, integrator, record_dt, window
+
+
+def _plugin_integrator(sec: Section, chosen: str | dict) -> Integrator:
+    """``integrator: name`` or ``{type: name, **options}``: a plugin of the integrator family
+    (an entry point of ``vservo.integrators`` or ``package.module:Class``) with its options."""
+    for key in ("dt", "method", "rtol", "atol", "min_step"):
+        if key in sec.data:
+            raise sec.error(
+                key,
+                "only used with integrator: rk4 or adaptive (give a plugin's options under "
+                "integrator: {type: ..., option: value})",
+            )
+    spec = {"type": chosen} if isinstance(chosen, str) else chosen
+    try:
+        return INTEGRATOR_FAMILY.build(spec)
+    except (TypeError, ValueError) as exc:  # PluginError is a ValueError
+        valid = f" (built in: {', '.join(INTEGRATORS)})" if "unknown" in str(exc) else ""
+        raise sec.error("integrator", f"{exc}{valid}") from None
 
 
 def _realism(

@@ -209,12 +209,13 @@ class LoopSpec(SectionSpec):
 @dataclass(frozen=True)
 class SimulationSpec(SectionSpec):
     """``simulation:`` — ``duration`` [s] (30), ``integrator`` (``rk4`` with ``dt`` [s], 1 ms;
-    or ``adaptive`` with ``method``, ``rtol``, ``atol``, ``min_step``), ``record_dt`` [s]
+    ``adaptive`` with ``method``, ``rtol``, ``atol``, ``min_step``; or a plugin, ``{type:
+    name, **options}``), ``record_dt`` [s]
     (0.01), ``metrics_window`` [s], and sampled-data control: ``controller_rate`` [Hz],
     ``controller_integration``, ``frame_prediction``, ``kinematic_lag`` [s or ``latency``]."""
 
     duration: float | None = None
-    integrator: str | None = None
+    integrator: str | dict[str, Any] | None = None
     dt: float | None = None
     method: str | None = None
     rtol: float | None = None
