@@ -133,7 +133,9 @@ def test_installed_broken_plugin_does_not_break_import_vservo(tmp_path):
 
 # ------------------------------------------------------------------ every family
 def test_one_registry_serves_every_family() -> None:
+    from vservo.experiments.sweep.effects import EFFECTS, MassScale
     from vservo.model.dynamic_regressors import DYNAMIC_REGRESSORS, FullInertial
+    from vservo.model.features import FEATURE_MODELS, ImagePoints
     from vservo.model.kinematic_regressors import KINEMATIC_REGRESSORS, CameraOnly
     from vservo.simulation.integrators import INTEGRATORS, RK4
 
@@ -142,6 +144,8 @@ def test_one_registry_serves_every_family() -> None:
         "vservo.kinematic_regressors": KINEMATIC_REGRESSORS,
         "vservo.dynamic_regressors": DYNAMIC_REGRESSORS,
         "vservo.integrators": INTEGRATORS,
+        "vservo.feature_models": FEATURE_MODELS,
+        "vservo.sweep_effects": EFFECTS,
     }
     for group, family in families.items():
         assert isinstance(family, Registry) and family.group == group
@@ -150,6 +154,8 @@ def test_one_registry_serves_every_family() -> None:
         DYNAMIC_REGRESSORS.resolve("vservo.model.dynamic_regressors:FullInertial") is FullInertial
     )
     assert INTEGRATORS.resolve("rk4") is RK4
+    assert FEATURE_MODELS.resolve("image_points") is ImagePoints
+    assert EFFECTS.resolve("mass_scale") is MassScale
 
 
 def test_a_regressor_plugin_by_module_class_runs_in_an_experiment(monkeypatch) -> None:

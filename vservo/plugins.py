@@ -1,5 +1,5 @@
 """One plug-in mechanism for every family: controllers, kinematic and dynamic regressors,
-integrators.
+integrators, point-target feature models, sweep effects.
 
 A :class:`Registry` maps names to classes of one family. A name given in a config resolves,
 in order:
@@ -23,7 +23,14 @@ The families, each with its registry and entry-point group:
   ``vservo.kinematic_regressors``;
 * dynamic regressors: ``vservo.model.dynamic_regressors.DYNAMIC_REGRESSORS``, group
   ``vservo.dynamic_regressors``;
-* integrators: ``vservo.simulation.integrators.INTEGRATORS``, group ``vservo.integrators``.
+* integrators: ``vservo.simulation.integrators.INTEGRATORS``, group ``vservo.integrators``;
+* point-target feature models: ``vservo.model.features.FEATURE_MODELS``, group
+  ``vservo.feature_models``;
+* sweep effects: ``vservo.experiments.sweep.effects.EFFECTS``, group ``vservo.sweep_effects``.
+
+Camera and target mounts are not a family: a mount is a frame of the robot's model and a fixed
+pose in it, so a new way of carrying a camera (a pan-tilt head, a second arm) is a URDF, which
+every config already accepts.
 
 This module imports nothing of vservo, so every family's module can hold its registry.
 """
