@@ -11,9 +11,9 @@ An :class:`ExperimentSpec` holds one typed section per top-level key of an exper
 :class:`SensingSpec`, :class:`ActuationSpec`); each section's fields are exactly the keys its
 YAML mapping accepts, ``None`` meaning "not given" (the builder's default applies). Making a
 spec checks the structure — every key known (with a did-you-mean listing the valid ones),
-required keys present, mappings where mappings belong — without loading a robot: it costs
-microseconds. :meth:`ExperimentSpec.build` checks the meaning (values, frames, visibility,
-controller parameters) and builds the objects.
+required keys present, mappings where mappings belong — without loading a robot (an edit of
+the paper scenario's spec costs ≈ 0.2 ms). :meth:`ExperimentSpec.build` checks the meaning
+(values, frames, visibility, controller parameters) and builds the objects.
 
 Every change of a config goes through the spec, so the CLI's ``--set``, ``vservo compare``
 variants, ``vservo sweep`` parameters and the replay of a saved result share one path and one
