@@ -255,7 +255,7 @@ CASES = [
         "unknown-integrator",
         _set("simulation.integrator", "euler"),
         "simulation.integrator",
-        ("'euler' is not one of: rk4, adaptive",),
+        ("unknown integrator 'euler'. Valid: adaptive, rk4, or 'package.module:Class'",),
     ),
     Case(
         "unknown-adaptive-method",

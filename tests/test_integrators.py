@@ -475,7 +475,7 @@ def test_a_plugin_integrator_named_in_yaml_runs_the_experiment():
             {"integrator": {"type": "test_integrators:HalvedRK4", "step": 1}},
             "unknown option 'step'",
         ),
-        ({"integrator": "rk5"}, "unknown integrator 'rk5'.*built in: rk4, adaptive"),
+        ({"integrator": "rk5"}, r"'rk5'\. Did you mean 'rk4'\? Valid: adaptive, rk4"),
         (
             {"integrator": {"type": "test_integrators:HalvedRK4"}, "dt": 0.001},
             "simulation.dt: only used with",

@@ -208,6 +208,11 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
 def _plugin_integrator(sec: Section, chosen: str | dict) -> Integrator:
     """``integrator: name`` or ``{type: name, **options}``: a plugin of the integrator family
     (an entry point of ``vservo.integrators`` or ``package.module:Class``) with its options."""
+    spec = {"type": chosen} if isinstance(chosen, str) else chosen
+    try:
+        integrator = INTEGRATOR_FAMILY.build(spec)
+    except (TypeError, ValueError) as exc:  # PluginError is a ValueError
+        raise sec.error("integrator", str(exc)) from None
     for key in ("dt", "method", "rtol", "atol", "min_step"):
         if key in sec.data:
             raise sec.error(
@@ -215,12 +220,7 @@ def _plugin_integrator(sec: Section, chosen: str | dict) -> Integrator:
                 "only used with integrator: rk4 or adaptive (give a plugin's options under "
                 "integrator: {type: ..., option: value})",
             )
-    spec = {"type": chosen} if isinstance(chosen, str) else chosen
-    try:
-        return INTEGRATOR_FAMILY.build(spec)
-    except (TypeError, ValueError) as exc:  # PluginError is a ValueError
-        valid = f" (built in: {', '.join(INTEGRATORS)})" if "unknown" in str(exc) else ""
-        raise sec.error("integrator", f"{exc}{valid}") from None
+    return integrator
 
 
 def _realism(
