@@ -46,6 +46,28 @@ def test_variants_must_share_the_time_grid() -> None:
         load_comparison(data, "<t>")
 
 
+def test_changes_are_set_in_every_variant_and_win_over_the_file() -> None:
+    data = {
+        "base": "paper_3r.yaml",
+        "variants": {"a": {}, "b": {"kinematic_loop": {"params": {"K_o": 7.0}}}},
+    }
+    changes = {"simulation.duration": 0.5, "kinematic_loop.params.K_o": 3.0}
+    comp = load_comparison(data, "<t>", changes=changes)
+    assert comp.grid["duration"] == 0.5  # the grid follows the change
+    for spec in comp.variants.values():
+        assert spec.simulation.duration == 0.5
+        assert spec.kinematic_loop.params["K_o"] == 3.0
+    with pytest.raises(ConfigError, match=r"--set: .*simulation\.durration: unknown key"):
+        load_comparison(data, "<t>", changes={"simulation.durration": 1.0})
+
+
+def test_compare_set_on_the_command_line(tmp_path: Path, capsys) -> None:
+    code = main(["compare", str(tiny_comparison(tmp_path)), "--out", str(tmp_path / "o"),
+                 "--set", "simulation.durration=1", "--quiet"])  # fmt: skip
+    assert code == 2
+    assert "Did you mean 'duration'?" in capsys.readouterr().err
+
+
 def test_unknown_top_level_key_is_an_error() -> None:
     with pytest.raises(ConfigError, match="unknown key"):
         load_comparison({"base": "paper_3r.yaml", "variants": {"a": {}}, "varients": 1}, "<t>")

@@ -122,3 +122,12 @@ def test_parameters_carry_their_units_for_the_plots() -> None:
     data["parameters"]["focal_error"]["unit"] = 3
     with pytest.raises(ConfigError, match="unit: expected text"):
         load_sweep(data, "<t>")
+
+
+def test_changes_reach_every_variant_and_the_config_hash() -> None:
+    plain = load_sweep(sweep_data(), "<t>")
+    changed = load_sweep(sweep_data(), "<t>", changes={"kinematic_loop.params.K_o": 3.0})
+    assert all(v.kinematic_loop.params["K_o"] == 3.0 for v in changed.variants.values())
+    assert changed.config_hash() != plain.config_hash()  # a resume with other changes is refused
+    same = load_sweep(sweep_data(), "<t>", changes={"kinematic_loop.params.K_o": 3.0})
+    assert same.config_hash() == changed.config_hash()

@@ -123,17 +123,24 @@ def _print_table(rows: list[tuple[str, str]], stream: TextIO) -> None:
         stream.write(f"  {label:<{width}}  {value}\n")
 
 
-def _spec(args: argparse.Namespace) -> ExperimentSpec:
-    """The experiment file of ``args.config`` with ``--set`` and ``--integrator``/``--dt``
-    applied (through the spec, so the saved config records them)."""
-    spec = ExperimentSpec.load(args.config)
+def _changes(args: argparse.Namespace) -> dict[str, object]:
+    """``--set PATH=VALUE`` items as ``{path: value}`` (values read as YAML)."""
+    changes: dict[str, object] = {}
     for item in getattr(args, "set", None) or ():
         path, sep, text = item.partition("=")
         if not sep or not path.strip():
             raise ConfigError(f"--set {item!r}: expected PATH=VALUE, e.g. simulation.duration=5")
-        value = parse_value(text, f"--set {path}")
+        changes[path.strip()] = parse_value(text, f"--set {path.strip()}")
+    return changes
+
+
+def _spec(args: argparse.Namespace) -> ExperimentSpec:
+    """The experiment file of ``args.config`` with ``--set`` and ``--integrator``/``--dt``
+    applied (through the spec, so the saved config records them)."""
+    spec = ExperimentSpec.load(args.config)
+    for path, value in _changes(args).items():
         try:
-            spec = spec.set(path.strip(), value)
+            spec = spec.set(path, value)
         except ConfigError as exc:
             raise ConfigError(f"--set {path}: {exc}") from None
     return _simulation_overrides(spec, args)
@@ -240,7 +247,7 @@ def _worker_count(text: str) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from vservo.experiments.compare import load_comparison, print_table, run_comparison
 
-    comp = load_comparison(args.config)
+    comp = load_comparison(args.config, changes=_changes(args))
     log = None if args.quiet else (lambda line: sys.stderr.write(f"vservo compare: {line}\n"))
     with claim_folder(args.out, comp.name, args.force) as out:
         try:
@@ -265,7 +272,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from vservo.experiments.sweep import load_sweep, print_summary, run_sweep
 
-    sweep = load_sweep(args.config)
+    sweep = load_sweep(args.config, changes=_changes(args))
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{safe_name(sweep.name)}"
     if not args.quiet:
         where = args.scheduler or (
@@ -444,14 +451,14 @@ def _add_viz_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_set_argument(parser: argparse.ArgumentParser) -> None:
+def _add_set_argument(parser: argparse.ArgumentParser, whose: str = "") -> None:
     parser.add_argument(
         "--set",
         action="append",
         metavar="PATH=VALUE",
-        help="change one config entry (repeatable): a dotted path with [i] indices and a YAML "
-        "value, e.g. --set simulation.duration=5 --set 'robot.q0=[0, 0.5, -1]'; an empty "
-        "value removes the key",
+        help=f"change one config entry{' ' + whose if whose else ''} (repeatable): a dotted "
+        "path with [i] indices and a YAML value, e.g. --set simulation.duration=5 --set "
+        "'robot.q0=[0, 0.5, -1]'; an empty value removes the key",
     )
 
 
@@ -529,6 +536,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--scheduler", help="address of an existing Dask scheduler")
     compare.add_argument("--no-plot", action="store_true", help="skip the overlay plot")
     compare.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    _add_set_argument(compare, "of every variant")
     compare.set_defaults(func=_cmd_compare)
     sweep = sub.add_parser(
         "sweep",
@@ -548,6 +556,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--retry-failed", action="store_true", help="redo runs that failed")
     sweep.add_argument("--no-plot", action="store_true", help="skip the plots")
     sweep.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    _add_set_argument(sweep, "of every variant (part of the sweep's config hash)")
     sweep.set_defaults(func=_cmd_sweep)
     listing = sub.add_parser(
         "list",

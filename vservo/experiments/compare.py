@@ -66,10 +66,15 @@ GRID_KEYS = ("duration", "record_dt")
 
 
 def merge_variants(
-    top: Section, base_data: dict[str, Any], base_label: str
+    top: Section,
+    base_data: dict[str, Any],
+    base_label: str,
+    changes: dict[str, Any] | None = None,
 ) -> tuple[ExperimentSpec, dict[str, ExperimentSpec]]:
     """The base with ``overrides`` merged in, and every variant of a base + variants file as
-    the base with its overrides merged in (:meth:`ExperimentSpec.merge`) and its ``name``.
+    the base with its overrides merged in (:meth:`ExperimentSpec.merge`) and its ``name``;
+    ``changes`` (``{path: value}``, the CLI's ``--set``) are then set in the base and in every
+    variant, so they win over the file.
 
     A variant's structural error (an unknown key, say) is raised here, naming the variant:
     nothing runs from a file with a typo; an invalid value is the variant's failure at its run.
@@ -86,6 +91,12 @@ def merge_variants(
             variants[str(name)] = base.merge(ov or {}, where).set("name", str(name))
         except ConfigError as exc:
             raise ConfigError(f"{top.file}: {where}: {exc}") from None
+    if changes:
+        try:
+            base = base.set(changes)
+            variants = {name: spec.set(changes) for name, spec in variants.items()}
+        except ConfigError as exc:
+            raise ConfigError(f"--set: {exc}") from None
     return base, variants
 
 
@@ -128,19 +139,27 @@ def _top(data: Any, label: str, extra: tuple[str, ...] = ()) -> Section:
     return top
 
 
-def load_comparison(path: str | Path | dict[str, Any], label: str | None = None) -> Comparison:
-    """Read and merge a comparison file (or an already-loaded mapping with its ``label``)."""
+def load_comparison(
+    path: str | Path | dict[str, Any],
+    label: str | None = None,
+    *,
+    changes: dict[str, Any] | None = None,
+) -> Comparison:
+    """Read and merge a comparison file (or an already-loaded mapping with its ``label``);
+    ``changes`` ``{path: value}`` are set in every variant (:func:`merge_variants`)."""
     if isinstance(path, dict):
         data, label = path, label or "<dict>"
     else:
         data, label = load_yaml(path)
     top = _top(data, label)
-    return _build_comparison(top, data, label)
+    return _build_comparison(top, data, label, changes)
 
 
-def _build_comparison(top: Section, data: dict[str, Any], label: str) -> Comparison:
+def _build_comparison(
+    top: Section, data: dict[str, Any], label: str, changes: dict[str, Any] | None
+) -> Comparison:
     base_data, base_label = resolve_base(data["base"], label)
-    base, variants = merge_variants(top, base_data, base_label)
+    base, variants = merge_variants(top, base_data, base_label, changes)
     grid = {k: getattr(base.simulation, k) for k in GRID_KEYS}
     slugs: dict[str, str] = {}
     for name, spec in variants.items():

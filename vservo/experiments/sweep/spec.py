@@ -218,8 +218,15 @@ class Sweep:
                 point += 1
 
 
-def load_sweep(path: str | Path | dict[str, Any], label: str | None = None) -> Sweep:
-    """Read and validate a sweep file (or a mapping and its ``label``)."""
+def load_sweep(
+    path: str | Path | dict[str, Any],
+    label: str | None = None,
+    *,
+    changes: dict[str, Any] | None = None,
+) -> Sweep:
+    """Read and validate a sweep file (or a mapping and its ``label``); ``changes`` ``{path:
+    value}`` are set in every variant (the CLI's ``--set``; they are part of the config hash,
+    so a resume with other changes is refused)."""
     if isinstance(path, dict):
         data, label = path, label or "<dict>"
     else:
@@ -232,7 +239,7 @@ def load_sweep(path: str | Path | dict[str, Any], label: str | None = None) -> S
         ("seed", "samples", "parameters", "seed_path", "keep_results", "common_draws"),
     )
     base_data, base_label = resolve_base(data["base"], label)
-    _, variants = merge_variants(top, base_data, base_label)
+    _, variants = merge_variants(top, base_data, base_label, changes)
     params_raw = data.get("parameters") or {}
     if not isinstance(params_raw, dict):
         raise top.error("parameters", "expected a mapping of parameter name -> spec")
