@@ -19,7 +19,7 @@ def test_effects_change_the_run() -> None:
         }
     )
     sw = load_sweep(data, "<t>")
-    bundle = {"base_label": sw.base_label, "variants": sw.variants, "parameters": sw.parameters}
+    bundle = {"variants": sw.variants, "parameters": sw.parameters}
     task = next(sw.tasks())
     exp = build_run(bundle, task)
     # true phi = 120 deg, theta1(0) = -120 deg; the image at t = 0 is the paper's

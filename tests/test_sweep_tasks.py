@@ -18,7 +18,7 @@ def test_an_overflowing_run_is_a_record_with_its_stop_reason_and_no_numpy_warnin
     data["overrides"]["sensing"] = sensing
     data["variants"] = {"overflows": {"dynamic_loop": {"type": "sweep_helpers:Overflowing"}}}
     sw = load_sweep(data, "<t>")
-    bundle = {"base_label": sw.base_label, "variants": sw.variants, "parameters": sw.parameters}
+    bundle = {"variants": sw.variants, "parameters": sw.parameters}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         record = run_task(bundle, next(sw.tasks()))

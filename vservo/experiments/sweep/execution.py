@@ -104,7 +104,6 @@ def _run_locked(
     total = sweep.n_runs()
     skipped = len(index)
     bundle = {
-        "base_label": sweep.base_label,
         "variants": sweep.variants,
         "parameters": sweep.parameters,
         "seed_path": sweep.seed_path,
@@ -115,7 +114,7 @@ def _run_locked(
     pending = (t for t in sweep.tasks() if t["run_id"] not in done_ids)
     if max_runs is not None:
         pending = itertools.islice(pending, max_runs)
-    invalid = _invalid_variants(sweep, bundle)
+    invalid = _invalid_variants(sweep)
     bar = SweepProgress(total, skipped, progress)
     n_workers = 0
 
@@ -166,7 +165,7 @@ def _failure(task: dict[str, Any], message: str) -> dict[str, Any]:
     )
 
 
-def _invalid_variants(sweep: Sweep, bundle: dict[str, Any]) -> dict[str, str]:
+def _invalid_variants(sweep: Sweep) -> dict[str, str]:
     """Variants whose config (before any swept parameter acts) is invalid, validated here on
     the coordinator before anything reaches a worker, with their error messages. (A config
     naming ``type: package.module:Class`` imports that module here too.)"""
