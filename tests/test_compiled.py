@@ -21,6 +21,7 @@ from vservo import load_experiment
 from vservo.controllers.base import StopSimulation
 from vservo.experiments.config import load_yaml
 from vservo.experiments.experiment import experiment_from_dict
+from vservo.experiments.spec import ExperimentSpec
 
 pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
 
@@ -35,6 +36,22 @@ def test_the_compiled_rhs_is_the_python_evaluation(config):
     if runner._compiled is None:
         assert type(runner.kinematic).__name__ != "IndirectAdaptiveIBVS"
         return
+    # the camera-only scenes take the regressor's J and J̇ from the plant's own pass
+    assert runner._compiled.shared_pass == config.endswith("camera_only.yaml")
+    _check_against_python(exp, runner)
+
+
+def test_a_separate_nominal_robot_keeps_its_own_jacobians():
+    """A stated nominal robot (here the same URDF, a separate model) gets its own J and J̇."""
+    spec = ExperimentSpec.load("ur5_camera_only.yaml")
+    robot = {k: v for k, v in spec.to_dict()["robot"].items() if k not in ("q0", "v0")}
+    exp = spec.set("nominal_robot", robot).build()
+    runner = exp.runner()
+    assert runner._compiled is not None and not runner._compiled.shared_pass
+    _check_against_python(exp, runner)
+
+
+def _check_against_python(exp, runner):
     rng = np.random.default_rng(1)
     x0 = runner.initial_state()
     n = exp.plant.n

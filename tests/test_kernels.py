@@ -15,7 +15,7 @@ import pytest
 
 from vservo.controllers import ControllerContext, IndirectAdaptiveIBVS, SingularJacobianError
 from vservo.controllers.base import KinematicInput
-from vservo.model.kinematic_regressors import make_kinematic_regressor
+from vservo.model.kinematic_regressors import CameraOnly, make_kinematic_regressor
 from vservo.model.robot import Robot
 
 kernels = pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
@@ -192,7 +192,9 @@ def test_the_paper_3r_dynamic_regressor_kernel_is_the_reference():
         )
 
 
-@pytest.mark.parametrize(("source", "regressor"), [("paper_3r", "paper_3r"), ("ur5", "base")])
+@pytest.mark.parametrize(
+    ("source", "regressor"), [("paper_3r", "paper_3r"), ("ur5", "base"), ("ur5", "full")]
+)
 def test_the_slotine_li_kernel_is_its_two_equations(source, regressor):
     from vservo.controllers import DynamicInput, SlotineLiAdaptive
     from vservo.model.dynamic_regressors import make_dynamic_regressor
@@ -215,6 +217,18 @@ def test_the_slotine_li_kernel_is_its_two_equations(source, regressor):
         np.testing.assert_allclose(a_dot, -gamma @ (Y.T @ sigma), rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(diag["sigma"], sigma)
     assert ctrl.paper3r_kernel_ == (regressor == "paper_3r")  # fused regressor + update
+    # the standard parameterizations: the two polarized terms, not Y, reach the kernel
+    assert (ctrl.polarized_ is not None) == (regressor in ("base", "full"))
+
+
+def test_the_polarized_slotine_li_kernel_refuses_columns_outside_the_regressor():
+    n, D = 3, 5
+    Y = np.zeros((n, D))
+    args = (np.zeros(2), np.zeros(n), np.eye(n), np.eye(2), np.empty(n), np.empty(2))
+    kernels.slotine_li_polarized(Y, Y, np.array([0, 4], dtype=np.int64), *args)
+    for columns in ([0, 5], [-1, 2], [0, 1, 2]):
+        with pytest.raises(ValueError, match="buffer sizes"):
+            kernels.slotine_li_polarized(Y, Y, np.array(columns, dtype=np.int64), *args)
 
 
 def test_strided_and_integer_inputs_reach_the_kernels_as_float64():
@@ -230,3 +244,52 @@ def test_strided_and_integer_inputs_reach_the_kernels_as_float64():
         ref, ref_dot, _ = ctrl.compute_reference(0.5, *args)
         np.testing.assert_allclose(fast.u, ref.u, rtol=1e-9)
         np.testing.assert_allclose(fast_dot, ref_dot, rtol=1e-9, atol=1e-12)
+
+
+class _ReorderedCameraOnly(CameraOnly):
+    """A CameraOnly subclass may change its tensors: the kernel must read them, not J."""
+
+    def tensors(self, q, v):
+        B_perp, B_z, B_perp_dot, B_z_dot = super().tensors(q, v)
+        return 0.5 * B_perp, B_z, 0.5 * B_perp_dot, B_z_dot
+
+
+def test_camera_only_reaches_the_kernel_as_its_jacobians_and_a_subclass_as_its_tensors():
+    ctrl, robot = _controller("ur5", "corrected", "measured", "euclidean", (None, None))
+    assert ctrl.camera_only_ and ctrl.kernel_flags_ & 64
+    sub = IndirectAdaptiveIBVS(
+        ctrl.a_perp0_, ctrl.a_z0_, _ReorderedCameraOnly(robot), p_xyo0=[200.0, -10.0]
+    )
+    sub.configure(ControllerContext(robot))
+    assert not sub.camera_only_ and not sub.kernel_flags_ & 64
+    rng = np.random.default_rng(5)
+    while True:  # a draw where neither Jacobian estimate is singular
+        x, inp = _inputs(sub, robot, rng)
+        try:
+            ref, ref_dot, _ = sub.compute_reference(0.5, x, inp)
+            ctrl.compute_reference(0.5, x, inp)
+            break
+        except SingularJacobianError:
+            continue
+    fast, fast_dot, _ = sub.compute(0.5, x, inp)
+    np.testing.assert_allclose(fast.u, ref.u, rtol=1e-9)
+    np.testing.assert_allclose(fast_dot, ref_dot, rtol=1e-9, atol=1e-12)
+    # and the halved tensors do change the loop: the subclass was not read as plain J
+    plain = IndirectAdaptiveIBVS(
+        ctrl.a_perp0_, ctrl.a_z0_, CameraOnly(robot), p_xyo0=[200.0, -10.0]
+    )
+    plain.configure(ControllerContext(robot))
+    assert not np.allclose(plain.compute(0.5, x, inp)[0].u, fast.u)
+
+
+def test_the_camera_only_flag_refuses_tensors_of_another_size():
+    ctrl, robot = _controller("ur5", "corrected", "measured", "euclidean", (None, None))
+    x, inp = _inputs(ctrl, robot, np.random.default_rng(6))
+    B_perp = ctrl.regressor_.tensors(inp.q, inp.v)[0]
+    out = np.empty(2 * robot.n + 4 + x.size - 2)
+    with pytest.raises(ValueError, match="buffer sizes"):
+        kernels.indirect_ibvs(
+            x, B_perp, np.zeros(0), B_perp, np.zeros(0), inp.p_xy, inp.a, inp.a_dot,
+            inp.p_d, inp.p_d_dot, inp.p_d_ddot, inp.v, ctrl.kernel_par_, ctrl.gamma_, out,
+            robot.n, 6, 3, ctrl.kernel_flags_,
+        )  # fmt: skip

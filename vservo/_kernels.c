@@ -14,6 +14,7 @@
 
 #define MAXN 64   /* joints */
 #define MAXP 256  /* estimated parameters p + q */
+#define CAMERA_ONLY 64  /* flags bit: the tensors are given as J and J_dot (camera_only_fill) */
 
 /* inverse of a 3x3 row-major matrix by the adjugate; returns the rows' Hadamard ratio and
  * sets *ok = 0 when det = 0 (inv untouched) */
@@ -240,6 +241,35 @@ static int ibvs_core(const double *x, const double *Bp, const double *Bz, const 
     return 0;
 }
 
+/* The camera-only tensors (CameraOnly.tensors) from the target Jacobian J (3 x n, row-major):
+ * B_perp (2, 6, n) = [[J; 0], [0; J]] and B_z = J itself (the caller points B_z at J). */
+static void camera_only_fill(const double *J, int n, double *Bp) {
+    memset(Bp, 0, (size_t)12 * n * sizeof(double));
+    memcpy(Bp, J, (size_t)3 * n * sizeof(double));
+    memcpy(Bp + 9 * n, J, (size_t)3 * n * sizeof(double));
+}
+
+/* The tensors the loop reads, from the buffers given: the full B arrays, or (flags &
+ * CAMERA_ONLY) J and J_dot expanded into T (24 n doubles). Returns 0 when the sizes do not match. */
+static int resolve_tensors(const Py_buffer *bbp, const Py_buffer *bbz, const Py_buffer *bbpd,
+                           const Py_buffer *bbzd, int n, int p, int q, int flags, double *T,
+                           const double **Bp, const double **Bz, const double **Bpd,
+                           const double **Bzd) {
+    Py_ssize_t d = sizeof(double);
+    if (flags & CAMERA_ONLY) {
+        if (p != 6 || q != 3 || bbp->len != 3 * n * d || bbpd->len != 3 * n * d) return 0;
+        camera_only_fill(bbp->buf, n, T);
+        camera_only_fill(bbpd->buf, n, T + 12 * n);
+        *Bp = T; *Bpd = T + 12 * n; *Bz = bbp->buf; *Bzd = bbpd->buf;
+        return 1;
+    }
+    if (bbp->len != 2 * p * n * d || bbz->len != q * n * d || bbpd->len != bbp->len ||
+        bbzd->len != bbz->len)
+        return 0;
+    *Bp = bbp->buf; *Bz = bbz->buf; *Bpd = bbpd->buf; *Bzd = bbzd->buf;
+    return 1;
+}
+
 /* indirect_ibvs(x, B_perp, B_z, B_perp_dot, B_z_dot, p_xy, a, a_dot, p_d, p_d_dot, p_d_ddot,
  *               v, par, gamma, out, n, p, q, flags)
  *   x      (2 + p + q)    [x_o, y_o, a_perp, a_z]
@@ -251,7 +281,9 @@ static int ibvs_core(const double *x, const double *Bp, const double *Bz, const 
  *   gamma  ((p+q)^2)      block-diagonal adaptation gain
  *   out    (2n + 2 + p + q + 2), written: [u, u_dot, x_dot, e_o]
  *   flags  bit 0 printed a_z law, bit 1 model area rate, bit 2 perp bounds, bit 3 z bounds,
- *          bit 4 Gamma-weighted projection, bit 5 damped inverse
+ *          bit 4 Gamma-weighted projection, bit 5 damped inverse, bit 6 camera-only tensors
+ *          (CAMERA_ONLY: p = 6, q = 3, B_perp holds J (3, n) and B_perp_dot J_dot; the B_z
+ *          arguments are ignored, and may be empty)
  * returns (singular: bool, ratio, projection_perp, projection_z)
  */
 static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
@@ -265,15 +297,17 @@ static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
     PyObject *result = NULL;
     int m = p + q;
     Py_ssize_t d = sizeof(double);
+    double T[24 * MAXN];
+    const double *Bp, *Bz, *Bpd, *Bzd;
     if (n < 3 || n > MAXN || p < 0 || q < 0 || m > MAXP || bx.len != (2 + m) * d ||
-        bbp.len != 2 * p * n * d || bbz.len != q * n * d || bbpd.len != bbp.len ||
-        bbzd.len != bbz.len || bpxy.len != 2 * d || bpd.len != 3 * d || bpdd.len != 3 * d ||
+        !resolve_tensors(&bbp, &bbz, &bbpd, &bbzd, n, p, q, flags, T, &Bp, &Bz, &Bpd, &Bzd) ||
+        bpxy.len != 2 * d || bpd.len != 3 * d || bpdd.len != 3 * d ||
         bpddd.len != 3 * d || bv.len != n * d || bpar.len != 20 * d ||
         bgam.len != m * m * d || bout.len != (2 * n + 4 + m) * d) {
         PyErr_SetString(PyExc_ValueError, "indirect_ibvs: buffer sizes do not match n, p, q");
         goto done;
     }
-    const double *x = bx.buf, *Bp = bbp.buf, *Bz = bbz.buf, *Bpd = bbpd.buf, *Bzd = bbzd.buf;
+    const double *x = bx.buf;
     const double *pxy = bpxy.buf, *pd = bpd.buf, *pdd = bpdd.buf, *pddd = bpddd.buf;
     const double *v = bv.buf, *par = bpar.buf, *Gam = bgam.buf;
     double *out = bout.buf;
@@ -462,8 +496,8 @@ done:
  * the law (7) features and area rate of the target at p_b (camera cam = [R row-major (9),
  * centre (3), fa_x, fa_y, O_x, O_y], beta), the SumOfSines reference at t (terms, offset as
  * in sum_of_sines), the kinematic regressor tensors (the paper 3R closed form when
- * paper_sign != 0, else the B arrays given) and the indirect loop (par, gamma, flags as in
- * indirect_ibvs).
+ * paper_sign != 0, else the B arrays given, or J and J_dot with the CAMERA_ONLY flag) and the
+ * indirect loop (par, gamma, flags as in indirect_ibvs).
  * out (4n + ... ): [u (n), u_dot (n), xk_dot (2 + p + q), e_o (2), p_v (3), a_dot,
  *                   p_d (3), p_d_dot (3), p_d_ddot (3)]
  * returns (status, ratio, proj_perp, proj_z): status 0 ok, 1 singular J*_hat, 2 the target is
@@ -481,13 +515,15 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     int m = p + q;
     Py_ssize_t d = sizeof(double);
     int paper = paper_sign != 0.0;
+    double T[24 * MAXN];
+    const double *Bp, *Bz, *Bpd, *Bzd;
     if (n < 3 || n > MAXN || m > MAXP || bx.len != (2 + m) * d || bq.len != n * d ||
         bv.len != n * d || bp.len != 3 * d || bpd.len != 3 * d || bcam.len != 16 * d ||
         bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != 20 * d ||
         bgam.len != m * m * d || bout.len != (2 * n + 17 + m) * d ||
-        (paper && (n != 3 || p != 4 || q != 2)) ||
-        (!paper && (bbp.len != 2 * p * n * d || bbz.len != q * n * d || bbpd.len != bbp.len ||
-                    bbzd.len != bbz.len))) {
+        (paper && (n != 3 || p != 4 || q != 2 || (flags & CAMERA_ONLY))) ||
+        (!paper &&
+         !resolve_tensors(&bbp, &bbz, &bbpd, &bbzd, n, p, q, flags, T, &Bp, &Bz, &Bpd, &Bzd))) {
         PyErr_SetString(PyExc_ValueError, "cascade_kinematic: buffer sizes do not match");
         goto done;
     }
@@ -510,8 +546,6 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     double *ref = pv + 4;
     sines_fill(t, bterms.buf, bterms.len / (4 * d), boff.buf, ref);
     /* the tensors and the loop */
-    const double *Bp = bbp.buf, *Bz = bbz.buf, *Bpd = bbpd.buf, *Bzd = bbzd.buf;
-    double T[60];
     if (paper) {
         paper3r_fill(bq.buf, bv.buf, paper_sign, T);
         Bp = T; Bpd = T + 24; Bz = T + 48; Bzd = T + 54;
@@ -527,6 +561,58 @@ done:
     PyBuffer_Release(&boff); PyBuffer_Release(&bbp); PyBuffer_Release(&bbz);
     PyBuffer_Release(&bbpd); PyBuffer_Release(&bbzd); PyBuffer_Release(&bpar);
     PyBuffer_Release(&bgam); PyBuffer_Release(&bout);
+    return result;
+}
+
+/* slotine_li_polarized(Y_g, Y_0, columns, a_hat, sigma, K_D, gamma, tau, a_dot): Slotine-Li
+ * (21)-(22) on the regressor Y = (Y_g - Y_0)[:, columns] of FullInertial's two-call
+ * polarization (Y_g, Y_0: n x D row-major; columns: d int64 indices in [0, D), or empty for
+ * all D), without forming Y */
+static PyObject *slotine_li_polarized(PyObject *self, PyObject *args) {
+    Py_buffer bg, b0, bc, ba, bs, bK, bG, bt, bad;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*w*w*", &bg, &b0, &bc, &ba, &bs, &bK, &bG, &bt,
+                          &bad))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t dd = sizeof(double), n = bs.len / dd, d = ba.len / dd;
+    Py_ssize_t D = n > 0 ? bg.len / (n * dd) : 0, nc = bc.len / (Py_ssize_t)sizeof(long long);
+    const long long *cols = bc.buf;
+    int ok = n >= 1 && d >= 1 && d <= MAXP && bg.len == n * D * dd && b0.len == bg.len &&
+             bK.len == n * n * dd && bG.len == d * d * dd && bt.len == n * dd &&
+             bad.len == d * dd && bc.len % (Py_ssize_t)sizeof(long long) == 0 &&
+             (nc == 0 ? D == d : nc == d);
+    for (Py_ssize_t k = 0; ok && k < nc; k++) ok = cols[k] >= 0 && cols[k] < D;
+    if (!ok) {
+        PyErr_SetString(PyExc_ValueError, "slotine_li_polarized: buffer sizes do not match");
+        goto done;
+    }
+    const double *Yg = bg.buf, *Y0 = b0.buf, *ah = ba.buf, *sg = bs.buf, *K = bK.buf,
+                 *G = bG.buf;
+    double *tau = bt.buf, *adot = bad.buf, phi[MAXP];
+    for (Py_ssize_t k = 0; k < d; k++) phi[k] = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *rg = Yg + i * D, *r0 = Y0 + i * D;
+        double s = 0.0;
+        for (Py_ssize_t k = 0; k < d; k++) {
+            Py_ssize_t c = nc ? (Py_ssize_t)cols[k] : k;
+            double y = rg[c] - r0[c];
+            s += y * ah[k];
+            phi[k] += sg[i] * y;
+        }
+        for (Py_ssize_t j = 0; j < n; j++) s -= K[i * n + j] * sg[j];
+        tau[i] = s;
+    }
+    for (Py_ssize_t r = 0; r < d; r++) {
+        double s = 0.0;
+        for (Py_ssize_t k = 0; k < d; k++) s += G[r * d + k] * phi[k];
+        adot[r] = -s;
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyBuffer_Release(&bg); PyBuffer_Release(&b0); PyBuffer_Release(&bc);
+    PyBuffer_Release(&ba); PyBuffer_Release(&bs); PyBuffer_Release(&bK);
+    PyBuffer_Release(&bG); PyBuffer_Release(&bt); PyBuffer_Release(&bad);
     return result;
 }
 
@@ -773,6 +859,8 @@ static PyMethodDef methods[] = {
     {"paper3r_dynamic", paper3r_dynamic, METH_VARARGS,
      "The paper 3R Slotine-Li regressor (3 x 6); see the C source."},
     {"slotine_li", slotine_li, METH_VARARGS, "The Slotine-Li torque and update; see the C source."},
+    {"slotine_li_polarized", slotine_li_polarized, METH_VARARGS,
+     "Slotine-Li on FullInertial's two polarized regressors; see the C source."},
     {"paper3r_tensors", paper3r_tensors, METH_VARARGS,
      "The paper 3R kinematic regressor tensors (60 numbers); see the C source."},
     {"indirect_ibvs", indirect_ibvs, METH_VARARGS,

@@ -75,7 +75,11 @@ from vservo.controllers.gains import as_bounds, as_spd_matrix, as_vector
 from vservo.controllers.linalg import inverse3, matvec3
 from vservo.controllers.projection import PROJECTION_KINDS, project_update
 from vservo.kernels import compiled as kernels
-from vservo.model.kinematic_regressors import KinematicRegressor, make_kinematic_regressor
+from vservo.model.kinematic_regressors import (
+    CameraOnly,
+    KinematicRegressor,
+    make_kinematic_regressor,
+)
 
 __all__ = ["AZ_LAWS", "NULLSPACE_TASKS", "SAFEGUARDS", "IndirectAdaptiveIBVS"]
 
@@ -83,6 +87,7 @@ AZ_LAWS = ("corrected", "printed")
 AREA_RATES = ("measured", "model")
 NULLSPACE_TASKS = ("joint_centering",)
 SAFEGUARDS = ("damped", "hadamard")
+_NONE = np.zeros(0)  # a tensor argument the kernel does not read
 
 
 def _f64(a) -> np.ndarray:
@@ -326,6 +331,8 @@ class IndirectAdaptiveIBVS(KinematicController):
     def _configure_kernel(self) -> None:
         """Use the compiled kernel for the standard options (the reference otherwise)."""
         self.kernel_ = None
+        # the kernel expands CameraOnly's (J, J̇) itself (not a subclass: it may change tensors)
+        self.camera_only_ = type(self.regressor_) is CameraOnly
         m = self.regressor_.n_perp + self.regressor_.n_z
         if kernels is None or self.ns_gain_ is not None or self.min_ratio_ is not None:
             return
@@ -348,6 +355,7 @@ class IndirectAdaptiveIBVS(KinematicController):
             | 8 * int(self.bounds_z_ is not None)
             | 16 * int(self.projection == "gamma")
             | 32 * int(damped)
+            | 64 * int(self.camera_only_)
         )
         self.gamma_ = np.ascontiguousarray(self.gamma_)
         self.kernel_ = kernels.indirect_ibvs
@@ -372,7 +380,11 @@ class IndirectAdaptiveIBVS(KinematicController):
         if self.kernel_ is None:
             return self.compute_reference(t, x, inp)
         n, p, m = self.n_, self.regressor_.n_perp, x.size - 2
-        B_perp, B_z, B_perp_dot, B_z_dot = self.regressor_.tensors(inp.q, inp.v)
+        if self.camera_only_:
+            J, J_dot = self.regressor_.jacobians(inp.q, inp.v)
+            B_perp, B_z, B_perp_dot, B_z_dot = J, _NONE, J_dot, _NONE
+        else:
+            B_perp, B_z, B_perp_dot, B_z_dot = self.regressor_.tensors(inp.q, inp.v)
         out = np.empty(2 * n + 4 + m)
         f64 = _f64  # the kernel reads raw C-contiguous float64 buffers
         singular, ratio, proj_perp, proj_z = self.kernel_(

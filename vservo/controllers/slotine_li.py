@@ -45,7 +45,7 @@ from vservo.controllers.base import (
 )
 from vservo.controllers.gains import as_spd_matrix, as_vector
 from vservo.kernels import compiled as kernels
-from vservo.model.dynamic_regressors import Paper3RDynamics
+from vservo.model.dynamic_regressors import BaseParameters, FullInertial, Paper3RDynamics
 
 __all__ = ["SlotineLiAdaptive"]
 
@@ -91,6 +91,14 @@ class SlotineLiAdaptive(DynamicController):
         self.K_D_ = np.ascontiguousarray(as_spd_matrix(self.K_D, ctx.n, "K_D"), dtype=float)
         self.gamma_d_ = np.ascontiguousarray(as_spd_matrix(self.gamma_d, d, "gamma_d"), dtype=float)
         self.paper3r_kernel_ = kernels is not None and type(self.regressor_) is Paper3RDynamics
+        # the standard parameterizations reach the kernel as their two polarized terms, with
+        # the base parameters' column selection (not subclasses: they may change the regressor)
+        self.polarized_ = None
+        if kernels is not None and type(self.regressor_) in (FullInertial, BaseParameters):
+            base = type(self.regressor_) is BaseParameters
+            full = self.regressor_._full if base else self.regressor_
+            columns = self.regressor_.independent_columns if base else []
+            self.polarized_ = (full, np.ascontiguousarray(columns, dtype=np.int64))
         self.omega2_max_ = None
         if self.adaptation_bandwidth is not None:
             try:
@@ -133,6 +141,22 @@ class SlotineLiAdaptive(DynamicController):
             )
             return tau, a_d_dot, {"sigma": sigma}
         sigma = inp.v - inp.u
+        if self.polarized_ is not None and self.omega2_max_ is None:
+            full, columns = self.polarized_
+            Y_g, Y_0 = full.polarized_terms(inp.q, inp.v, inp.u, inp.u_dot)
+            tau, a_d_dot = np.empty(sigma.size), np.empty(x.size)
+            kernels.slotine_li_polarized(
+                Y_g,
+                Y_0,
+                columns,
+                np.ascontiguousarray(x, dtype=float),
+                np.ascontiguousarray(sigma, dtype=float),
+                self.K_D_,
+                self.gamma_d_,
+                tau,
+                a_d_dot,
+            )
+            return tau, a_d_dot, {"sigma": sigma}
         Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
         if kernels is None:
             tau = Y @ x - self.K_D_ @ sigma  # (21)

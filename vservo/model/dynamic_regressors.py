@@ -181,13 +181,21 @@ class FullInertial(DynamicRegressor):
         self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_r: np.ndarray
     ) -> np.ndarray:
         """Slotine-Li regressor ``(n, 10 n_bodies)`` by two-call polarization (class docs)."""
+        with_inertia, correction = self.polarized_terms(q, v, v_r, a_r)
+        return with_inertia - correction  # a fresh array even if the bindings return views
+
+    def polarized_terms(
+        self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_r: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(Y_g(q, (v + v_r)/2, a_r), Y_0(q, (v − v_r)/2, 0))``, whose difference is the
+        regressor (class docs); Slotine-Li's kernel takes the two as they are."""
         with_inertia = pin.computeJointTorqueRegressor(
             self._model, self._data, q, 0.5 * (v + v_r), a_r
         )
         correction = pin.computeJointTorqueRegressor(
             self._model_no_gravity, self._data_no_gravity, q, 0.5 * (v - v_r), self._zero
         )
-        return with_inertia - correction  # a fresh array even if the bindings return views
+        return with_inertia, correction
 
     def true_parameters(self, robot: Robot) -> np.ndarray:
         """Standard inertial parameters of ``robot``, which must share this robot's kinematics."""

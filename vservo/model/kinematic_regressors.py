@@ -186,12 +186,19 @@ class CameraOnly(KinematicRegressor):
         ]
         self.z_names = [f"beta*R[2,{c}]" for c in range(3)]
 
-    def tensors(self, q: np.ndarray, v: np.ndarray) -> Tensors:
-        """See :meth:`KinematicRegressor.tensors`; one Pinocchio pass for J and J̇."""
+    def jacobians(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(J, J̇)`` (3×n each, m/rad and m/(rad·s)) of the target, in the camera's mount
+        frame: all the tensors hold, in one Pinocchio pass (the compiled kernels expand them)."""
+        if self._frame_id is None:  # a camera fixed in the world
+            return self.robot.target_jacobians(q, v, self._data)
         kin = self.robot.target_kinematics(
             q, v, self._data, jacobian=True, jacobian_dot=True, frame_id=self._frame_id
         )
-        J, J_dot = kin.J, kin.J_dot
+        return kin.J, kin.J_dot
+
+    def tensors(self, q: np.ndarray, v: np.ndarray) -> Tensors:
+        """See :meth:`KinematicRegressor.tensors`: :meth:`jacobians` in the block layout."""
+        J, J_dot = self.jacobians(q, v)
         B = np.zeros((2, 2, 6, self.n))
         B[0, 0, :3] = B[0, 1, 3:] = J
         B[1, 0, :3] = B[1, 1, 3:] = J_dot

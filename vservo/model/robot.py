@@ -462,10 +462,7 @@ class Robot:
             return self._relative_kinematics(q, v, data, frame_id, jacobian, jacobian_dot)
         model, fid = self.model, self.target_frame_id
         if jacobian_dot:
-            pin.computeJointJacobiansTimeVariation(model, data, q, v)
-            pin.updateFramePlacement(model, data, fid)
-            J = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
-            J_dot = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)[:3]
+            J, J_dot = self.target_jacobians(q, v, data)
             p_dot = J @ v
         elif jacobian:
             pin.forwardKinematics(model, data, q, v)
@@ -481,6 +478,19 @@ class Robot:
             p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
         p = data.oMf[fid].translation.copy()
         return TargetKinematics(q, v, p, p_dot, J, J_dot, data)
+
+    def target_jacobians(
+        self, q: np.ndarray, v: np.ndarray, data: pin.Data
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(J, J̇)`` of the target in the world (3×n each, m/rad and m/(rad·s)), in one
+        Pinocchio pass that also leaves the joint placements, velocities and the target
+        frame's placement in ``data`` (≈ 2 µs for the Panda: the hot path of camera-only
+        IBVS; :meth:`target_kinematics` adds p and ṗ)."""
+        model, fid = self.model, self.target_frame_id
+        pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        pin.updateFramePlacement(model, data, fid)
+        J = pin.getFrameJacobian(model, data, fid, _LWA)[:3]
+        return J, pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)[:3]
 
     def frame_id(self, name: str) -> int:
         """The id of the frame ``name`` (``"universe"`` is the world); RobotError naming the

@@ -59,8 +59,11 @@ class CompiledRHS:
         self.terms = np.ascontiguousarray(runner.reference._terms_array)
         self.offset = np.ascontiguousarray(runner.reference.offset, float)
         self.paper_sign = kin.regressor_._sign if type(kin.regressor_) is Paper3R else 0.0
-        none = np.zeros(0)
-        self.tensors = (none, none, none, none)  # the paper 3R's are computed in the kernel
+        self.none = np.zeros(0)  # a tensor argument the kernel does not read
+        regressor = kin.regressor_
+        # CameraOnly's J and J̇ on the plant itself: one Pinocchio pass gives them with p and ṗ
+        # (the nominal robot is the plant, and the camera is fixed in the world)
+        self.shared_pass = kin.camera_only_ and regressor.robot is runner.plant
         self.sk, self.sd = runner._sk, runner._sd
         self.model, self.data = runner.plant.model, runner._data
         self.fid = runner.plant.target_frame_id
@@ -92,15 +95,25 @@ class CompiledRHS:
         x = np.ascontiguousarray(x, dtype=float)  # the kernels read raw float64 buffers
         q, v = x[:n], x[n : 2 * n]
         model, data, fid = self.model, self.data, self.fid
-        pin.forwardKinematics(model, data, q, v)
-        pin.updateFramePlacement(model, data, fid)
-        p = data.oMf[fid].translation
-        p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
         kin = self.runner.kinematic
-        if self.paper_sign:
-            B = self.tensors
-        else:  # the kernel reads raw C-ordered buffers: Pinocchio's Jacobians may be F-ordered
-            B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
+        none = self.none
+        if self.shared_pass:  # one pass for J and J̇ on the plant, which leaves p in data
+            J, J_dot = self.runner.plant.target_jacobians(q, v, data)
+            p = data.oMf[fid].translation
+            p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
+            B = (J, none, J_dot, none)
+        else:
+            pin.forwardKinematics(model, data, q, v)
+            pin.updateFramePlacement(model, data, fid)
+            p = data.oMf[fid].translation
+            p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
+            if self.paper_sign:  # the paper 3R's tensors are computed in the kernel
+                B = (none, none, none, none)
+            elif kin.camera_only_:
+                J, J_dot = kin.regressor_.jacobians(q, v)
+                B = (np.ascontiguousarray(J), none, np.ascontiguousarray(J_dot), none)
+            else:  # the kernel reads raw C-ordered buffers
+                B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
         status, ratio, proj_perp, proj_z = kernels.cascade_kinematic(
             float(t),
             x[self.sk],

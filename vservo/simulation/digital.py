@@ -226,7 +226,7 @@ class DigitalController:
         inputs = (q, v, q_k, v_k, p, a_dot)
         ref, tau, x_out, kdiag, ddiag = self._evaluate(t, x_now, *inputs)
         x_next = self._advance(t, x_now, x_out, inputs)
-        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(x_next))):
+        if not (np.isfinite(tau).all() and np.isfinite(x_next).all()):
             raise StopSimulation(f"non-finite controller output at t = {t:.4f} s")
         self.x = x_next
         self.ticks += 1
