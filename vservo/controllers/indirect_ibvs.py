@@ -52,7 +52,16 @@ Options (all off by default; with them off the paper's law is computed exactly a
   Cheah-style heuristic with no proof. ``∂ℓ/∂â_k`` is exact:
   ``tr(F⁻¹ ∂F/∂â_k) − Σ_i F_iᵀ ∂F_i/∂â_k / ‖F_i‖²``, ``∂Ĵ*/∂â_k = S B[:, k, :]``.
 
-Both safeguards can be combined as a list. ``u̇`` is exact for whatever is enabled.
+Both safeguards can be combined as a list.
+
+* **Camera-angle structure** (``structure={type: camera_angle, min_fraction: f,
+  restoring_rate: k}``, the ``paper_3r`` parameterization only): the update of â⊥ is
+  projected onto the tangent space of the set of physical parameters (one camera angle for
+  both links, link scales ≥ f × the prior's), and each â_z component is held on the prior's
+  side of ``f a_z(0)`` (:mod:`vservo.controllers.camera_angle`); applied before the norm
+  projections. Diagnostic ``camera_angle`` = φ̂ [deg].
+
+``u̇`` is exact for whatever is enabled.
 """
 
 from __future__ import annotations
@@ -71,6 +80,7 @@ from vservo.controllers.base import (
     StateLayout,
     VelocityReference,
 )
+from vservo.controllers.camera_angle import CameraAngleSet
 from vservo.controllers.gains import as_bounds, as_spd_matrix, as_vector
 from vservo.controllers.linalg import inverse3, matvec3
 from vservo.controllers.projection import PROJECTION_KINDS, project_update
@@ -78,15 +88,17 @@ from vservo.kernels import compiled as kernels
 from vservo.model.kinematic_regressors import (
     CameraOnly,
     KinematicRegressor,
+    Paper3R,
     make_kinematic_regressor,
 )
 
-__all__ = ["AZ_LAWS", "NULLSPACE_TASKS", "SAFEGUARDS", "IndirectAdaptiveIBVS"]
+__all__ = ["AZ_LAWS", "NULLSPACE_TASKS", "SAFEGUARDS", "STRUCTURES", "IndirectAdaptiveIBVS"]
 
 AZ_LAWS = ("corrected", "printed")
 AREA_RATES = ("measured", "model")
 NULLSPACE_TASKS = ("joint_centering",)
 SAFEGUARDS = ("damped", "hadamard")
+STRUCTURES = ("camera_angle",)
 _NONE = np.zeros(0)  # a tensor argument the kernel does not read
 
 
@@ -157,6 +169,9 @@ class IndirectAdaptiveIBVS(KinematicController):
         Where ``ȧ_c`` comes from (docs/math.md §4): the measured rate (Remark 4, default) or the
         controller's own estimate ``ȧ_c ≈ −2 a_c^{3/2} ĵ_z θ̇`` (eq. 8 with ``β J_z ≈ ĵ_z``),
         for a camera that gives no area rate. It enters only u̇ (via ν̇ and d/dt Ĵ*).
+    structure : dict, optional
+        ``{type: camera_angle, min_fraction: f (0.5), restoring_rate: k (50 1/s)}`` (module
+        docs; ``paper_3r`` parameterization only).
     """
 
     camera_mounts: ClassVar[bool] = True
@@ -180,6 +195,7 @@ class IndirectAdaptiveIBVS(KinematicController):
         nullspace: dict | None = None,
         safeguard: dict | list | None = None,
         area_rate: str = "measured",
+        structure: dict | None = None,
     ) -> None:
         self.a_perp0 = a_perp0
         self.a_z0 = a_z0
@@ -198,6 +214,7 @@ class IndirectAdaptiveIBVS(KinematicController):
         self.nullspace = nullspace
         self.safeguard = safeguard
         self.area_rate = area_rate
+        self.structure = structure
 
     # ----------------------------------------------------------------- configure
     def configure(self, ctx: ControllerContext) -> None:
@@ -326,7 +343,39 @@ class IndirectAdaptiveIBVS(KinematicController):
                         f" (or a list of them), got {spec!r}",
                     )
         self.extended_ = self.ns_gain_ is not None or self.damping_ is not None
+        self.structure_ = self._configure_structure()
         self._configure_kernel()
+
+    def _configure_structure(self) -> CameraAngleSet | None:
+        """The camera-angle set of ``structure`` (None when the option is off)."""
+        spec = self.structure
+        if spec is None:
+            return None
+        keys = {"type", "min_fraction", "restoring_rate"}
+        if not isinstance(spec, dict) or spec.get("type") not in STRUCTURES:
+            raise ParameterError(
+                "structure",
+                f"expected {{type: {'|'.join(STRUCTURES)}, min_fraction: f, restoring_rate: k}},"
+                f" got {spec!r}",
+            )
+        unknown = sorted(set(spec) - keys)
+        if unknown:
+            raise ParameterError(
+                "structure", f"unknown key(s) {unknown}; valid: {', '.join(sorted(keys))}"
+            )
+        if type(self.regressor_) is not Paper3R:
+            raise ParameterError(
+                "structure",
+                "camera_angle is the paper 3R's parameter set (a_perp = [m2 cos φ, m3 cos φ, "
+                "m2 sin φ, m3 sin φ]): it needs parameterization paper_3r, not "
+                f"{type(self.regressor_).__name__}",
+            )
+        options = {
+            key: float(as_vector([spec[key]], 1, "structure")[0])
+            for key in ("min_fraction", "restoring_rate")
+            if key in spec
+        }
+        return CameraAngleSet(self.a_perp0_, self.a_z0_, self.gamma_perp_, **options)
 
     def _configure_kernel(self) -> None:
         """Use the compiled kernel for the standard options (the reference otherwise)."""
@@ -335,6 +384,8 @@ class IndirectAdaptiveIBVS(KinematicController):
         self.camera_only_ = type(self.regressor_) is CameraOnly
         m = self.regressor_.n_perp + self.regressor_.n_z
         if kernels is None or self.ns_gain_ is not None or self.min_ratio_ is not None:
+            return
+        if self.structure_ is not None:
             return
         if self.n_ > 64 or m > 256:
             return
@@ -473,6 +524,9 @@ class IndirectAdaptiveIBVS(KinematicController):
         a_perp_dot = self.gamma_perp_ @ (sa * (d @ Y_perp))
         a_z_dot = -(self.gamma_z_ @ (depth * Y_z))
         proj_perp = proj_z = 0
+        if self.structure_ is not None:  # before the norm annuli: both keep a tangent update
+            a_perp_dot, camera_angle = self.structure_.project_perp(a_perp, a_perp_dot)
+            a_z_dot = self.structure_.project_z(a_z, a_z_dot)
         if self.bounds_perp_ is not None:
             a_perp_dot, proj_perp = project_update(
                 a_perp, a_perp_dot, *self.bounds_perp_, self.proj_gamma_perp_
@@ -509,6 +563,8 @@ class IndirectAdaptiveIBVS(KinematicController):
         }
         if self.min_ratio_ is not None:
             diagnostics["projection_ratio"] = proj_ratio
+        if self.structure_ is not None:
+            diagnostics["camera_angle"] = np.degrees(camera_angle)
         return VelocityReference(u, u_dot), x_dot, diagnostics
 
     def feature_jacobian(self, t: float, x: np.ndarray, inp: KinematicInput) -> np.ndarray:
