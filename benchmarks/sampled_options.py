@@ -11,8 +11,9 @@ The paper scenario (configs/paper_3r.yaml: 120°-rotated camera prior, the paper
 * a 60 Hz camera with one frame (16.7 ms) of latency and 0.5 px centroid noise, 1 kHz.
 
 Options (docs/sampled-data.md): ``bw`` = Slotine-Li ``adaptation_bandwidth: 300`` rad/s,
-``lag`` = ``kinematic_lag: latency``, ``pred`` = ``frame_prediction: model``, and two
-singularity safeguards of the kinematic loop for comparison. Prints one markdown table: RMS
+``lag`` = ``kinematic_lag: latency``, ``pred`` = ``frame_prediction: model``, ``angle`` = the
+kinematic loop's ``structure: {type: camera_angle, min_fraction: 0.9}``, and two singularity
+safeguards of the kinematic loop for comparison. Prints one markdown table: RMS
 ‖e_xy‖ and |e_a| over the last 10 s, peak |τ|, the smallest adaptation scale ρ (where ``bw``
 is on) and the stop reason; "goal" marks the issue's criterion (≤ 1 px, ≤ 0.5 px², ≤ 100 N·m).
 """
@@ -44,6 +45,7 @@ CONDITIONS = {
 BW = {"dynamic": {"adaptation_bandwidth": 300.0}}
 LAG = {"simulation": {"kinematic_lag": "latency"}}
 PRED = {"simulation": {"frame_prediction": "model"}}
+ANGLE = {"kinematic": {"structure": {"type": "camera_angle", "min_fraction": 0.9}}}
 OPTIONS = {
     "paper (none)": [],
     "bw": [BW],
@@ -53,6 +55,12 @@ OPTIONS = {
     "lag + pred": [LAG, PRED],
     "bw + hadamard 0.2": [BW, {"kinematic": {"safeguard": {"type": "hadamard", "min_ratio": 0.2}}}],
     "bw + damped λ 5": [BW, {"kinematic": {"safeguard": {"type": "damped", "lambda": 5.0}}}],
+    "angle": [ANGLE],
+    "angle + bw": [ANGLE, BW],
+    "angle + bw + lag": [ANGLE, BW, LAG],
+    "angle + bw + pred": [ANGLE, BW, PRED],
+    "angle + bw + lag + pred": [ANGLE, BW, LAG, PRED],
+    "angle + lag + pred": [ANGLE, LAG, PRED],
 }
 SAMPLED_ONLY = ("lag", "pred")
 
@@ -78,7 +86,7 @@ def run_case(args):
     for change in OPTIONS[option]:
         data["simulation"].update(change.get("simulation", {}))
         data["dynamic_loop"]["params"].update(change.get("dynamic", {}))
-        data["kinematic_loop"]["params"].update(change.get("kinematic", {}))
+        data["kinematic_loop"]["params"].update(copy.deepcopy(change.get("kinematic", {})))
     r = experiment_from_dict(data, label).run()
     s = r.summary
     peak = float(np.nanmax(np.abs(r["tau"]))) if len(r.t) else float("nan")

@@ -7,7 +7,9 @@ and the Panda (camera-only IBVS + base-parameter Slotine-Li, 43 parameters), eac
 the same inputs and state after a warm-up; Euler controller integration (the default), and RK4 (four
 evaluations per tick), and Euler with the options of ``paper_3r_camera_250hz.yaml`` (bounded
 adaptation bandwidth, kinematic lag of one 250 Hz frame, frame prediction: the encoder history
-and one more Jacobian per tick). Prints the machine's reference operation for scaling.
+and one more Jacobian per tick); then the shipped ``paper_3r_camera_250hz.yaml`` and
+``paper_3r_camera_60hz.yaml`` as they are (with the camera-angle structure, whose kinematic
+loop runs in Python). Prints the machine's reference operation for scaling.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from vservo.simulation.digital import DigitalController
 
 def latency(name: str, integration: str, ticks: int, real_camera: bool) -> tuple[float, float]:
     data, label = load_yaml(name)
-    if real_camera:  # the paper_3r_camera_250hz.yaml options, on any arm
+    if real_camera:  # the sampled-data options of paper_3r_camera_250hz.yaml, on any arm
         data["dynamic_loop"]["params"]["adaptation_bandwidth"] = 300.0
         data["simulation"].update(
             controller_rate=1000.0, kinematic_lag="latency", frame_prediction="model"
@@ -59,7 +61,12 @@ def main() -> None:
         for integration, real in (("euler", False), ("rk4", False), ("euler", True)):
             p50, p99 = latency(name, integration, args.ticks, real)
             what = f"{integration}{' + bw, lag, prediction' if real else ''}"
-            print(f"{name:<24} {what:<28} p50 {p50:6.1f} µs   p99 {p99:6.1f} µs")
+            print(f"{name:<28} {what:<28} p50 {p50:6.1f} µs   p99 {p99:6.1f} µs")
+    # the shipped real-camera configs as they are (their camera-angle structure runs the
+    # kinematic loop in its Python reference: it is the paper 3R's only)
+    for name in ("paper_3r_camera_250hz.yaml", "paper_3r_camera_60hz.yaml"):
+        p50, p99 = latency(name, "euler", args.ticks, False)
+        print(f"{name:<28} {'euler, its options':<28} p50 {p50:6.1f} µs   p99 {p99:6.1f} µs")
 
 
 if __name__ == "__main__":

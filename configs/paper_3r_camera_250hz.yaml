@@ -1,6 +1,11 @@
 # The paper's scenario (configs/paper_3r.yaml: the same arm, camera, 120 deg prior and gains)
 # seen by a 250 Hz camera whose frames arrive one frame (4 ms) after capture, controlled at
-# 1 kHz. Three options are on (docs/sampled-data.md); with any one of them off it diverges:
+# 1 kHz. Four options are on (docs/sampled-data.md):
+#   structure: camera_angle     the kinematic estimates kept on the paper 3R's physical set
+#                               (one camera angle for both links, link scales and depth
+#                               parameters at least 0.9 x the prior's); with it alone the run
+#                               converges (0.298 px), without it the three below are all
+#                               needed (0.923 px, 75 N.m) and any one off diverges;
 #   adaptation_bandwidth: 300   the Slotine-Li update bounded as in paper_3r_controller_1khz;
 #   kinematic_lag: latency      the kinematic loop runs 4 ms in the past, on the encoders of
 #                               that time, so its observer compares a frame with the joint
@@ -12,8 +17,9 @@
 name: paper_3r_camera_250hz
 description: >-
   The paper scenario (prior rotated by 120 deg, the paper's gains) with a 250 Hz camera and one
-  frame of latency, a 1 kHz controller, the kinematic loop lagged to the frames' time, frames
-  predicted between captures, and Slotine-Li with a bounded adaptation bandwidth.
+  frame of latency, a 1 kHz controller, the kinematic estimates kept on their physical set,
+  the kinematic loop lagged to the frames' time, frames predicted between captures, and
+  Slotine-Li with a bounded adaptation bandwidth.
 
 robot:                       # the plant (truth)
   source: paper_3r           # robots/paper_3r.urdf
@@ -58,6 +64,7 @@ kinematic_loop:
     bounds_z: [0.03, 0.13]
     projection: euclidean
     az_law: corrected
+    structure: {type: camera_angle, min_fraction: 0.9}   # the option (see above)
 
 dynamic_loop:
   type: slotine_li

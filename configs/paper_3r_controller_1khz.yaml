@@ -5,16 +5,22 @@
 # As printed, this diverges at 0.41 s: the Slotine-Li adaptation and the arm's inertia form a
 # loop whose frequency is w = sqrt(tr(M^-1 Y Gamma_d Y^T)) and which grows with |u_dot|, to
 # ~200-1500 rad/s in the near-singular transient at 0.35-0.45 s; sampled at 1 kHz (w T > 0.2)
-# the forward-Euler update of a_d amplifies it. The one option switched on bounds that loop:
+# the forward-Euler update of a_d amplifies it. Two options are switched on:
+#   kinematic_loop.params.structure: camera_angle  ->  the kinematic estimates kept on the
+#   paper 3R's physical set (one camera angle for both links, link scales and depth parameters
+#   at least 0.9 x the prior's): the transient no longer passes near a singular J*_hat, |u_dot|
+#   stays small, and this alone converges (0.253 px);
 #   dynamic_loop.params.adaptation_bandwidth: 300 rad/s  ->  a_d_dot scaled by
-#   1 / (1 + w^2 / 300^2), which is 1 (the paper's law) whenever w << 300 rad/s.
-# docs/sampled-data.md has the measurements, the Lyapunov argument and its limits.
+#   1 / (1 + w^2 / 300^2), which is 1 (the paper's law) whenever w << 300 rad/s: alone it also
+#   converges (0.390 px); with the structure on it barely acts (rho >= 0.976).
+# docs/sampled-data.md has the measurements, the Lyapunov arguments and their limits.
 #
 #   vservo run paper_3r_controller_1khz.yaml
 name: paper_3r_controller_1khz
 description: >-
   The paper scenario (3R arm, camera above, prior rotated by 120 deg, the paper's gains) with
-  a 1 kHz digital controller and an ideal camera; Slotine-Li with a bounded adaptation bandwidth.
+  a 1 kHz digital controller and an ideal camera; the kinematic estimates kept on their
+  physical set, Slotine-Li with a bounded adaptation bandwidth.
 
 robot:                       # the plant (truth)
   source: paper_3r           # robots/paper_3r.urdf
@@ -59,6 +65,7 @@ kinematic_loop:
     bounds_z: [0.03, 0.13]
     projection: euclidean
     az_law: corrected
+    structure: {type: camera_angle, min_fraction: 0.9}   # the option (see above)
 
 dynamic_loop:
   type: slotine_li

@@ -248,7 +248,14 @@ PAPER_OPTIONS = {
     ("simulation", "kinematic_lag"),
     ("simulation", "frame_prediction"),
     ("dynamic_loop", "params", "adaptation_bandwidth"),
+    ("kinematic_loop", "params", "structure", "type"),
+    ("kinematic_loop", "params", "structure", "min_fraction"),
 }
+SAMPLED_CASES = [
+    "paper_3r_controller_1khz.yaml",
+    "paper_3r_camera_250hz.yaml",
+    "paper_3r_camera_60hz.yaml",
+]
 
 
 def _leaves(tree, path=()):
@@ -259,7 +266,7 @@ def _leaves(tree, path=()):
         yield path, tree
 
 
-@pytest.mark.parametrize("config", ["paper_3r_controller_1khz.yaml", "paper_3r_camera_250hz.yaml"])
+@pytest.mark.parametrize("config", SAMPLED_CASES)
 def test_a_sampled_case_is_the_paper_scenario_plus_its_sampling_and_options(config):
     paper_cfg, _ = load_yaml("paper_3r.yaml")
     case, _ = load_yaml(config)
@@ -272,11 +279,16 @@ def test_a_sampled_case_is_the_paper_scenario_plus_its_sampling_and_options(conf
 
 @pytest.mark.parametrize(
     ("config", "max_exy", "max_ea"),
-    [("paper_3r_controller_1khz.yaml", 0.45, 0.1), ("paper_3r_camera_250hz.yaml", 1.0, 0.3)],
+    [
+        ("paper_3r_controller_1khz.yaml", 0.4, 0.2),
+        ("paper_3r_camera_250hz.yaml", 0.4, 0.2),
+        ("paper_3r_camera_60hz.yaml", 0.4, 0.25),
+    ],
 )
 def test_the_paper_scenario_converges_with_a_real_controller_and_camera(config, max_exy, max_ea):
     """Issue goals: RMS ‖e_xy‖ ≤ 1 px and |e_a| ≤ 0.5 px² over the last 10 s, peak |τ| ≤
-    100 N·m (measured 0.390 px / 0.053 px² / 26 N·m and 0.923 px / 0.165 px² / 75 N·m)."""
+    100 N·m; the bounds here are tighter, about 1.5× what was measured (0.253 px / 0.104 px² /
+    9.4 N·m, 0.249 / 0.111 / 9.3 and 0.240 / 0.132 / 9.4)."""
     data, label = load_yaml(config)
     result = experiment_from_dict(data, label).run()
     s = result.summary
