@@ -15,7 +15,8 @@ seeds 0-4) must give
 Such a test is what catches a config tuned to one machine's roundoff: the UR5 and Panda
 scenarios failed it when their priors were numbers in a basis chosen by the BLAS kernel, and
 the 150° damped-safeguard "rescue" failed it outright (see ``tests/test_safeguard.py``).
-The runs are spread over two processes (≈ 80 s on a 2-core machine).
+The same holds for the two hardest points of the case-4 sweep (``SWEEP_POINTS``). The runs are
+spread over two processes (≈ 2 min on a 2-core machine).
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from vservo.experiments.config import load_yaml
 from vservo.experiments.experiment import experiment_from_dict
 from vservo.experiments.robustness import perturbed, verdict
 from vservo.experiments.shipped import shipped_folder
+from vservo.experiments.sweep.spec import load_sweep
+from vservo.experiments.sweep.tasks import build_run
 
 SEEDS = (0, 1, 2, 3, 4)
 
@@ -47,11 +50,24 @@ def _shipped_cases() -> list[tuple[str, str]]:
     return cases
 
 
-CASES = _shipped_cases()
+# The hardest points of the case-4 sweep with the camera-angle structure (the smallest margin
+# to the goal: 0.397 px² at -165 deg with the 250 Hz camera; -180 deg in continuous time)
+SWEEP_POINTS = {
+    ("sweep_misalignment_sampled.yaml", "250 Hz camera + 1 frame / camera angle + bandwidth "
+     "+ lag + prediction @ misalignment=-165"),
+    ("sweep_misalignment_sampled.yaml", "continuous / camera angle @ misalignment=-180"),
+}  # fmt: skip
+CASES = _shipped_cases() + sorted(SWEEP_POINTS)
 
 
 def _build(case: tuple[str, str]):
     name, variant = case
+    if case in SWEEP_POINTS:  # "<variant> @ <parameter>=<value>": that task of the sweep
+        variant, point = variant.split(" @ ")
+        parameter, value = point.split("=")
+        sweep = load_sweep(name)
+        task = {"variant": variant, "params": {parameter: float(value)}}
+        return build_run({"variants": sweep.variants, "parameters": sweep.parameters}, task)
     if variant:
         return build_variant(load_comparison(name), variant)
     data, label = load_yaml(name)
@@ -94,6 +110,16 @@ def test_every_shipped_experiment_and_variant_is_covered():
     names = {name for name, _ in CASES}
     assert {"paper_3r.yaml", "ur5_camera_only.yaml", "panda_camera_only.yaml"} <= names
     assert sum(name == "compare_paper.yaml" for name, _ in CASES) >= 10
+
+
+def test_the_hardest_case_4_points_meet_the_goal(reruns):
+    """Issue goal: RMS ‖e_xy‖ ≤ 1 px and |e_a| ≤ 0.5 px² over the last 10 s (and peak |τ| ≤
+    100 N·m: 31.6 N·m measured), in every rerun."""
+    for case in SWEEP_POINTS:
+        for run in reruns[case]:
+            assert run["verdict"] == "converged"
+            assert run["errors"]["rms_exy_window"] <= 1.0
+            assert run["errors"]["rms_ea_window"] <= 0.5
 
 
 @pytest.mark.parametrize("case", CASES, ids=[f"{n}:{v}" if v else n for n, v in CASES])
