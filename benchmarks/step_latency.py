@@ -8,8 +8,8 @@ the same inputs and state after a warm-up; Euler controller integration (the def
 evaluations per tick), and Euler with the options of ``paper_3r_camera_250hz.yaml`` (bounded
 adaptation bandwidth, kinematic lag of one 250 Hz frame, frame prediction: the encoder history
 and one more Jacobian per tick); then the shipped ``paper_3r_camera_250hz.yaml`` and
-``paper_3r_camera_60hz.yaml`` as they are (with the camera-angle structure, whose kinematic
-loop runs in Python). Prints the machine's reference operation for scaling.
+``paper_3r_camera_60hz.yaml`` as they are (all four options, the camera-angle structure
+included). Prints the machine's reference operation for scaling.
 """
 
 from __future__ import annotations
@@ -62,8 +62,8 @@ def main() -> None:
             p50, p99 = latency(name, integration, args.ticks, real)
             what = f"{integration}{' + bw, lag, prediction' if real else ''}"
             print(f"{name:<28} {what:<28} p50 {p50:6.1f} µs   p99 {p99:6.1f} µs")
-    # the shipped real-camera configs as they are (their camera-angle structure runs the
-    # kinematic loop in its Python reference: it is the paper 3R's only)
+    # the shipped real-camera configs as they are (the camera-angle structure is the paper
+    # 3R's only)
     for name in ("paper_3r_camera_250hz.yaml", "paper_3r_camera_60hz.yaml"):
         p50, p99 = latency(name, "euler", args.ticks, False)
         print(f"{name:<28} {'euler, its options':<28} p50 {p50:6.1f} µs   p99 {p99:6.1f} µs")

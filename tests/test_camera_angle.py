@@ -135,7 +135,6 @@ def test_u_dot_stays_exact_with_the_option(paper_robot):
     rng = np.random.default_rng(3)
     camera, reference = paper_camera(), paper_reference()
     ctrl = make_paper_controller(paper_robot, structure={"type": "camera_angle"})
-    assert ctrl.kernel_ is None  # the option runs in the Python reference
     q = PAPER_Q0 + np.array([0.1, 0.05, -0.1])
     v = 0.4 * rng.standard_normal(3)
     x = np.concatenate([[205.0, 3.0], PRIOR + np.array([0.2, 0.0, -0.1, 0.3]), PRIOR_Z])

@@ -293,3 +293,43 @@ def test_the_camera_only_flag_refuses_tensors_of_another_size():
             inp.p_d, inp.p_d_dot, inp.p_d_ddot, inp.v, ctrl.kernel_par_, ctrl.gamma_, out,
             robot.n, 6, 3, ctrl.kernel_flags_,
         )  # fmt: skip
+
+
+def test_the_camera_angle_structure_kernel_is_the_reference():
+    """The paper 3R with ``structure: camera_angle``, at random states around the physical set
+    (link scales at and below their bounds, depth parameters at theirs: the active set and the
+    depth bound both act in some draws)."""
+    robot = Robot.load("paper_3r")
+    ctrl = IndirectAdaptiveIBVS(
+        [-5.67, -4.35, 9.82, 7.53],
+        [0.027, 0.021],
+        {"type": "paper_3r"},
+        p_xyo0=[200.0, -10.0],
+        gamma_perp=[0.6, 0.6, 0.2, 0.2],
+        gamma_z=[3e-6, 6e-6],
+        bounds_perp=[2.0, 28.28],
+        bounds_z=[0.03, 0.13],
+        structure={"type": "camera_angle", "min_fraction": 0.9},
+    )
+    ctrl.configure(ControllerContext(robot))
+    assert ctrl.kernel_ is not None and ctrl.kernel_flags_ & 128
+    lo2, lo3 = ctrl.structure_.scale_bounds
+    rng = np.random.default_rng(12)
+    held = []  # per draw: did the depth bound hold a component?
+    for _ in range(60):
+        x, inp = _inputs(ctrl, robot, rng)
+        phi = rng.uniform(-np.pi, np.pi)
+        m2, m3 = (lo2, lo3) * rng.choice([0.98, 1.0, 1.5], 2)
+        c, s = np.cos(phi), np.sin(phi)
+        x[2:6] = np.array([c * m2, c * m3, s * m2, s * m3]) + rng.normal(0.0, 0.05, 4)
+        x[6:8] = ctrl.structure_.z_bounds * rng.choice([0.99, 1.3], 2)
+        try:
+            ref, x_dot, diag = ctrl.compute_reference(0.5, x, inp)
+        except SingularJacobianError:
+            continue
+        fast, fast_dot, fast_diag = ctrl.compute(0.5, x, inp)
+        for got, want in ((fast.u, ref.u), (fast.u_dot, ref.u_dot), (fast_dot, x_dot)):
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+        assert fast_diag["camera_angle"] == pytest.approx(diag["camera_angle"], abs=1e-9)
+        held.append(bool(np.any(x_dot[6:8] == 0.0)))
+    assert 0 < sum(held) < len(held) and len(held) > 30

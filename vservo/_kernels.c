@@ -15,6 +15,8 @@
 #define MAXN 64   /* joints */
 #define MAXP 256  /* estimated parameters p + q */
 #define CAMERA_ONLY 64  /* flags bit: the tensors are given as J and J_dot (camera_only_fill) */
+#define CAMERA_ANGLE 128  /* flags bit: the paper 3R's camera-angle structure (par[20..42]) */
+#define NPAR 43  /* par: 20 loop parameters, then 23 of the camera-angle structure */
 
 /* inverse of a 3x3 row-major matrix by the adjugate; returns the rows' Hadamard ratio and
  * sets *ok = 0 when det = 0 (inv untouched) */
@@ -70,13 +72,81 @@ static int project(const double *a, double *g, int m, double lo, double hi, cons
     return active;
 }
 
+/* The camera-angle structure (vservo.controllers.camera_angle.CameraAngleSet, its
+ * specification): the update g of the paper 3R's a = [a_perp (4), a_z (2)] projected, in the
+ * metric W = Gamma_perp^-1, onto the tangent space of the set [c m2, c m3, s m2, s m3] with an
+ * active set on the link scales' lower bounds, minus k (a_perp - its point on the set); each
+ * a_z component held on the prior's side of its bound. sp = [lo2, lo3, zsign (2), zbound (2),
+ * k, W (16, row-major)]. Returns the camera angle estimate [rad]. */
+static double camera_angle_project(const double *a, double *g, const double *sp) {
+    double P = a[0] * a[0] + a[1] * a[1], Q = a[2] * a[2] + a[3] * a[3];
+    double R = a[0] * a[2] + a[1] * a[3];
+    double half = 0.5 * atan2(2.0 * R, P - Q), c = cos(half), s = sin(half);
+    double m2 = c * a[0] + s * a[2], m3 = c * a[1] + s * a[3];
+    if (m2 + m3 < 0.0) { c = -c; s = -s; m2 = -m2; m3 = -m3; }
+    const double T[4][3] = {{-s * m2, c, 0.0}, {-s * m3, 0.0, c}, {c * m2, s, 0.0},
+                            {c * m3, 0.0, s}};
+    const double *W = sp + 7, scale[2] = {m2, m3};
+    double Wg[4], WT[4][3];
+    for (int r = 0; r < 4; r++) {
+        Wg[r] = 0.0;
+        for (int k = 0; k < 4; k++) Wg[r] += W[4 * r + k] * g[k];
+        for (int col = 0; col < 3; col++) {
+            WT[r][col] = 0.0;
+            for (int k = 0; k < 4; k++) WT[r][col] += W[4 * r + k] * T[k][col];
+        }
+    }
+    int keep[3] = {1, 1, 1}, idx[3] = {0, 1, 2}, nk = 3;
+    double sol[3] = {0.0, 0.0, 0.0};
+    for (int it = 0; it < 3; it++) { /* active set: drop a scale pushed below its bound */
+        nk = 0;
+        for (int col = 0; col < 3; col++) if (keep[col]) idx[nk++] = col;
+        double M[3][3], b[3];
+        for (int i = 0; i < nk; i++) {
+            b[i] = 0.0;
+            for (int r = 0; r < 4; r++) b[i] += T[r][idx[i]] * Wg[r];
+            for (int j = 0; j < nk; j++) {
+                M[i][j] = 0.0;
+                for (int r = 0; r < 4; r++) M[i][j] += T[r][idx[i]] * WT[r][idx[j]];
+            }
+        }
+        for (int i = 0; i < nk; i++) { /* Gaussian elimination (M is SPD) */
+            for (int j = i + 1; j < nk; j++) {
+                double f = M[j][i] / M[i][i];
+                for (int l = i; l < nk; l++) M[j][l] -= f * M[i][l];
+                b[j] -= f * b[i];
+            }
+        }
+        for (int i = nk - 1; i >= 0; i--) {
+            double v = b[i];
+            for (int l = i + 1; l < nk; l++) v -= M[i][l] * sol[l];
+            sol[i] = v / M[i][i];
+        }
+        int dropped = 0;
+        for (int i = 0; i < nk; i++) {
+            int col = idx[i];
+            if (col > 0 && sol[i] < 0.0 && scale[col - 1] <= sp[col - 1]) { keep[col] = 0; dropped = 1; }
+        }
+        if (!dropped) break;
+    }
+    const double on[4] = {c * m2, c * m3, s * m2, s * m3};
+    for (int r = 0; r < 4; r++) {
+        double v = 0.0;
+        for (int i = 0; i < nk; i++) v += T[r][idx[i]] * sol[i];
+        g[r] = v - sp[6] * (a[r] - on[r]);
+    }
+    for (int i = 0; i < 2; i++)
+        if (sp[2 + i] * a[4 + i] <= sp[4 + i] && sp[2 + i] * g[4 + i] < 0.0) g[4 + i] = 0.0;
+    return atan2(s, c);
+}
+
 /* one evaluation of the indirect loop (see indirect_ibvs below for the arguments); returns 1
  * when J*_hat is singular (ratio below par[15]), else 0 */
 static int ibvs_core(const double *x, const double *Bp, const double *Bz, const double *Bpd,
                      const double *Bzd, const double *pxy, double a, double a_dot,
                      const double *pd, const double *pdd, const double *pddd, const double *v,
                      const double *par, const double *Gam, double *out, int n, int p, int q,
-                     int flags, double *ratio_out, int *proj_out) {
+                     int flags, double *ratio_out, int *proj_out, double *angle_out) {
     int m = p + q;
     const double *ahat = x + 2;
     const int printed = flags & 1, model_rate = flags & 2, bperp = flags & 4, bz = flags & 8,
@@ -185,6 +255,7 @@ static int ibvs_core(const double *x, const double *Bp, const double *Bz, const 
         g[r] = s;
     }
     int proj_perp = 0, proj_z = 0;
+    if (flags & CAMERA_ANGLE) *angle_out = camera_angle_project(ahat, g, par + 20);
     if (bperp) proj_perp = project(ahat, g, p, par[11], par[12], weighted ? Gam : NULL, m);
     if (bz) proj_z = project(ahat + p, g + p, q, par[13], par[14], weighted ? Gam + p * m + p : NULL, m);
     /* u_dot = J*^-1 (nu_dot - (d/dt J*) u): d/dt J* = S_dot G + S G_dot */
@@ -275,16 +346,18 @@ static int resolve_tensors(const Py_buffer *bbp, const Py_buffer *bbz, const Py_
  *   x      (2 + p + q)    [x_o, y_o, a_perp, a_z]
  *   B_perp (2, p, n), B_z (q, n) and their rates (kinematic regressor tensors)
  *   p_xy (2), a, a_dot, p_d, p_d_dot, p_d_ddot (3 each), v (n): the loop's inputs
- *   par    (20)           [K_k00, K_k01, K_k10, K_k11, k_a, K_o00, K_o01, K_o10, K_o11,
+ *   par    (NPAR = 43)    [K_k00, K_k01, K_k10, K_k11, k_a, K_o00, K_o01, K_o10, K_o11,
  *                          O_x, O_y, perp_lo, perp_hi, z_lo, z_hi, singular_tol,
- *                          lambda_x^2, lambda_y^2, lambda_a^2 (damped), (unused)]
+ *                          lambda_x^2, lambda_y^2, lambda_a^2 (damped), (unused),
+ *                          the camera-angle structure (23, camera_angle_project)]
  *   gamma  ((p+q)^2)      block-diagonal adaptation gain
  *   out    (2n + 2 + p + q + 2), written: [u, u_dot, x_dot, e_o]
  *   flags  bit 0 printed a_z law, bit 1 model area rate, bit 2 perp bounds, bit 3 z bounds,
  *          bit 4 Gamma-weighted projection, bit 5 damped inverse, bit 6 camera-only tensors
  *          (CAMERA_ONLY: p = 6, q = 3, B_perp holds J (3, n) and B_perp_dot J_dot; the B_z
- *          arguments are ignored, and may be empty)
- * returns (singular: bool, ratio, projection_perp, projection_z)
+ *          arguments are ignored, and may be empty), bit 7 the camera-angle structure
+ *          (CAMERA_ANGLE: p = 4, q = 2)
+ * returns (singular: bool, ratio, projection_perp, projection_z, camera angle [rad] or 0)
  */
 static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
     Py_buffer bx, bbp, bbz, bbpd, bbzd, bpxy, bpd, bpdd, bpddd, bv, bpar, bgam, bout;
@@ -302,7 +375,8 @@ static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
     if (n < 3 || n > MAXN || p < 0 || q < 0 || m > MAXP || bx.len != (2 + m) * d ||
         !resolve_tensors(&bbp, &bbz, &bbpd, &bbzd, n, p, q, flags, T, &Bp, &Bz, &Bpd, &Bzd) ||
         bpxy.len != 2 * d || bpd.len != 3 * d || bpdd.len != 3 * d ||
-        bpddd.len != 3 * d || bv.len != n * d || bpar.len != 20 * d ||
+        bpddd.len != 3 * d || bv.len != n * d || bpar.len != NPAR * d ||
+        ((flags & CAMERA_ANGLE) && (p != 4 || q != 2)) ||
         bgam.len != m * m * d || bout.len != (2 * n + 4 + m) * d) {
         PyErr_SetString(PyExc_ValueError, "indirect_ibvs: buffer sizes do not match n, p, q");
         goto done;
@@ -311,11 +385,12 @@ static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
     const double *pxy = bpxy.buf, *pd = bpd.buf, *pdd = bpdd.buf, *pddd = bpddd.buf;
     const double *v = bv.buf, *par = bpar.buf, *Gam = bgam.buf;
     double *out = bout.buf;
-    double ratio = 0.0;
+    double ratio = 0.0, angle = 0.0;
     int proj[2] = {0, 0};
     int singular = ibvs_core(x, Bp, Bz, Bpd, Bzd, pxy, a, a_dot, pd, pdd, pddd, v, par, Gam, out,
-                             n, p, q, flags, &ratio, proj);
-    result = Py_BuildValue("(Odii)", singular ? Py_True : Py_False, ratio, proj[0], proj[1]);
+                             n, p, q, flags, &ratio, proj, &angle);
+    result = Py_BuildValue("(Odiid)", singular ? Py_True : Py_False, ratio, proj[0], proj[1],
+                           angle);
 done:
     PyBuffer_Release(&bx); PyBuffer_Release(&bbp); PyBuffer_Release(&bbz);
     PyBuffer_Release(&bbpd); PyBuffer_Release(&bbzd); PyBuffer_Release(&bpxy);
@@ -500,7 +575,8 @@ done:
  * indirect loop (par, gamma, flags as in indirect_ibvs).
  * out (4n + ... ): [u (n), u_dot (n), xk_dot (2 + p + q), e_o (2), p_v (3), a_dot,
  *                   p_d (3), p_d_dot (3), p_d_ddot (3)]
- * returns (status, ratio, proj_perp, proj_z): status 0 ok, 1 singular J*_hat, 2 the target is
+ * returns (status, ratio, proj_perp, proj_z, camera angle [rad] or 0): status 0 ok, 1 singular
+ * J*_hat, 2 the target is
  * not in front of the camera (the caller's Python path then raises the right stop).
  */
 static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
@@ -519,7 +595,8 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     const double *Bp, *Bz, *Bpd, *Bzd;
     if (n < 3 || n > MAXN || m > MAXP || bx.len != (2 + m) * d || bq.len != n * d ||
         bv.len != n * d || bp.len != 3 * d || bpd.len != 3 * d || bcam.len != 16 * d ||
-        bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != 20 * d ||
+        bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != NPAR * d ||
+        ((flags & CAMERA_ANGLE) && (p != 4 || q != 2)) ||
         bgam.len != m * m * d || bout.len != (2 * n + 17 + m) * d ||
         (paper && (n != 3 || p != 4 || q != 2 || (flags & CAMERA_ONLY))) ||
         (!paper &&
@@ -533,7 +610,7 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     double dx = pb[0] - cam[9], dy = pb[1] - cam[10], dz = pb[2] - cam[11];
     double zc = cam[6] * dx + cam[7] * dy + cam[8] * dz;
     if (!(zc > 0.0)) {
-        result = Py_BuildValue("(idii)", 2, 0.0, 0, 0);
+        result = Py_BuildValue("(idiid)", 2, 0.0, 0, 0, 0.0);
         goto done;
     }
     double inv_bz = 1.0 / (beta * zc), a = inv_bz * inv_bz;
@@ -550,11 +627,11 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
         paper3r_fill(bq.buf, bv.buf, paper_sign, T);
         Bp = T; Bpd = T + 24; Bz = T + 48; Bzd = T + 54;
     }
-    double ratio = 0.0;
+    double ratio = 0.0, angle = 0.0;
     int proj[2] = {0, 0};
     int singular = ibvs_core(bx.buf, Bp, Bz, Bpd, Bzd, pxy, a, a_dot, ref, ref + 3, ref + 6,
-                             bv.buf, bpar.buf, bgam.buf, out, n, p, q, flags, &ratio, proj);
-    result = Py_BuildValue("(idii)", singular, ratio, proj[0], proj[1]);
+                             bv.buf, bpar.buf, bgam.buf, out, n, p, q, flags, &ratio, proj, &angle);
+    result = Py_BuildValue("(idiid)", singular, ratio, proj[0], proj[1], angle);
 done:
     PyBuffer_Release(&bx); PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bp);
     PyBuffer_Release(&bpd); PyBuffer_Release(&bcam); PyBuffer_Release(&bterms);

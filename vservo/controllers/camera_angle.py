@@ -123,6 +123,18 @@ class CameraAngleSet:
         self.z_bounds = f * np.abs(a_z0)
         self.gamma_inv = np.linalg.inv(np.asarray(gamma_perp, float))
 
+    def kernel_parameters(self) -> list[float]:
+        """The 23 numbers the compiled kernel reads (``camera_angle_project`` in
+        ``vservo/_kernels.c``): the two scale bounds, the depth signs and bounds, the restoring
+        rate and Γ⊥⁻¹ row by row."""
+        return [
+            *self.scale_bounds,
+            *self.z_sign.tolist(),
+            *self.z_bounds.tolist(),
+            self.restoring_rate,
+            *self.gamma_inv.ravel().tolist(),
+        ]
+
     def project_perp(self, a: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, float]:
         """``(P g, φ̂ [rad])``: the update of ``â⊥`` on 𝓜's tangent space (module docs)."""
         c, s, m2, m3 = camera_angle_coordinates(a)

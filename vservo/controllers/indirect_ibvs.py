@@ -385,8 +385,6 @@ class IndirectAdaptiveIBVS(KinematicController):
         m = self.regressor_.n_perp + self.regressor_.n_z
         if kernels is None or self.ns_gain_ is not None or self.min_ratio_ is not None:
             return
-        if self.structure_ is not None:
-            return
         if self.n_ > 64 or m > 256:
             return
         (k00, k01), (k10, k11), k_a = self.K_k_floats_
@@ -395,9 +393,11 @@ class IndirectAdaptiveIBVS(KinematicController):
         lo_z, hi_z = self.bounds_z_ or (0.0, 0.0)
         damped = self.damping_ is not None
         lam2 = np.diag(self.damping_).tolist() if damped else [0.0, 0.0, 0.0]
+        structure = self.structure_
         self.kernel_par_ = np.array(
             [k00, k01, k10, k11, k_a, o00, o01, o10, o11, *self.O_, lo_p, hi_p, lo_z, hi_z,
-             self.singular_tol_, *lam2, 0.0]
+             self.singular_tol_, *lam2, 0.0,
+             *(np.zeros(23) if structure is None else structure.kernel_parameters())]
         )  # fmt: skip
         self.kernel_flags_ = (
             int(self.printed_)
@@ -407,6 +407,7 @@ class IndirectAdaptiveIBVS(KinematicController):
             | 16 * int(self.projection == "gamma")
             | 32 * int(damped)
             | 64 * int(self.camera_only_)
+            | 128 * int(structure is not None)
         )
         self.gamma_ = np.ascontiguousarray(self.gamma_)
         self.kernel_ = kernels.indirect_ibvs
@@ -438,7 +439,7 @@ class IndirectAdaptiveIBVS(KinematicController):
             B_perp, B_z, B_perp_dot, B_z_dot = self.regressor_.tensors(inp.q, inp.v)
         out = np.empty(2 * n + 4 + m)
         f64 = _f64  # the kernel reads raw C-contiguous float64 buffers
-        singular, ratio, proj_perp, proj_z = self.kernel_(
+        singular, ratio, proj_perp, proj_z, angle = self.kernel_(
             f64(x),
             f64(B_perp),
             f64(B_z),
@@ -467,6 +468,8 @@ class IndirectAdaptiveIBVS(KinematicController):
             "projection_perp": proj_perp,
             "projection_z": proj_z,
         }
+        if self.structure_ is not None:
+            diagnostics["camera_angle"] = np.degrees(angle)
         return VelocityReference(out[:n], out[n : 2 * n]), out[2 * n : 2 * n + 2 + m], diagnostics
 
     def _singular(self, t: float, ratio: float):

@@ -89,7 +89,8 @@ class CompiledRHS:
 
     def _kinematic(self, t: float, x: np.ndarray):
         """The plant's target kinematics and the kernel's kinematic side at ``(t, x)``:
-        ``(x, status, ratio, proj_perp, proj_z, p, p_dot)``, the kernel's outputs in
+        ``(x, status, ratio, proj_perp, proj_z, p, p_dot, camera angle [rad])``, the kernel's
+        outputs in
         ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d)."""
         n = self.n
         x = np.ascontiguousarray(x, dtype=float)  # the kernels read raw float64 buffers
@@ -114,7 +115,7 @@ class CompiledRHS:
                 B = (np.ascontiguousarray(J), none, np.ascontiguousarray(J_dot), none)
             else:  # the kernel reads raw C-ordered buffers
                 B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
-        status, ratio, proj_perp, proj_z = kernels.cascade_kinematic(
+        status, ratio, proj_perp, proj_z, angle = kernels.cascade_kinematic(
             float(t),
             x[self.sk],
             q,
@@ -135,7 +136,7 @@ class CompiledRHS:
             kin.kernel_flags_,
             self.paper_sign,
         )
-        return x, status, ratio, proj_perp, proj_z, p, p_dot
+        return x, status, ratio, proj_perp, proj_z, p, p_dot, angle
 
     def _dynamic(self, t: float, x: np.ndarray, out: np.ndarray):
         """The dynamic loop on the kernel's ``(u, u̇)`` and the plant's ABA: ``(ẋ, τ,
@@ -162,7 +163,7 @@ class CompiledRHS:
     def evaluate(self, t: float, x: np.ndarray):
         """``(ẋ, (kin, p_v, p_d, ref, τ, kdiag, ddiag))`` at ``(t, x)``, as
         ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
-        x, status, ratio, proj_perp, proj_z, p, p_dot = self._kinematic(t, x)
+        x, status, ratio, proj_perp, proj_z, p, p_dot, angle = self._kinematic(t, x)
         if status:  # singular Ĵ* or target not in view: the Python path raises the stop
             return self.runner._evaluate_full(t, x)[:2]
         out = self.out.copy()
@@ -177,4 +178,6 @@ class CompiledRHS:
             "projection_perp": proj_perp,
             "projection_z": proj_z,
         }
+        if self.runner.kinematic.structure_ is not None:
+            kdiag["camera_angle"] = np.degrees(angle)
         return x_dot, (target, out[at + 2 : at + 5], out[at + 6 : at + 9], ref, tau, kdiag, ddiag)
