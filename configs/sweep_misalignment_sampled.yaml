@@ -8,7 +8,7 @@
 # paper's. The sampled variants are the shipped paper_3r_controller_1khz.yaml and
 # paper_3r_camera_250hz.yaml options (docs/sampled-data.md); the last two variants add the
 # camera-angle structure of the kinematic estimates, with which every angle converges in both
-# conditions. About 4-5 minutes on 2 cores.
+# conditions. About 2.5 minutes on 2 cores.
 name: sweep_misalignment_sampled
 description: >-
   Convergence over camera misalignment -180..180 deg (15 deg steps, 30 s), the paper's
