@@ -221,14 +221,30 @@ def test_the_slotine_li_kernel_is_its_two_equations(source, regressor):
     assert (ctrl.polarized_ is not None) == (regressor in ("base", "full"))
 
 
-def test_the_polarized_slotine_li_kernel_refuses_columns_outside_the_regressor():
+def test_the_slotine_li_kernel_reads_one_regressor_or_two_terms_and_their_columns():
+    rng = np.random.default_rng(8)
+    n, D = 4, 7
+    Y_g, Y_0 = rng.normal(size=(2, n, D))
+    columns = np.array([0, 2, 3, 6], dtype=np.int64)
+    K, sigma = np.diag(rng.uniform(1, 2, n)), rng.normal(size=n)
+    for Y, Y0, cols in ((Y_g, np.zeros(0), np.zeros(0, np.int64)), (Y_g, Y_0, columns)):
+        full = Y if Y0.size == 0 else (Y - Y0)[:, cols]
+        d = full.shape[1]
+        a_hat, gamma = rng.normal(size=d), np.diag(rng.uniform(0.1, 1, d))
+        tau, a_dot = np.empty(n), np.empty(d)
+        kernels.slotine_li(Y, Y0, cols, a_hat, sigma, K, gamma, tau, a_dot)
+        np.testing.assert_allclose(tau, full @ a_hat - K @ sigma, rtol=1e-12)
+        np.testing.assert_allclose(a_dot, -gamma @ (full.T @ sigma), rtol=1e-12)
+
+
+def test_the_slotine_li_kernel_refuses_columns_outside_the_regressor():
     n, D = 3, 5
     Y = np.zeros((n, D))
     args = (np.zeros(2), np.zeros(n), np.eye(n), np.eye(2), np.empty(n), np.empty(2))
-    kernels.slotine_li_polarized(Y, Y, np.array([0, 4], dtype=np.int64), *args)
+    kernels.slotine_li(Y, Y, np.array([0, 4], dtype=np.int64), *args)
     for columns in ([0, 5], [-1, 2], [0, 1, 2]):
         with pytest.raises(ValueError, match="buffer sizes"):
-            kernels.slotine_li_polarized(Y, Y, np.array(columns, dtype=np.int64), *args)
+            kernels.slotine_li(Y, Y, np.array(columns, dtype=np.int64), *args)
 
 
 def test_strided_and_integer_inputs_reach_the_kernels_as_float64():

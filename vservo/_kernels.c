@@ -542,29 +542,6 @@ static void slotine_core(const double *Y, const double *ah, const double *sg, co
     }
 }
 
-/* slotine_li(Y, a_hat, sigma, K_D, gamma, tau, a_dot): tau = Y a_hat - K_D sigma,
- * a_dot = -gamma Y^T sigma (Y: n x d) */
-static PyObject *slotine_li(PyObject *self, PyObject *args) {
-    Py_buffer bY, ba, bs, bK, bG, bt, bad;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*w*w*", &bY, &ba, &bs, &bK, &bG, &bt, &bad))
-        return NULL;
-    PyObject *result = NULL;
-    Py_ssize_t dd = sizeof(double), n = bs.len / dd, d = ba.len / dd;
-    if (n < 1 || d < 1 || d > MAXP || bY.len != n * d * dd || bK.len != n * n * dd ||
-        bG.len != d * d * dd || bt.len != n * dd || bad.len != d * dd) {
-        PyErr_SetString(PyExc_ValueError, "slotine_li: buffer sizes do not match");
-        goto done;
-    }
-    slotine_core(bY.buf, ba.buf, bs.buf, bK.buf, bG.buf, n, d, bt.buf, bad.buf);
-    Py_INCREF(Py_None);
-    result = Py_None;
-done:
-    PyBuffer_Release(&bY); PyBuffer_Release(&ba); PyBuffer_Release(&bs);
-    PyBuffer_Release(&bK); PyBuffer_Release(&bG); PyBuffer_Release(&bt);
-    PyBuffer_Release(&bad);
-    return result;
-}
-
 /* cascade_kinematic(t, xk, q, v, p_b, p_b_dot, cam, beta, terms, offset, B_perp, B_z,
  *                   B_perp_dot, B_z_dot, par, gamma, out, n, p, q, flags, paper_sign)
  * The ideal cascade's kinematic side in one call (CascadeRunner's compiled right-hand side):
@@ -641,11 +618,12 @@ done:
     return result;
 }
 
-/* slotine_li_polarized(Y_g, Y_0, columns, a_hat, sigma, K_D, gamma, tau, a_dot): Slotine-Li
- * (21)-(22) on the regressor Y = (Y_g - Y_0)[:, columns] of FullInertial's two-call
- * polarization (Y_g, Y_0: n x D row-major; columns: d int64 indices in [0, D), or empty for
- * all D), without forming Y */
-static PyObject *slotine_li_polarized(PyObject *self, PyObject *args) {
+/* slotine_li(Y_g, Y_0, columns, a_hat, sigma, K_D, gamma, tau, a_dot): Slotine-Li (21)-(22),
+ * tau = Y a_hat - K_D sigma and a_dot = -gamma Y^T sigma, on the regressor
+ * Y = (Y_g - Y_0)[:, columns] without forming it: FullInertial's two-call polarization passes
+ * both terms (n x D row-major) and BaseParameters its columns (d int64 indices in [0, D));
+ * any other regressor passes Y as Y_g, an empty Y_0 (no correction) and empty columns (all) */
+static PyObject *slotine_li(PyObject *self, PyObject *args) {
     Py_buffer bg, b0, bc, ba, bs, bK, bG, bt, bad;
     if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*w*w*", &bg, &b0, &bc, &ba, &bs, &bK, &bG, &bt,
                           &bad))
@@ -654,25 +632,26 @@ static PyObject *slotine_li_polarized(PyObject *self, PyObject *args) {
     Py_ssize_t dd = sizeof(double), n = bs.len / dd, d = ba.len / dd;
     Py_ssize_t D = n > 0 ? bg.len / (n * dd) : 0, nc = bc.len / (Py_ssize_t)sizeof(long long);
     const long long *cols = bc.buf;
-    int ok = n >= 1 && d >= 1 && d <= MAXP && bg.len == n * D * dd && b0.len == bg.len &&
+    int ok = n >= 1 && d >= 1 && d <= MAXP && bg.len == n * D * dd &&
+             (b0.len == bg.len || b0.len == 0) &&
              bK.len == n * n * dd && bG.len == d * d * dd && bt.len == n * dd &&
              bad.len == d * dd && bc.len % (Py_ssize_t)sizeof(long long) == 0 &&
              (nc == 0 ? D == d : nc == d);
     for (Py_ssize_t k = 0; ok && k < nc; k++) ok = cols[k] >= 0 && cols[k] < D;
     if (!ok) {
-        PyErr_SetString(PyExc_ValueError, "slotine_li_polarized: buffer sizes do not match");
+        PyErr_SetString(PyExc_ValueError, "slotine_li: buffer sizes do not match");
         goto done;
     }
-    const double *Yg = bg.buf, *Y0 = b0.buf, *ah = ba.buf, *sg = bs.buf, *K = bK.buf,
-                 *G = bG.buf;
+    const double *Yg = bg.buf, *Y0 = b0.len ? b0.buf : NULL, *ah = ba.buf, *sg = bs.buf,
+                 *K = bK.buf, *G = bG.buf;
     double *tau = bt.buf, *adot = bad.buf, phi[MAXP];
     for (Py_ssize_t k = 0; k < d; k++) phi[k] = 0.0;
     for (Py_ssize_t i = 0; i < n; i++) {
-        const double *rg = Yg + i * D, *r0 = Y0 + i * D;
+        const double *rg = Yg + i * D, *r0 = Y0 ? Y0 + i * D : NULL;
         double s = 0.0;
         for (Py_ssize_t k = 0; k < d; k++) {
             Py_ssize_t c = nc ? (Py_ssize_t)cols[k] : k;
-            double y = rg[c] - r0[c];
+            double y = r0 ? rg[c] - r0[c] : rg[c];
             s += y * ah[k];
             phi[k] += sg[i] * y;
         }
@@ -936,8 +915,6 @@ static PyMethodDef methods[] = {
     {"paper3r_dynamic", paper3r_dynamic, METH_VARARGS,
      "The paper 3R Slotine-Li regressor (3 x 6); see the C source."},
     {"slotine_li", slotine_li, METH_VARARGS, "The Slotine-Li torque and update; see the C source."},
-    {"slotine_li_polarized", slotine_li_polarized, METH_VARARGS,
-     "Slotine-Li on FullInertial's two polarized regressors; see the C source."},
     {"paper3r_tensors", paper3r_tensors, METH_VARARGS,
      "The paper 3R kinematic regressor tensors (60 numbers); see the C source."},
     {"indirect_ibvs", indirect_ibvs, METH_VARARGS,

@@ -49,6 +49,8 @@ from vservo.model.dynamic_regressors import BaseParameters, FullInertial, Paper3
 
 __all__ = ["SlotineLiAdaptive"]
 
+_NONE = np.zeros(0)  # no correction term, all columns (kernels.slotine_li)
+
 
 class SlotineLiAdaptive(DynamicController):
     """Slotine-Li adaptive torque control in cascade with a kinematic loop.
@@ -141,23 +143,12 @@ class SlotineLiAdaptive(DynamicController):
             )
             return tau, a_d_dot, {"sigma": sigma}
         sigma = inp.v - inp.u
-        if self.polarized_ is not None and self.omega2_max_ is None:
+        if self.polarized_ is not None and self.omega2_max_ is None:  # Y's two terms, to C
             full, columns = self.polarized_
-            Y_g, Y_0 = full.polarized_terms(inp.q, inp.v, inp.u, inp.u_dot)
-            tau, a_d_dot = np.empty(sigma.size), np.empty(x.size)
-            kernels.slotine_li_polarized(
-                Y_g,
-                Y_0,
-                columns,
-                np.ascontiguousarray(x, dtype=float),
-                np.ascontiguousarray(sigma, dtype=float),
-                self.K_D_,
-                self.gamma_d_,
-                tau,
-                a_d_dot,
-            )
-            return tau, a_d_dot, {"sigma": sigma}
-        Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
+            Y, Y_0 = full.polarized_terms(inp.q, inp.v, inp.u, inp.u_dot)
+        else:
+            Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
+            Y_0 = columns = _NONE  # the kernel reads Y itself
         if kernels is None:
             tau = Y @ x - self.K_D_ @ sigma  # (21)
             a_d_dot = -(self.gamma_d_ @ (sigma @ Y))  # (22)
@@ -165,6 +156,8 @@ class SlotineLiAdaptive(DynamicController):
             tau, a_d_dot = np.empty(sigma.size), np.empty(x.size)
             kernels.slotine_li(
                 np.ascontiguousarray(Y, dtype=float),
+                Y_0,
+                columns,
                 np.ascontiguousarray(x, dtype=float),
                 np.ascontiguousarray(sigma, dtype=float),
                 self.K_D_,
