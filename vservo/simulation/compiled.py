@@ -60,10 +60,9 @@ class CompiledRHS:
         self.offset = np.ascontiguousarray(runner.reference.offset, float)
         self.paper_sign = kin.regressor_._sign if type(kin.regressor_) is Paper3R else 0.0
         self.none = np.zeros(0)  # a tensor argument the kernel does not read
-        regressor = kin.regressor_
         # CameraOnly's J and J̇ on the plant itself: one Pinocchio pass gives them with p and ṗ
         # (the nominal robot is the plant, and the camera is fixed in the world)
-        self.shared_pass = kin.camera_only_ and regressor.robot is runner.plant
+        self.shared_pass = kin.camera_only_ and kin.regressor_.robot is runner.plant
         self.sk, self.sd = runner._sk, runner._sd
         self.model, self.data = runner.plant.model, runner._data
         self.fid = runner.plant.target_frame_id
@@ -90,8 +89,7 @@ class CompiledRHS:
     def _kinematic(self, t: float, x: np.ndarray):
         """The plant's target kinematics and the kernel's kinematic side at ``(t, x)``:
         ``(x, status, ratio, proj_perp, proj_z, p, p_dot, camera angle [rad])``, the kernel's
-        outputs in
-        ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d)."""
+        outputs in ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d)."""
         n = self.n
         x = np.ascontiguousarray(x, dtype=float)  # the kernels read raw float64 buffers
         q, v = x[:n], x[n : 2 * n]
@@ -100,21 +98,20 @@ class CompiledRHS:
         none = self.none
         if self.shared_pass:  # one pass for J and J̇ on the plant, which leaves p in data
             J, J_dot = self.runner.plant.target_jacobians(q, v, data)
-            p = data.oMf[fid].translation
-            p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
-            B = (J, none, J_dot, none)
         else:
             pin.forwardKinematics(model, data, q, v)
             pin.updateFramePlacement(model, data, fid)
-            p = data.oMf[fid].translation
-            p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
-            if self.paper_sign:  # the paper 3R's tensors are computed in the kernel
-                B = (none, none, none, none)
-            elif kin.camera_only_:
-                J, J_dot = kin.regressor_.jacobians(q, v)
-                B = (np.ascontiguousarray(J), none, np.ascontiguousarray(J_dot), none)
-            else:  # the kernel reads raw C-ordered buffers
-                B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
+        p = data.oMf[fid].translation
+        p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
+        if self.shared_pass:
+            B = (J, none, J_dot, none)
+        elif self.paper_sign:  # the paper 3R's tensors are computed in the kernel
+            B = (none, none, none, none)
+        elif kin.camera_only_:  # the nominal robot's own J and J̇
+            J, J_dot = kin.regressor_.jacobians(q, v)
+            B = (np.ascontiguousarray(J), none, np.ascontiguousarray(J_dot), none)
+        else:  # the kernel reads raw C-ordered buffers
+            B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
         status, ratio, proj_perp, proj_z, angle = kernels.cascade_kinematic(
             float(t),
             x[self.sk],
