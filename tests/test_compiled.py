@@ -41,6 +41,41 @@ def test_the_compiled_rhs_is_the_python_evaluation(config):
     _check_against_python(exp, runner)
 
 
+@pytest.mark.parametrize(
+    "params",
+    [{}, {"adaptation_bandwidth": 300.0}, "subclass"],
+    ids=["built-in", "bandwidth option", "subclass"],
+)
+def test_only_the_built_in_slotine_li_skips_its_compute(params):
+    """The hot path calls SlotineLiAdaptive.compute_into directly, so an option outside it or a
+    subclass (which may override compute) goes through compute, with the same ẋ."""
+    from vservo.controllers import SlotineLiAdaptive
+
+    class Mine(SlotineLiAdaptive):
+        pass
+
+    exp = load_experiment("panda_camera_only.yaml")
+    dyn = exp.dynamic
+    if params == "subclass":
+        exp.dynamic = Mine(dyn.a_d0, dyn.regressor, dyn.K_D, dyn.gamma_d)
+    else:
+        for key, value in params.items():
+            setattr(dyn, key, value)
+    runner = exp.runner()
+    assert (runner._compiled.dynamic_into is None) == (params != {})
+    _check_against_python(exp, runner)
+
+
+def test_each_rhs_is_a_fresh_array():
+    """The integrators keep every stage: a later evaluation must not overwrite an earlier."""
+    runner = load_experiment("panda_camera_only.yaml").runner()
+    x = runner.initial_state()
+    first = runner.rhs(0.1, x)
+    kept = first.copy()
+    runner.rhs(0.7, x * 1.01)
+    np.testing.assert_array_equal(first, kept)
+
+
 def test_a_separate_nominal_robot_keeps_its_own_jacobians():
     """A stated nominal robot (here the same URDF, a separate model) gets its own J and J̇."""
     spec = ExperimentSpec.load("ur5_camera_only.yaml")
@@ -62,7 +97,10 @@ def _check_against_python(exp, runner):
         t = float(rng.uniform(0.0, 30.0))
         fast, fast_parts, _ = runner._evaluate(t, x)
         python, python_parts, _ = runner._evaluate_full(t, x)
-        np.testing.assert_allclose(fast, python, rtol=1e-9, atol=1e-9 * np.abs(python).max())
+        atol = 1e-9 * np.abs(python).max()
+        np.testing.assert_allclose(fast, python, rtol=1e-9, atol=atol)
+        # the integrators' path (the built-in Slotine-Li straight to its kernels)
+        np.testing.assert_allclose(runner.rhs(t, x), python, rtol=1e-9, atol=atol)
         fast_sig, python_sig = _signals(fast_parts), _signals(python_parts)
         assert fast_sig.keys() == python_sig.keys()
         for name, value in python_sig.items():

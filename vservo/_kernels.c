@@ -542,27 +542,30 @@ static void slotine_core(const double *Y, const double *ah, const double *sg, co
     }
 }
 
-/* cascade_kinematic(t, xk, q, v, p_b, p_b_dot, cam, beta, terms, offset, B_perp, B_z,
- *                   B_perp_dot, B_z_dot, par, gamma, out, n, p, q, flags, paper_sign)
- * The ideal cascade's kinematic side in one call (CascadeRunner's compiled right-hand side):
+/* cascade_kinematic(cam, beta, terms, offset, par, gamma, out, n, p, q, flags, paper_sign,
+ *                   t, xk, q, v, p_b, p_b_dot[, B_perp, B_z, B_perp_dot, B_z_dot])
+ * The ideal cascade's kinematic side in one call (CascadeRunner's compiled right-hand side;
+ * the arguments fixed over a run come first, so the caller can bind them once):
  * the law (7) features and area rate of the target at p_b (camera cam = [R row-major (9),
  * centre (3), fa_x, fa_y, O_x, O_y], beta), the SumOfSines reference at t (terms, offset as
  * in sum_of_sines), the kinematic regressor tensors (the paper 3R closed form when
- * paper_sign != 0, else the B arrays given, or J and J_dot with the CAMERA_ONLY flag) and the
- * indirect loop (par, gamma, flags as in indirect_ibvs).
- * out (4n + ... ): [u (n), u_dot (n), xk_dot (2 + p + q), e_o (2), p_v (3), a_dot,
- *                   p_d (3), p_d_dot (3), p_d_ddot (3)]
+ * paper_sign != 0, the B arrays omitted, else the B arrays given, or J and J_dot with the
+ * CAMERA_ONLY flag) and the indirect loop (par, gamma, flags as in indirect_ibvs).
+ * out (5n + 17 + p + q): [u (n), u_dot (n), xk_dot (2 + p + q), e_o (2), p_v (3), a_dot,
+ *                   p_d (3), p_d_dot (3), p_d_ddot (3), then what the dynamic loops' kernels
+ *                   read: sigma = v - u (n), (v + u)/2 (n), (v - u)/2 (n)]
  * returns (status, ratio, proj_perp, proj_z, camera angle [rad] or 0): status 0 ok, 1 singular
  * J*_hat, 2 the target is
  * not in front of the camera (the caller's Python path then raises the right stop).
  */
 static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
-    Py_buffer bx, bq, bv, bp, bpd, bcam, bterms, boff, bbp, bbz, bbpd, bbzd, bpar, bgam, bout;
+    Py_buffer bx, bq, bv, bp, bpd, bcam, bterms, boff, bpar, bgam, bout;
+    Py_buffer bbp = {0}, bbz = {0}, bbpd = {0}, bbzd = {0}; /* optional: empty when omitted */
     double t, beta, paper_sign;
     int n, p, q, flags;
-    if (!PyArg_ParseTuple(args, "dy*y*y*y*y*y*dy*y*y*y*y*y*y*y*w*iiiid", &t, &bx, &bq, &bv, &bp,
-                          &bpd, &bcam, &beta, &bterms, &boff, &bbp, &bbz, &bbpd, &bbzd, &bpar,
-                          &bgam, &bout, &n, &p, &q, &flags, &paper_sign))
+    if (!PyArg_ParseTuple(args, "y*dy*y*y*y*w*iiiiddy*y*y*y*y*|y*y*y*y*", &bcam, &beta,
+                          &bterms, &boff, &bpar, &bgam, &bout, &n, &p, &q, &flags, &paper_sign,
+                          &t, &bx, &bq, &bv, &bp, &bpd, &bbp, &bbz, &bbpd, &bbzd))
         return NULL;
     PyObject *result = NULL;
     int m = p + q;
@@ -574,7 +577,7 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
         bv.len != n * d || bp.len != 3 * d || bpd.len != 3 * d || bcam.len != 16 * d ||
         bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != NPAR * d ||
         ((flags & CAMERA_ANGLE) && (p != 4 || q != 2)) ||
-        bgam.len != m * m * d || bout.len != (2 * n + 17 + m) * d ||
+        bgam.len != m * m * d || bout.len != (5 * n + 17 + m) * d ||
         (paper && (n != 3 || p != 4 || q != 2 || (flags & CAMERA_ONLY))) ||
         (!paper &&
          !resolve_tensors(&bbp, &bbz, &bbpd, &bbzd, n, p, q, flags, T, &Bp, &Bz, &Bpd, &Bzd))) {
@@ -608,6 +611,13 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     int proj[2] = {0, 0};
     int singular = ibvs_core(bx.buf, Bp, Bz, Bpd, Bzd, pxy, a, a_dot, ref, ref + 3, ref + 6,
                              bv.buf, bpar.buf, bgam.buf, out, n, p, q, flags, &ratio, proj, &angle);
+    const double *v = bv.buf;
+    double *js = out + 2 * n + 17 + m;
+    for (int i = 0; i < n; i++) {
+        js[i] = v[i] - out[i];
+        js[n + i] = 0.5 * (v[i] + out[i]);
+        js[2 * n + i] = 0.5 * (v[i] - out[i]);
+    }
     result = Py_BuildValue("(idiid)", singular, ratio, proj[0], proj[1], angle);
 done:
     PyBuffer_Release(&bx); PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bp);

@@ -102,6 +102,7 @@ class SlotineLiAdaptive(DynamicController):
             columns = self.regressor_.independent_columns if base else []
             self.polarized_ = (full, np.ascontiguousarray(columns, dtype=np.int64))
         self.omega2_max_ = None
+        self.kernel_ready_ = False  # compute_into applies (set below)
         if self.adaptation_bandwidth is not None:
             try:
                 w = float(self.adaptation_bandwidth)
@@ -116,6 +117,8 @@ class SlotineLiAdaptive(DynamicController):
             # weights 2 above the diagonal, 1 on it, 0 below
             n = ctx.n
             self.trace_weights_ = 2.0 * np.triu(np.ones((n, n)), 1) + np.eye(n)
+        else:
+            self.kernel_ready_ = self.paper3r_kernel_ or self.polarized_ is not None
 
     def state_blocks(self) -> list[StateBlock]:
         return [StateBlock("a_d", self.a_d0_)]
@@ -126,38 +129,34 @@ class SlotineLiAdaptive(DynamicController):
     def compute(
         self, t: float, x: np.ndarray, inp: DynamicInput
     ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
-        if self.paper3r_kernel_ and self.omega2_max_ is None:  # regressor and (21)-(22) in C
-            tau, a_d_dot, sigma = np.empty(3), np.empty(6), np.empty(3)
+        if self.kernel_ready_:  # the regressor's terms and (21)-(22) through the kernels
             f64 = np.ascontiguousarray
-            kernels.slotine_li_paper3r(
-                f64(inp.q, dtype=float),
-                f64(inp.v, dtype=float),
-                f64(inp.u, dtype=float),
+            q, v, u = f64(inp.q, dtype=float), f64(inp.v, dtype=float), f64(inp.u, dtype=float)
+            tau, a_d_dot, sigma = np.empty(q.size), np.empty(x.size), v - u
+            self.compute_into(
+                q,
+                v,
+                u,
                 f64(inp.u_dot, dtype=float),
+                sigma,
+                0.5 * (v + u),
+                0.5 * (v - u),
                 f64(x, dtype=float),
-                self.K_D_,
-                self.gamma_d_,
                 tau,
                 a_d_dot,
-                sigma,
             )
             return tau, a_d_dot, {"sigma": sigma}
         sigma = inp.v - inp.u
-        if self.polarized_ is not None and self.omega2_max_ is None:  # Y's two terms, to C
-            full, columns = self.polarized_
-            Y, Y_0 = full.polarized_terms(inp.q, inp.v, inp.u, inp.u_dot)
-        else:
-            Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
-            Y_0 = columns = _NONE  # the kernel reads Y itself
+        Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
         if kernels is None:
             tau = Y @ x - self.K_D_ @ sigma  # (21)
             a_d_dot = -(self.gamma_d_ @ (sigma @ Y))  # (22)
-        else:  # the same two lines, compiled
+        else:  # the same two lines, compiled (the kernel reads Y itself)
             tau, a_d_dot = np.empty(sigma.size), np.empty(x.size)
             kernels.slotine_li(
                 np.ascontiguousarray(Y, dtype=float),
-                Y_0,
-                columns,
+                _NONE,
+                _NONE,
                 np.ascontiguousarray(x, dtype=float),
                 np.ascontiguousarray(sigma, dtype=float),
                 self.K_D_,
@@ -174,3 +173,30 @@ class SlotineLiAdaptive(DynamicController):
             a_d_dot *= rho
             diagnostics["adaptation_scale"] = rho
         return tau, a_d_dot, diagnostics
+
+    def compute_into(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        u: np.ndarray,
+        u_dot: np.ndarray,
+        sigma: np.ndarray,
+        half_sum: np.ndarray,
+        half_difference: np.ndarray,
+        a_d: np.ndarray,
+        tau: np.ndarray,
+        a_d_dot: np.ndarray,
+    ) -> None:
+        """(21)-(22) through the kernels, written into ``tau`` [N·m] and ``a_d_dot``, without
+        diagnostics: :meth:`compute`'s kernel path and the compiled cascade's hot path, only
+        when :attr:`kernel_ready_`. Every array is float64 and C-contiguous; ``sigma = v − u``,
+        ``half_sum = (v + u)/2`` and ``half_difference = (v − u)/2`` [rad/s] come precomputed
+        (the compiled cascade's kernel fills them; the paper 3R's kernel writes σ itself)."""
+        if self.paper3r_kernel_:  # the regressor and (21)-(22) in one call
+            kernels.slotine_li_paper3r(
+                q, v, u, u_dot, a_d, self.K_D_, self.gamma_d_, tau, a_d_dot, sigma
+            )
+            return
+        full, columns = self.polarized_  # Y's two polarized terms and its columns, to C
+        Y, Y_0 = full.polarized_terms_of_halves(q, half_sum, half_difference, u_dot)
+        kernels.slotine_li(Y, Y_0, columns, a_d, sigma, self.K_D_, self.gamma_d_, tau, a_d_dot)

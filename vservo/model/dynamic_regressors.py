@@ -189,11 +189,17 @@ class FullInertial(DynamicRegressor):
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(Y_g(q, (v + v_r)/2, a_r), Y_0(q, (v − v_r)/2, 0))``, whose difference is the
         regressor (class docs); Slotine-Li's kernel takes the two as they are."""
-        with_inertia = pin.computeJointTorqueRegressor(
-            self._model, self._data, q, 0.5 * (v + v_r), a_r
-        )
+        return self.polarized_terms_of_halves(q, 0.5 * (v + v_r), 0.5 * (v - v_r), a_r)
+
+    def polarized_terms_of_halves(
+        self, q: np.ndarray, half_sum: np.ndarray, half_difference: np.ndarray, a_r: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`polarized_terms` from ``(v + v_r)/2`` and ``(v − v_r)/2`` [rad/s] (the
+        compiled cascade's kernel computes the two; the terms may be views of Pinocchio's
+        workspaces, valid until the next call)."""
+        with_inertia = pin.computeJointTorqueRegressor(self._model, self._data, q, half_sum, a_r)
         correction = pin.computeJointTorqueRegressor(
-            self._model_no_gravity, self._data_no_gravity, q, 0.5 * (v - v_r), self._zero
+            self._model_no_gravity, self._data_no_gravity, q, half_difference, self._zero
         )
         return with_inertia, correction
 

@@ -23,6 +23,7 @@ raises the stop with its usual reason.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,7 @@ import pinocchio as pin
 
 from vservo.controllers.base import DynamicInput, VelocityReference
 from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
+from vservo.controllers.slotine_li import SlotineLiAdaptive
 from vservo.kernels import compiled as kernels
 from vservo.model.camera import WORLD_FRAME, Camera
 from vservo.model.kinematic_regressors import Paper3R
@@ -39,6 +41,22 @@ from vservo.model.robot import TargetKinematics
 __all__ = ["CompiledRHS"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _placement_view(model: pin.Model, data: pin.Data, fid: int, q0: np.ndarray) -> np.ndarray:
+    """The translation of ``data.oMf[fid]`` as a view of ``data`` (no call per evaluation).
+
+    The bindings return it by reference; that is checked here (two placements, the view must
+    follow), and a RuntimeError names the binding if a Pinocchio version returns a copy."""
+    view = data.oMf[fid].translation
+    for q in (q0, q0 + 0.5):
+        pin.framesForwardKinematics(model, data, q)
+        if not np.array_equal(view, data.oMf[fid].translation):
+            raise RuntimeError(
+                f"pinocchio {pin.__version__}: data.oMf[i].translation is a copy, not a view; "
+                "the compiled right-hand side needs the view (set VSERVO_KERNELS=0)"
+            )
+    return view
 
 
 class CompiledRHS:
@@ -52,8 +70,8 @@ class CompiledRHS:
         cam = runner.camera
         self.runner = runner
         self.n = runner.plant.n
-        self.p, self.q = kin.regressor_.n_perp, kin.regressor_.n_z
-        self.m = self.p + self.q
+        self.n_perp, self.n_z = kin.regressor_.n_perp, kin.regressor_.n_z
+        self.m = self.n_perp + self.n_z
         self.cam = np.array([*cam._r, *cam._c, *cam._f])  # R, centre, fα, O (Camera.measure)
         self.beta = float(runner.beta)
         self.terms = np.ascontiguousarray(runner.reference._terms_array)
@@ -66,7 +84,41 @@ class CompiledRHS:
         self.sk, self.sd = runner._sk, runner._sd
         self.model, self.data = runner.plant.model, runner._data
         self.fid = runner.plant.target_frame_id
-        self.out = np.empty(2 * self.n + 17 + self.m)
+        self.target_jacobians = runner.plant.target_jacobians
+        self.camera_only = kin.camera_only_
+        self.tensors = kin.regressor_.jacobians if kin.camera_only_ else kin.regressor_.tensors
+        self.position = _placement_view(self.model, self.data, self.fid, runner.q0)
+        n = self.n
+        self.out = np.empty(5 * n + 17 + self.m)
+        # the hot path's views of the kernel's outputs, made once: u, u̇, the kinematic
+        # state's rate, and σ, (v + u)/2, (v − u)/2 for the dynamic loop's kernel
+        out = self.out
+        self.u, self.u_dot = out[:n], out[n : 2 * n]
+        self.xk_dot = out[2 * n : 2 * n + 2 + self.m]
+        at = 2 * n + 17 + self.m
+        self.joint = (out[at : at + n], out[at + n : at + 2 * n], out[at + 2 * n :])
+        self.tau = np.empty(n)
+        self.size = runner.initial_state().size
+        # the built-in Slotine-Li through its kernels, without DynamicInput or diagnostics
+        dyn = runner.dynamic
+        fast = type(dyn) is SlotineLiAdaptive and dyn.kernel_ready_
+        self.dynamic_into = dyn.compute_into if fast else None
+        # the kernel with the arguments fixed over the run bound once
+        self.kernel = functools.partial(
+            kernels.cascade_kinematic,
+            self.cam,
+            self.beta,
+            self.terms,
+            self.offset,
+            kin.kernel_par_,
+            kin.gamma_,
+            self.out,
+            n,
+            self.n_perp,
+            self.n_z,
+            kin.kernel_flags_,
+            self.paper_sign,
+        )
 
     @classmethod
     def for_runner(cls, runner: Any) -> CompiledRHS | None:
@@ -88,52 +140,31 @@ class CompiledRHS:
 
     def _kinematic(self, t: float, x: np.ndarray):
         """The plant's target kinematics and the kernel's kinematic side at ``(t, x)``:
-        ``(x, status, ratio, proj_perp, proj_z, p, p_dot, camera angle [rad])``, the kernel's
-        outputs in ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d)."""
+        ``(x, status, ratio, proj_perp, proj_z, p_dot, camera angle [rad])``, the kernel's
+        outputs in ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d, and σ,
+        (v + u)/2, (v − u)/2), the target's position in ``self.position`` (a view of ``data``)."""
         n = self.n
         x = np.ascontiguousarray(x, dtype=float)  # the kernels read raw float64 buffers
         q, v = x[:n], x[n : 2 * n]
         model, data, fid = self.model, self.data, self.fid
-        kin = self.runner.kinematic
-        none = self.none
         if self.shared_pass:  # one pass for J and J̇ on the plant, which leaves p in data
-            J, J_dot = self.runner.plant.target_jacobians(q, v, data)
+            J, J_dot = self.target_jacobians(q, v, data)
+            B = (J, self.none, J_dot)
         else:
             pin.forwardKinematics(model, data, q, v)
             pin.updateFramePlacement(model, data, fid)
-        p = data.oMf[fid].translation
+            if self.paper_sign:  # the paper 3R's tensors are computed in the kernel
+                B = ()
+            elif self.camera_only:  # the nominal robot's own J and J̇
+                J, J_dot = self.tensors(q, v)
+                B = (np.ascontiguousarray(J), self.none, np.ascontiguousarray(J_dot))
+            else:  # the kernel reads raw C-ordered buffers
+                B = tuple(np.ascontiguousarray(b) for b in self.tensors(q, v))
         p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
-        if self.shared_pass:
-            B = (J, none, J_dot, none)
-        elif self.paper_sign:  # the paper 3R's tensors are computed in the kernel
-            B = (none, none, none, none)
-        elif kin.camera_only_:  # the nominal robot's own J and J̇
-            J, J_dot = kin.regressor_.jacobians(q, v)
-            B = (np.ascontiguousarray(J), none, np.ascontiguousarray(J_dot), none)
-        else:  # the kernel reads raw C-ordered buffers
-            B = tuple(np.ascontiguousarray(b) for b in kin.regressor_.tensors(q, v))
-        status, ratio, proj_perp, proj_z, angle = kernels.cascade_kinematic(
-            float(t),
-            x[self.sk],
-            q,
-            v,
-            p,
-            p_dot,
-            self.cam,
-            self.beta,
-            self.terms,
-            self.offset,
-            *B,
-            kin.kernel_par_,
-            kin.gamma_,
-            self.out,
-            n,
-            self.p,
-            self.q,
-            kin.kernel_flags_,
-            self.paper_sign,
+        status, ratio, proj_perp, proj_z, angle = self.kernel(
+            t, x[self.sk], q, v, self.position, p_dot, *B
         )
-        return x, status, ratio, proj_perp, proj_z, p, p_dot, angle
+        return x, status, ratio, proj_perp, proj_z, p_dot, angle
 
     def _dynamic(self, t: float, x: np.ndarray, out: np.ndarray):
         """The dynamic loop on the kernel's ``(u, u̇)`` and the plant's ABA: ``(ẋ, τ,
@@ -154,20 +185,30 @@ class CompiledRHS:
         x, status = self._kinematic(t, x)[:2]
         if status:  # singular Ĵ* or target not in view: the Python path raises the stop
             return self.runner._evaluate_full(t, x)[0]
-        out = self.out.copy()  # the dynamic loop may keep its inputs (u, u̇ views)
-        return self._dynamic(t, x, out)[0]
+        if self.dynamic_into is None:
+            out = self.out.copy()  # the dynamic loop may keep its inputs (u, u̇ views)
+            return self._dynamic(t, x, out)[0]
+        n, tau = self.n, self.tau
+        q, v = x[:n], x[n : 2 * n]
+        x_dot = np.empty(self.size)
+        x_dot[:n] = v
+        x_dot[self.sk] = self.xk_dot
+        self.dynamic_into(q, v, self.u, self.u_dot, *self.joint, x[self.sd], tau, x_dot[self.sd])
+        x_dot[n : 2 * n] = pin.aba(self.model, self.data, q, v, tau)
+        return x_dot
 
     def evaluate(self, t: float, x: np.ndarray):
         """``(ẋ, (kin, p_v, p_d, ref, τ, kdiag, ddiag))`` at ``(t, x)``, as
         ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
-        x, status, ratio, proj_perp, proj_z, p, p_dot, angle = self._kinematic(t, x)
+        x, status, ratio, proj_perp, proj_z, p_dot, angle = self._kinematic(t, x)
         if status:  # singular Ĵ* or target not in view: the Python path raises the stop
             return self.runner._evaluate_full(t, x)[:2]
         out = self.out.copy()
         x_dot, tau, ddiag = self._dynamic(t, x, out)
         n = self.n
         ref = VelocityReference(out[:n], out[n : 2 * n])
-        target = TargetKinematics(x[:n], x[n : 2 * n], p.copy(), p_dot, None, None, self.data)
+        p = self.position.copy()
+        target = TargetKinematics(x[:n], x[n : 2 * n], p, p_dot, None, None, self.data)
         at = 2 * n + 2 + self.m  # e_o, then p_v and ȧ, then p_d
         kdiag = {
             "e_o": out[at : at + 2],
