@@ -41,8 +41,10 @@ import difflib
 import importlib
 import inspect
 from collections.abc import Callable
-from importlib import metadata
-from typing import Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
+
+if TYPE_CHECKING:
+    from importlib import metadata
 
 __all__ = ["PluginError", "Registry", "did_you_mean"]
 
@@ -97,6 +99,8 @@ class Registry(Generic[T]):
     def entry_points(self) -> dict[str, metadata.EntryPoint]:
         """The installed packages' entry points of this family's group, by name (not
         loaded)."""
+        from importlib import metadata  # ≈ 15 ms to import: only when a name is not registered
+
         return {ep.name: ep for ep in metadata.entry_points(group=self.group)}
 
     def names(self) -> list[str]:

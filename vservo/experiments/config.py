@@ -74,17 +74,27 @@ MAX_EXPANDED_NODES = 100_000
 _FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
 
 
-class _Loader(yaml.SafeLoader):
-    """``yaml.safe_load`` that also reads ``1e9`` / ``1.0e9`` as numbers (YAML 1.2 floats:
-    YAML 1.1 wants a dot and a signed exponent) and bounds alias expansion."""
+def _loader(base: type) -> type:
+    """``yaml.safe_load``'s loader on ``base`` that also reads ``1e9`` / ``1.0e9`` as numbers
+    (YAML 1.2 floats: YAML 1.1 wants a dot and a signed exponent) and bounds alias
+    expansion."""
 
-    def compose_document(self):
-        node = super().compose_document()
-        _check_expansion(node)
-        return node
+    class Loader(base):
+        def get_single_node(self):
+            node = super().get_single_node()
+            if node is not None:
+                _check_expansion(node)
+            return node
+
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+    return Loader
 
 
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+_Loader = _loader(yaml.SafeLoader)
+# libyaml's parser when PyYAML has it: ≈ 10× faster, a tenth of ``vservo run``'s start-up;
+# the same nodes, and a document it refuses is read again by the reference parser above, which
+# words the error (so messages do not depend on the install)
+_FastLoader = _loader(yaml.CSafeLoader) if getattr(yaml, "__with_libyaml__", False) else _Loader
 
 
 def _check_expansion(root: yaml.Node) -> None:
@@ -177,7 +187,12 @@ def parse_value(text: str, label: str) -> Any:
         Invalid YAML (with its line and column) or a value Python cannot hold, after ``label``.
     """
     try:
-        return yaml.load(text, Loader=_Loader)
+        try:
+            return yaml.load(text, Loader=_FastLoader)
+        except yaml.YAMLError:
+            if _FastLoader is _Loader:
+                raise
+            return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""

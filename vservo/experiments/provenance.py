@@ -11,15 +11,46 @@ from __future__ import annotations
 import functools
 import os
 import platform
+import re
 import sys
-from importlib import metadata
 
 __all__ = ["provenance"]
 
 _PACKAGES = ("vservo", "pin", "example-robot-data", "numpy", "scipy")
 
 
-def _version(name: str) -> str | None:
+def _installed_versions() -> dict[str, str]:
+    """``{normalized name: version}`` read off the ``name-version.dist-info`` folders on
+    ``sys.path``, the first on the path winning as for imports (≈ 1 ms, against ≈ 4 ms per
+    package through :mod:`importlib.metadata`, which also costs ≈ 15 ms to import)."""
+    found: dict[str, str] = {}
+    for entry in sys.path:
+        try:
+            listing = os.scandir(entry or ".")
+        except OSError:
+            continue
+        with listing:
+            for item in listing:
+                if item.name.endswith(".dist-info"):
+                    name, _, version = item.name[: -len(".dist-info")].partition("-")
+                    found.setdefault(_normalized(name), version)
+    return found
+
+
+def _normalized(name: str) -> str:
+    """A distribution name as PEP 503 compares them (``example_robot_data`` is
+    ``example-robot-data``)."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _version(name: str, installed: dict[str, str]) -> str | None:
+    """The installed version of ``name``: from its dist-info folder's name, else (an egg or
+    another layout) from :mod:`importlib.metadata`."""
+    version = installed.get(_normalized(name))
+    if version:
+        return version
+    from importlib import metadata
+
     try:
         return metadata.version(name)
     except metadata.PackageNotFoundError:
@@ -40,7 +71,8 @@ def _cpu_model() -> str:
 
 @functools.cache
 def _static() -> dict[str, object]:
-    versions = {name: _version(name) for name in _PACKAGES}
+    installed = _installed_versions()
+    versions = {name: _version(name, installed) for name in _PACKAGES}
     versions["python"] = platform.python_version()
     return {
         "versions": versions,
