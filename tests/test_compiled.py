@@ -175,3 +175,48 @@ def test_a_strided_state_is_evaluated_as_its_values():
     strided = np.repeat(x, 3)[::3]
     assert not strided.flags["C_CONTIGUOUS"]
     np.testing.assert_array_equal(runner.rhs(0.2, strided), runner.rhs(0.2, x))
+
+
+def _bounded_paper(x_max: float = 800.0):
+    """The paper scene with the camera 0.3 m above the shoulder (within the arm's 0.52 m
+    reach) and image bounds, the right border at ``x_max`` [px]."""
+    camera = {"position": [0.0, 0.0, 0.3], "image_bounds": [[-800.0, x_max], [-300.0, 300.0]]}
+    return _paper(camera=camera).runner()
+
+
+@pytest.mark.parametrize(
+    ("q", "stop"),
+    [
+        (None, None),  # q0: imaged at x_c ≈ 713 px
+        ("inf", "non-finite state"),
+        ([0.0, np.pi / 2, 0.0], "target behind the camera"),  # the arm straight up: z 0.52 m
+        ([0.0, 0.0, 0.0], "target outside the image"),  # stretched out: x_c ≈ 1008 px
+    ],
+)
+def test_the_per_step_check_stops_where_the_python_check_does(q, stop):
+    runner = _bounded_paper()
+    assert runner._compiled is not None
+    x = runner.initial_state()
+    if q == "inf":
+        x[-1] = np.inf
+    elif q is not None:
+        x[:3] = q
+    messages = []
+    for check in (runner._check, runner._compiled.check):
+        try:
+            check(0.5, x)
+            messages.append(None)
+        except StopSimulation as exc:
+            messages.append(str(exc))
+    assert messages[0] == messages[1]
+    assert messages[0] is None if stop is None else messages[0].startswith(stop), messages[0]
+
+
+def test_a_centroid_exactly_on_the_image_border_passes_as_in_python():
+    """The kernel only passes states clearly inside; the border is the Python check's call."""
+    runner = _bounded_paper()
+    x = runner.initial_state()
+    x_c = runner.camera.features(runner.plant.target_position(x[:3]), 1.0)[0]
+    on_border = _bounded_paper(x_max=float(x_c))
+    on_border._check(0.0, x)  # Python: visible (the bounds are inclusive)
+    on_border._compiled.check(0.0, x)

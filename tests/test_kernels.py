@@ -349,3 +349,36 @@ def test_the_camera_angle_structure_kernel_is_the_reference():
         assert fast_diag["camera_angle"] == pytest.approx(diag["camera_angle"], abs=1e-9)
         held.append(bool(np.any(x_dot[6:8] == 0.0)))
     assert 0 < sum(held) < len(held) and len(held) > 30
+
+
+@pytest.mark.parametrize("bounds", [None, [[-300.0, 250.0], [-200.0, 220.0]]])
+def test_in_view_passes_only_what_camera_visibility_accepts(bounds):
+    """The per-step check's kernel: True only where Camera.visibility says visible, for a
+    finite state (False may also mean "on the border": the Python check decides there)."""
+    from vservo.model.camera import Camera, look_at_rotation
+
+    rng = np.random.default_rng(11)
+    position = np.array([0.3, -0.2, 1.0])
+    camera = Camera(
+        np.array([600.0, 580.0]),
+        np.array([5.0, -3.0]),
+        look_at_rotation(position, np.zeros(3)),
+        position,
+        image_bounds=bounds,
+    )
+    cam = np.array([*camera._r, *camera._c, *camera._f])
+    flat = np.zeros(0) if bounds is None else np.ravel(bounds).astype(float)
+    x = np.ones(5)
+    verdicts = set()
+    for _ in range(400):
+        p = rng.normal(0.0, 0.6, 3)
+        visible = camera.visibility(p) is None
+        assert kernels.in_view(x, p, cam, flat) == visible
+        verdicts.add(visible)
+    assert verdicts == {True, False}
+    p = np.zeros(3)
+    assert camera.visibility(p) is None and kernels.in_view(x, p, cam, flat)
+    for bad in (np.nan, np.inf):
+        assert not kernels.in_view(np.array([1.0, bad]), p, cam, flat)
+    with pytest.raises(ValueError, match="in_view: buffer sizes"):
+        kernels.in_view(x, p, cam, np.zeros(3))

@@ -628,6 +628,39 @@ done:
     return result;
 }
 
+/* in_view(x, p_b, cam, bounds) -> bool: true when every x_i is finite and the target centre
+ * p_b is strictly inside what Camera.visibility accepts (z_c > 0 and, when bounds (4: x_min,
+ * x_max, y_min, y_max) is not empty, the centroid strictly inside them), with Camera's own
+ * arithmetic (cam as in cascade_kinematic). False means "let the Python check decide" (it
+ * raises the stop with its reason, or accepts a centroid exactly on the border). */
+static PyObject *in_view(PyObject *self, PyObject *args) {
+    Py_buffer bx, bp, bcam, bb;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*", &bx, &bp, &bcam, &bb)) return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t d = sizeof(double);
+    if (bx.len % d != 0 || bp.len != 3 * d || bcam.len != 16 * d ||
+        (bb.len != 0 && bb.len != 4 * d)) {
+        PyErr_SetString(PyExc_ValueError, "in_view: buffer sizes do not match");
+        goto done;
+    }
+    const double *x = bx.buf, *p = bp.buf, *cam = bcam.buf, *b = bb.buf;
+    int ok = 1;
+    for (Py_ssize_t i = 0; ok && i < bx.len / d; i++) ok = isfinite(x[i]);
+    double dx = p[0] - cam[9], dy = p[1] - cam[10], dz = p[2] - cam[11];
+    double X = cam[0] * dx + cam[1] * dy + cam[2] * dz;
+    double Y = cam[3] * dx + cam[4] * dy + cam[5] * dz;
+    double Z = cam[6] * dx + cam[7] * dy + cam[8] * dz;
+    ok = ok && Z > 0.0;
+    if (ok && bb.len) {
+        double xc = cam[12] * X / Z + cam[14], yc = cam[13] * Y / Z + cam[15];
+        ok = b[0] < xc && xc < b[1] && b[2] < yc && yc < b[3];
+    }
+    result = PyBool_FromLong(ok);
+done:
+    PyBuffer_Release(&bx); PyBuffer_Release(&bp); PyBuffer_Release(&bcam); PyBuffer_Release(&bb);
+    return result;
+}
+
 /* slotine_li(Y_g, Y_0, columns, a_hat, sigma, K_D, gamma, tau, a_dot): Slotine-Li (21)-(22),
  * tau = Y a_hat - K_D sigma and a_dot = -gamma Y^T sigma, on the regressor
  * Y = (Y_g - Y_0)[:, columns] without forming it: FullInertial's two-call polarization passes
@@ -919,6 +952,7 @@ static PyMethodDef methods[] = {
      "The accepted-step loop of EmbeddedRK; see the C source."},
     {"slotine_li_paper3r", slotine_li_paper3r, METH_VARARGS,
      "The paper 3R Slotine-Li regressor and update in one call; see the C source."},
+    {"in_view", in_view, METH_VARARGS, "The runner's per-step check, fast path; see the C source."},
     {"cascade_kinematic", cascade_kinematic, METH_VARARGS,
      "The ideal cascade's kinematic side in one call; see the C source."},
     {"sum_of_sines", sum_of_sines, METH_VARARGS, "A SumOfSines reference; see the C source."},

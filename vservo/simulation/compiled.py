@@ -73,6 +73,8 @@ class CompiledRHS:
         self.n_perp, self.n_z = kin.regressor_.n_perp, kin.regressor_.n_z
         self.m = self.n_perp + self.n_z
         self.cam = np.array([*cam._r, *cam._c, *cam._f])  # R, centre, fα, O (Camera.measure)
+        bounds = cam.image_bounds
+        self.bounds = np.zeros(0) if bounds is None else np.ascontiguousarray(bounds, float).ravel()
         self.beta = float(runner.beta)
         self.terms = np.ascontiguousarray(runner.reference._terms_array)
         self.offset = np.ascontiguousarray(runner.reference.offset, float)
@@ -188,7 +190,11 @@ class CompiledRHS:
         if self.dynamic_into is None:
             out = self.out.copy()  # the dynamic loop may keep its inputs (u, u̇ views)
             return self._dynamic(t, x, out)[0]
-        n, tau = self.n, self.tau
+        return self._dynamic_kernel(x, self.tau)
+
+    def _dynamic_kernel(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """ẋ with the built-in Slotine-Li's kernels on the kernel's outputs, τ into ``tau``."""
+        n = self.n
         q, v = x[:n], x[n : 2 * n]
         x_dot = np.empty(self.size)
         x_dot[:n] = v
@@ -197,15 +203,31 @@ class CompiledRHS:
         x_dot[n : 2 * n] = pin.aba(self.model, self.data, q, v, tau)
         return x_dot
 
+    def check(self, t: float, x: np.ndarray) -> None:
+        """The runner's per-step check (``CascadeRunner._check``: a finite state, the target
+        imaged), one kernel call after the target's placement; a state the kernel does not
+        clearly pass goes to the Python check, which raises the stop with its reason."""
+        x = np.ascontiguousarray(x, dtype=float)
+        pin.forwardKinematics(self.model, self.data, x[: self.n])
+        pin.updateFramePlacement(self.model, self.data, self.fid)
+        if not kernels.in_view(x, self.position, self.cam, self.bounds):
+            self.runner._check(t, x)
+
     def evaluate(self, t: float, x: np.ndarray):
         """``(ẋ, (kin, p_v, p_d, ref, τ, kdiag, ddiag))`` at ``(t, x)``, as
         ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
         x, status, ratio, proj_perp, proj_z, p_dot, angle = self._kinematic(t, x)
         if status:  # singular Ĵ* or target not in view: the Python path raises the stop
             return self.runner._evaluate_full(t, x)[:2]
-        out = self.out.copy()
-        x_dot, tau, ddiag = self._dynamic(t, x, out)
         n = self.n
+        if self.dynamic_into is None:
+            out = self.out.copy()
+            x_dot, tau, ddiag = self._dynamic(t, x, out)
+        else:  # SlotineLiAdaptive.compute's diagnostics: σ
+            tau = np.empty(n)
+            x_dot = self._dynamic_kernel(x, tau)
+            out = self.out.copy()
+            ddiag = {"sigma": out[2 * n + 17 + self.m : 3 * n + 17 + self.m]}
         ref = VelocityReference(out[:n], out[n : 2 * n])
         p = self.position.copy()
         target = TargetKinematics(x[:n], x[n : 2 * n], p, p_dot, None, None, self.data)

@@ -429,7 +429,7 @@ class CascadeRunner:
                     duration,
                     times,
                     on_sample,
-                    self._check,
+                    self._check if self._compiled is None else self._compiled.check,
                     stats,
                 )
             facts = dict(integrator=integrator.describe())
