@@ -543,7 +543,7 @@ static void slotine_core(const double *Y, const double *ah, const double *sg, co
 }
 
 /* cascade_kinematic(cam, beta, terms, offset, par, gamma, out, n, p, q, flags, paper_sign,
- *                   t, xk, q, v, p_b, p_b_dot[, B_perp, B_z, B_perp_dot, B_z_dot])
+ *                   t, xk, q, v, p_b, p_b_dot, x_dot[, B_perp, B_z, B_perp_dot, B_z_dot])
  * The ideal cascade's kinematic side in one call (CascadeRunner's compiled right-hand side;
  * the arguments fixed over a run come first, so the caller can bind them once):
  * the law (7) features and area rate of the target at p_b (camera cam = [R row-major (9),
@@ -554,18 +554,20 @@ static void slotine_core(const double *Y, const double *ah, const double *sg, co
  * out (5n + 17 + p + q): [u (n), u_dot (n), xk_dot (2 + p + q), e_o (2), p_v (3), a_dot,
  *                   p_d (3), p_d_dot (3), p_d_ddot (3), then what the dynamic loops' kernels
  *                   read: sigma = v - u (n), (v + u)/2 (n), (v - u)/2 (n)]
+ * x_dot (the cascade's state rate, [q, v, kinematic state, ...]): its first n entries set to v
+ * and the kinematic state's 2 + p + q after the joints' 2n to xk_dot (empty: not written)
  * returns (status, ratio, proj_perp, proj_z, camera angle [rad] or 0): status 0 ok, 1 singular
  * J*_hat, 2 the target is
  * not in front of the camera (the caller's Python path then raises the right stop).
  */
 static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
-    Py_buffer bx, bq, bv, bp, bpd, bcam, bterms, boff, bpar, bgam, bout;
+    Py_buffer bx, bq, bv, bp, bpd, bcam, bterms, boff, bpar, bgam, bout, bxd;
     Py_buffer bbp = {0}, bbz = {0}, bbpd = {0}, bbzd = {0}; /* optional: empty when omitted */
     double t, beta, paper_sign;
     int n, p, q, flags;
-    if (!PyArg_ParseTuple(args, "y*dy*y*y*y*w*iiiiddy*y*y*y*y*|y*y*y*y*", &bcam, &beta,
+    if (!PyArg_ParseTuple(args, "y*dy*y*y*y*w*iiiiddy*y*y*y*y*w*|y*y*y*y*", &bcam, &beta,
                           &bterms, &boff, &bpar, &bgam, &bout, &n, &p, &q, &flags, &paper_sign,
-                          &t, &bx, &bq, &bv, &bp, &bpd, &bbp, &bbz, &bbpd, &bbzd))
+                          &t, &bx, &bq, &bv, &bp, &bpd, &bxd, &bbp, &bbz, &bbpd, &bbzd))
         return NULL;
     PyObject *result = NULL;
     int m = p + q;
@@ -578,6 +580,7 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
         bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != NPAR * d ||
         ((flags & CAMERA_ANGLE) && (p != 4 || q != 2)) ||
         bgam.len != m * m * d || bout.len != (5 * n + 17 + m) * d ||
+        (bxd.len != 0 && bxd.len < (2 * n + 2 + m) * d) ||
         (paper && (n != 3 || p != 4 || q != 2 || (flags & CAMERA_ONLY))) ||
         (!paper &&
          !resolve_tensors(&bbp, &bbz, &bbpd, &bbzd, n, p, q, flags, T, &Bp, &Bz, &Bpd, &Bzd))) {
@@ -618,13 +621,18 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
         js[n + i] = 0.5 * (v[i] + out[i]);
         js[2 * n + i] = 0.5 * (v[i] - out[i]);
     }
+    if (bxd.len) {
+        double *xd = bxd.buf;
+        memcpy(xd, v, (size_t)n * sizeof(double));
+        memcpy(xd + 2 * n, out + 2 * n, (size_t)(2 + m) * sizeof(double));
+    }
     result = Py_BuildValue("(idiid)", singular, ratio, proj[0], proj[1], angle);
 done:
     PyBuffer_Release(&bx); PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bp);
     PyBuffer_Release(&bpd); PyBuffer_Release(&bcam); PyBuffer_Release(&bterms);
     PyBuffer_Release(&boff); PyBuffer_Release(&bbp); PyBuffer_Release(&bbz);
     PyBuffer_Release(&bbpd); PyBuffer_Release(&bbzd); PyBuffer_Release(&bpar);
-    PyBuffer_Release(&bgam); PyBuffer_Release(&bout);
+    PyBuffer_Release(&bgam); PyBuffer_Release(&bout); PyBuffer_Release(&bxd);
     return result;
 }
 

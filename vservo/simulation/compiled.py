@@ -92,11 +92,10 @@ class CompiledRHS:
         self.position = _placement_view(self.model, self.data, self.fid, runner.q0)
         n = self.n
         self.out = np.empty(5 * n + 17 + self.m)
-        # the hot path's views of the kernel's outputs, made once: u, u̇, the kinematic
-        # state's rate, and σ, (v + u)/2, (v − u)/2 for the dynamic loop's kernel
+        # the hot path's views of the kernel's outputs, made once: u, u̇, and σ, (v + u)/2,
+        # (v − u)/2 for the dynamic loop's kernel
         out = self.out
         self.u, self.u_dot = out[:n], out[n : 2 * n]
-        self.xk_dot = out[2 * n : 2 * n + 2 + self.m]
         at = 2 * n + 17 + self.m
         self.joint = (out[at : at + n], out[at + n : at + 2 * n], out[at + 2 * n :])
         self.tau = np.empty(n)
@@ -142,9 +141,10 @@ class CompiledRHS:
 
     def _kinematic(self, t: float, x: np.ndarray):
         """The plant's target kinematics and the kernel's kinematic side at ``(t, x)``:
-        ``(x, status, ratio, proj_perp, proj_z, p_dot, camera angle [rad])``, the kernel's
-        outputs in ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d, and σ,
-        (v + u)/2, (v − u)/2), the target's position in ``self.position`` (a view of ``data``)."""
+        ``(x, ẋ, status, ratio, proj_perp, proj_z, p_dot, camera angle [rad])``: a fresh ẋ
+        with its joint-position and kinematic-state rates filled, the kernel's outputs in
+        ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d, and σ, (v + u)/2,
+        (v − u)/2), the target's position in ``self.position`` (a view of ``data``)."""
         n = self.n
         x = np.ascontiguousarray(x, dtype=float)  # the kernels read raw float64 buffers
         q, v = x[:n], x[n : 2 * n]
@@ -163,45 +163,42 @@ class CompiledRHS:
             else:  # the kernel reads raw C-ordered buffers
                 B = tuple(np.ascontiguousarray(b) for b in self.tensors(q, v))
         p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
+        x_dot = np.empty(self.size)
         status, ratio, proj_perp, proj_z, angle = self.kernel(
-            t, x[self.sk], q, v, self.position, p_dot, *B
+            t, x[self.sk], q, v, self.position, p_dot, x_dot, *B
         )
-        return x, status, ratio, proj_perp, proj_z, p_dot, angle
+        return x, x_dot, status, ratio, proj_perp, proj_z, p_dot, angle
 
-    def _dynamic(self, t: float, x: np.ndarray, out: np.ndarray):
-        """The dynamic loop on the kernel's ``(u, u̇)`` and the plant's ABA: ``(ẋ, τ,
-        ddiag)``."""
+    def _dynamic(self, t: float, x: np.ndarray, out: np.ndarray, x_dot: np.ndarray):
+        """The dynamic loop on the kernel's ``(u, u̇)`` and the plant's ABA, their rates into
+        ``x_dot``: ``(τ, ddiag)``."""
         n = self.n
         q, v = x[:n], x[n : 2 * n]
         inp = DynamicInput(q, v, out[:n], out[n : 2 * n])
         tau, xd_dot, ddiag = self.runner.dynamic.compute(t, x[self.sd], inp)
-        x_dot = np.empty(x.size)
-        x_dot[:n] = v
         x_dot[n : 2 * n] = pin.aba(self.model, self.data, q, v, tau)
-        x_dot[self.sk] = out[2 * n : 2 * n + 2 + self.m]
         x_dot[self.sd] = xd_dot
-        return x_dot, tau, ddiag
+        return tau, ddiag
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         """``ẋ = f(t, x)`` alone (the integrators' hot path: no diagnostics)."""
-        x, status = self._kinematic(t, x)[:2]
+        x, x_dot, status = self._kinematic(t, x)[:3]
         if status:  # singular Ĵ* or target not in view: the Python path raises the stop
             return self.runner._evaluate_full(t, x)[0]
         if self.dynamic_into is None:
             out = self.out.copy()  # the dynamic loop may keep its inputs (u, u̇ views)
-            return self._dynamic(t, x, out)[0]
-        return self._dynamic_kernel(x, self.tau)
+            self._dynamic(t, x, out, x_dot)
+        else:
+            self._dynamic_kernel(x, x_dot, self.tau)
+        return x_dot
 
-    def _dynamic_kernel(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """ẋ with the built-in Slotine-Li's kernels on the kernel's outputs, τ into ``tau``."""
+    def _dynamic_kernel(self, x: np.ndarray, x_dot: np.ndarray, tau: np.ndarray) -> None:
+        """The built-in Slotine-Li's kernels on the kernel's outputs and the plant's ABA, their
+        rates into ``x_dot``, τ into ``tau``."""
         n = self.n
         q, v = x[:n], x[n : 2 * n]
-        x_dot = np.empty(self.size)
-        x_dot[:n] = v
-        x_dot[self.sk] = self.xk_dot
         self.dynamic_into(q, v, self.u, self.u_dot, *self.joint, x[self.sd], tau, x_dot[self.sd])
         x_dot[n : 2 * n] = pin.aba(self.model, self.data, q, v, tau)
-        return x_dot
 
     def check(self, t: float, x: np.ndarray) -> None:
         """The runner's per-step check (``CascadeRunner._check``: a finite state, the target
@@ -216,16 +213,16 @@ class CompiledRHS:
     def evaluate(self, t: float, x: np.ndarray):
         """``(ẋ, (kin, p_v, p_d, ref, τ, kdiag, ddiag))`` at ``(t, x)``, as
         ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
-        x, status, ratio, proj_perp, proj_z, p_dot, angle = self._kinematic(t, x)
+        x, x_dot, status, ratio, proj_perp, proj_z, p_dot, angle = self._kinematic(t, x)
         if status:  # singular Ĵ* or target not in view: the Python path raises the stop
             return self.runner._evaluate_full(t, x)[:2]
         n = self.n
         if self.dynamic_into is None:
             out = self.out.copy()
-            x_dot, tau, ddiag = self._dynamic(t, x, out)
+            tau, ddiag = self._dynamic(t, x, out, x_dot)
         else:  # SlotineLiAdaptive.compute's diagnostics: σ
             tau = np.empty(n)
-            x_dot = self._dynamic_kernel(x, tau)
+            self._dynamic_kernel(x, x_dot, tau)
             out = self.out.copy()
             ddiag = {"sigma": out[2 * n + 17 + self.m : 3 * n + 17 + self.m]}
         ref = VelocityReference(out[:n], out[n : 2 * n])
