@@ -47,7 +47,7 @@ def test_the_compiled_rhs_is_the_python_evaluation(config):
     ids=["built-in", "bandwidth option", "subclass"],
 )
 def test_only_the_built_in_slotine_li_skips_its_compute(params):
-    """The hot path calls SlotineLiAdaptive.compute_into directly, so an option outside it or a
+    """The hot path calls SlotineLiAdaptive.kernel_step directly, so an option outside it or a
     subclass (which may override compute) goes through compute, with the same ẋ."""
     from vservo.controllers import SlotineLiAdaptive
 
@@ -62,7 +62,7 @@ def test_only_the_built_in_slotine_li_skips_its_compute(params):
         for key, value in params.items():
             setattr(dyn, key, value)
     runner = exp.runner()
-    assert (runner._compiled.dynamic_into is None) == (params != {})
+    assert (runner._compiled.dynamic_step is None) == (params != {})
     _check_against_python(exp, runner)
 
 

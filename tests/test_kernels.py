@@ -232,7 +232,7 @@ def test_the_slotine_li_kernel_reads_one_regressor_or_two_terms_and_their_column
         d = full.shape[1]
         a_hat, gamma = rng.normal(size=d), np.diag(rng.uniform(0.1, 1, d))
         tau, a_dot = np.empty(n), np.empty(d)
-        kernels.slotine_li(Y, Y0, cols, a_hat, sigma, K, gamma, tau, a_dot)
+        kernels.slotine_li(cols, sigma, K, gamma, tau, Y, Y0, a_hat, a_dot)
         np.testing.assert_allclose(tau, full @ a_hat - K @ sigma, rtol=1e-12)
         np.testing.assert_allclose(a_dot, -gamma @ (full.T @ sigma), rtol=1e-12)
 
@@ -240,11 +240,24 @@ def test_the_slotine_li_kernel_reads_one_regressor_or_two_terms_and_their_column
 def test_the_slotine_li_kernel_refuses_columns_outside_the_regressor():
     n, D = 3, 5
     Y = np.zeros((n, D))
-    args = (np.zeros(2), np.zeros(n), np.eye(n), np.eye(2), np.empty(n), np.empty(2))
-    kernels.slotine_li(Y, Y, np.array([0, 4], dtype=np.int64), *args)
+
+    def call(columns):
+        kernels.slotine_li(
+            np.array(columns, dtype=np.int64),
+            np.zeros(n),
+            np.eye(n),
+            np.eye(2),
+            np.empty(n),
+            Y,
+            Y,
+            np.zeros(2),
+            np.empty(2),
+        )
+
+    call([0, 4])
     for columns in ([0, 5], [-1, 2], [0, 1, 2]):
         with pytest.raises(ValueError, match="buffer sizes"):
-            kernels.slotine_li(Y, Y, np.array(columns, dtype=np.int64), *args)
+            call(columns)
 
 
 def test_strided_and_integer_inputs_reach_the_kernels_as_float64():

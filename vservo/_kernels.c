@@ -669,14 +669,15 @@ done:
     return result;
 }
 
-/* slotine_li(Y_g, Y_0, columns, a_hat, sigma, K_D, gamma, tau, a_dot): Slotine-Li (21)-(22),
+/* slotine_li(columns, sigma, K_D, gamma, tau, Y_g, Y_0, a_hat, a_dot): Slotine-Li (21)-(22),
  * tau = Y a_hat - K_D sigma and a_dot = -gamma Y^T sigma, on the regressor
  * Y = (Y_g - Y_0)[:, columns] without forming it: FullInertial's two-call polarization passes
  * both terms (n x D row-major) and BaseParameters its columns (d int64 indices in [0, D));
- * any other regressor passes Y as Y_g, an empty Y_0 (no correction) and empty columns (all) */
+ * any other regressor passes Y as Y_g, an empty Y_0 (no correction) and empty columns (all);
+ * the arguments a caller can bind once come first */
 static PyObject *slotine_li(PyObject *self, PyObject *args) {
     Py_buffer bg, b0, bc, ba, bs, bK, bG, bt, bad;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*w*w*", &bg, &b0, &bc, &ba, &bs, &bK, &bG, &bt,
+    if (!PyArg_ParseTuple(args, "y*y*y*y*w*y*y*y*w*", &bc, &bs, &bK, &bG, &bt, &bg, &b0, &ba,
                           &bad))
         return NULL;
     PyObject *result = NULL;
@@ -723,12 +724,13 @@ done:
     return result;
 }
 
-/* slotine_li_paper3r(q, v, u, u_dot, a_hat, K_D, gamma, tau, a_dot, sigma): the paper 3R
- * regressor and Slotine-Li (21)-(22) in one call, sigma = v - u */
+/* slotine_li_paper3r(u, u_dot, K_D, gamma, tau, sigma, q, v, a_hat, a_dot): the paper 3R
+ * regressor and Slotine-Li (21)-(22) in one call, sigma = v - u (written); the arguments a
+ * caller can bind once come first */
 static PyObject *slotine_li_paper3r(PyObject *self, PyObject *args) {
     Py_buffer bq, bv, bu, bud, ba, bK, bG, bt, bad, bs;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*w*w*w*", &bq, &bv, &bu, &bud, &ba, &bK, &bG, &bt,
-                          &bad, &bs))
+    if (!PyArg_ParseTuple(args, "y*y*y*y*w*w*y*y*y*w*", &bu, &bud, &bK, &bG, &bt, &bs, &bq, &bv,
+                          &ba, &bad))
         return NULL;
     PyObject *result = NULL;
     Py_ssize_t d3 = 3 * sizeof(double), d6 = 6 * sizeof(double);

@@ -30,6 +30,8 @@ a fraction of the control rate, e.g. 300 rad/s at 1 kHz), not a continuous-time 
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -102,7 +104,7 @@ class SlotineLiAdaptive(DynamicController):
             columns = self.regressor_.independent_columns if base else []
             self.polarized_ = (full, np.ascontiguousarray(columns, dtype=np.int64))
         self.omega2_max_ = None
-        self.kernel_ready_ = False  # compute_into applies (set below)
+        self.kernel_ready_ = False  # kernel_step applies (set below)
         if self.adaptation_bandwidth is not None:
             try:
                 w = float(self.adaptation_bandwidth)
@@ -133,18 +135,10 @@ class SlotineLiAdaptive(DynamicController):
             f64 = np.ascontiguousarray
             q, v, u = f64(inp.q, dtype=float), f64(inp.v, dtype=float), f64(inp.u, dtype=float)
             tau, a_d_dot, sigma = np.empty(q.size), np.empty(x.size), v - u
-            self.compute_into(
-                q,
-                v,
-                u,
-                f64(inp.u_dot, dtype=float),
-                sigma,
-                0.5 * (v + u),
-                0.5 * (v - u),
-                f64(x, dtype=float),
-                tau,
-                a_d_dot,
+            step = self.kernel_step(
+                u, f64(inp.u_dot, dtype=float), sigma, 0.5 * (v + u), 0.5 * (v - u), tau
             )
+            step(q, v, f64(x, dtype=float), a_d_dot)
             return tau, a_d_dot, {"sigma": sigma}
         sigma = inp.v - inp.u
         Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
@@ -154,14 +148,14 @@ class SlotineLiAdaptive(DynamicController):
         else:  # the same two lines, compiled (the kernel reads Y itself)
             tau, a_d_dot = np.empty(sigma.size), np.empty(x.size)
             kernels.slotine_li(
-                np.ascontiguousarray(Y, dtype=float),
                 _NONE,
-                _NONE,
-                np.ascontiguousarray(x, dtype=float),
                 np.ascontiguousarray(sigma, dtype=float),
                 self.K_D_,
                 self.gamma_d_,
                 tau,
+                np.ascontiguousarray(Y, dtype=float),
+                _NONE,
+                np.ascontiguousarray(x, dtype=float),
                 a_d_dot,
             )
         diagnostics = {"sigma": sigma}
@@ -174,29 +168,32 @@ class SlotineLiAdaptive(DynamicController):
             diagnostics["adaptation_scale"] = rho
         return tau, a_d_dot, diagnostics
 
-    def compute_into(
+    def kernel_step(
         self,
-        q: np.ndarray,
-        v: np.ndarray,
         u: np.ndarray,
         u_dot: np.ndarray,
         sigma: np.ndarray,
         half_sum: np.ndarray,
         half_difference: np.ndarray,
-        a_d: np.ndarray,
         tau: np.ndarray,
-        a_d_dot: np.ndarray,
-    ) -> None:
-        """(21)-(22) through the kernels, written into ``tau`` [N·m] and ``a_d_dot``, without
-        diagnostics: :meth:`compute`'s kernel path and the compiled cascade's hot path, only
-        when :attr:`kernel_ready_`. Every array is float64 and C-contiguous; ``sigma = v − u``,
-        ``half_sum = (v + u)/2`` and ``half_difference = (v − u)/2`` [rad/s] come precomputed
-        (the compiled cascade's kernel fills them; the paper 3R's kernel writes σ itself)."""
+    ) -> Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]:
+        """(21)-(22) through the kernels as ``step(q, v, â_d, â̇_d)``, on buffers bound once:
+        :meth:`compute`'s kernel path, and the compiled cascade's hot path, which fills the
+        bound buffers before each call. Only when :attr:`kernel_ready_`.
+
+        ``u`` [rad/s], ``u_dot`` [rad/s²], ``sigma = v − u``, ``half_sum = (v + u)/2`` and
+        ``half_difference = (v − u)/2`` [rad/s] are read at each call (the paper 3R's kernel
+        writes σ itself); ``tau`` [N·m] and ``â̇_d`` are written. Every array is float64 and
+        C-contiguous.
+        """
+        K_D, gamma = self.K_D_, self.gamma_d_
         if self.paper3r_kernel_:  # the regressor and (21)-(22) in one call
-            kernels.slotine_li_paper3r(
-                q, v, u, u_dot, a_d, self.K_D_, self.gamma_d_, tau, a_d_dot, sigma
-            )
-            return
+            return functools.partial(kernels.slotine_li_paper3r, u, u_dot, K_D, gamma, tau, sigma)
         full, columns = self.polarized_  # Y's two polarized terms and its columns, to C
-        Y, Y_0 = full.polarized_terms_of_halves(q, half_sum, half_difference, u_dot)
-        kernels.slotine_li(Y, Y_0, columns, a_d, sigma, self.K_D_, self.gamma_d_, tau, a_d_dot)
+        Y_g, Y_0, zero = full.polarized_functions()
+        update = functools.partial(kernels.slotine_li, columns, sigma, K_D, gamma, tau)
+
+        def step(q: np.ndarray, v: np.ndarray, a_d: np.ndarray, a_d_dot: np.ndarray) -> None:
+            update(Y_g(q, half_sum, u_dot), Y_0(q, half_difference, zero), a_d, a_d_dot)
+
+        return step

@@ -23,9 +23,11 @@ must have the same kinematics.
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -167,6 +169,10 @@ class FullInertial(DynamicRegressor):
         self._data_no_gravity = self._model_no_gravity.createData()
         self._zero = np.zeros(robot.n)
         self._zero.flags.writeable = False
+        self._Y_g = functools.partial(pin.computeJointTorqueRegressor, model, self._data)
+        self._Y_0 = functools.partial(
+            pin.computeJointTorqueRegressor, self._model_no_gravity, self._data_no_gravity
+        )
         frames = list(model.frames)
         self.parameter_names = []
         for j in range(1, model.njoints):
@@ -197,11 +203,15 @@ class FullInertial(DynamicRegressor):
         """:meth:`polarized_terms` from ``(v + v_r)/2`` and ``(v − v_r)/2`` [rad/s] (the
         compiled cascade's kernel computes the two; the terms may be views of Pinocchio's
         workspaces, valid until the next call)."""
-        with_inertia = pin.computeJointTorqueRegressor(self._model, self._data, q, half_sum, a_r)
-        correction = pin.computeJointTorqueRegressor(
-            self._model_no_gravity, self._data_no_gravity, q, half_difference, self._zero
-        )
-        return with_inertia, correction
+        return self._Y_g(q, half_sum, a_r), self._Y_0(q, half_difference, self._zero)
+
+    def polarized_functions(self) -> tuple[Callable, Callable, np.ndarray]:
+        """``(Y_g, Y_0, 0)``: Pinocchio's torque regressor ``(q, v, a) → (n, 10 n_bodies)``
+        bound to this regressor's workspaces with and without gravity, and the zero
+        acceleration; ``(Y_g(q, (v + v_r)/2, a_r), Y_0(q, (v − v_r)/2, 0))`` are
+        :meth:`polarized_terms` (for callers that bind them once, as Slotine-Li's kernel
+        path)."""
+        return self._Y_g, self._Y_0, self._zero
 
     def true_parameters(self, robot: Robot) -> np.ndarray:
         """Standard inertial parameters of ``robot``, which must share this robot's kinematics."""

@@ -4,14 +4,21 @@ For a :class:`~vservo.simulation.runner.CascadeRunner` (no realism option) whose
 the
 built-in :class:`~vservo.controllers.indirect_ibvs.IndirectAdaptiveIBVS` with its standard
 options, with the law (7) camera and a :class:`~vservo.model.reference.SumOfSines` reference, one
-evaluation ``ẋ = f(t, x)`` makes four calls instead of some forty:
+evaluation ``ẋ = f(t, x)`` makes a few calls instead of some forty:
 
-1. Pinocchio: the target's position and velocity on the plant;
+1. Pinocchio: the target's position and velocity on the plant (for camera-only IBVS on the
+   plant itself, with its J and J̇ in the same pass);
 2. ``_kernels.cascade_kinematic``: the features and area rate, the reference, the kinematic
    regressor tensors (the paper 3R closed form in C; other parameterizations pass the tensors
-   their ``tensors`` computes) and the indirect loop with its closed-form u̇;
-3. the dynamic loop's ``compute`` (any dynamic loop; Slotine-Li runs its compiled kernel);
+   their ``tensors`` computes) and the indirect loop with its closed-form u̇, written into ẋ;
+3. the dynamic loop: the built-in Slotine-Li as its kernel step
+   (:meth:`~vservo.controllers.slotine_li.SlotineLiAdaptive.kernel_step`: one kernel for the
+   paper 3R, two Pinocchio regressor calls and one kernel otherwise), any other its
+   ``compute``;
 4. Pinocchio: the plant's ABA.
+
+The calls are bound once per runner (:meth:`CompiledRHS.__init__`), so an evaluation pays no
+attribute look-ups or argument packing beyond them.
 
 It computes the same equations as the runner's Python evaluation
 (``CascadeRunner._evaluate_full``), to rounding; ``tests/test_compiled.py`` holds them to 1e-9.
@@ -62,14 +69,15 @@ def _placement_view(model: pin.Model, data: pin.Data, fid: int, q0: np.ndarray) 
 class CompiledRHS:
     """``ẋ = f(t, x)`` of an eligible runner through the kernels (module docs).
 
-    Build it with :meth:`for_runner`, which returns None for a runner it cannot serve.
+    Build it with :meth:`for_runner`, which returns None for a runner it cannot serve. Its
+    :attr:`rhs` (the integrators' hot path) and :attr:`check` are bound at construction.
     """
 
     def __init__(self, runner: Any) -> None:
         kin = runner.kinematic
         cam = runner.camera
         self.runner = runner
-        self.n = runner.plant.n
+        n = self.n = runner.plant.n
         self.n_perp, self.n_z = kin.regressor_.n_perp, kin.regressor_.n_z
         self.m = self.n_perp + self.n_z
         self.cam = np.array([*cam._r, *cam._c, *cam._f])  # R, centre, fα, O (Camera.measure)
@@ -86,25 +94,20 @@ class CompiledRHS:
         self.sk, self.sd = runner._sk, runner._sd
         self.model, self.data = runner.plant.model, runner._data
         self.fid = runner.plant.target_frame_id
-        self.target_jacobians = runner.plant.target_jacobians
-        self.camera_only = kin.camera_only_
-        self.tensors = kin.regressor_.jacobians if kin.camera_only_ else kin.regressor_.tensors
         self.position = _placement_view(self.model, self.data, self.fid, runner.q0)
-        n = self.n
-        self.out = np.empty(5 * n + 17 + self.m)
-        # the hot path's views of the kernel's outputs, made once: u, u̇, and σ, (v + u)/2,
-        # (v − u)/2 for the dynamic loop's kernel
-        out = self.out
+        self.size = runner.initial_state().size
+        self.out = out = np.empty(5 * n + 17 + self.m)
+        # views of the kernel's outputs the dynamic side reads: u, u̇, and σ, (v + u)/2,
+        # (v − u)/2 for the Slotine-Li kernels
         self.u, self.u_dot = out[:n], out[n : 2 * n]
         at = 2 * n + 17 + self.m
-        self.joint = (out[at : at + n], out[at + n : at + 2 * n], out[at + 2 * n :])
+        self.sigma = out[at : at + n]
         self.tau = np.empty(n)
-        self.size = runner.initial_state().size
-        # the built-in Slotine-Li through its kernels, without DynamicInput or diagnostics
         dyn = runner.dynamic
-        fast = type(dyn) is SlotineLiAdaptive and dyn.kernel_ready_
-        self.dynamic_into = dyn.compute_into if fast else None
-        # the kernel with the arguments fixed over the run bound once
+        self.dynamic_step = None  # the built-in Slotine-Li's kernels, bound to the views
+        if type(dyn) is SlotineLiAdaptive and dyn.kernel_ready_:
+            halves = (out[at + n : at + 2 * n], out[at + 2 * n :])
+            self.dynamic_step = dyn.kernel_step(self.u, self.u_dot, self.sigma, *halves, self.tau)
         self.kernel = functools.partial(
             kernels.cascade_kinematic,
             self.cam,
@@ -113,13 +116,16 @@ class CompiledRHS:
             self.offset,
             kin.kernel_par_,
             kin.gamma_,
-            self.out,
+            out,
             n,
             self.n_perp,
             self.n_z,
             kin.kernel_flags_,
             self.paper_sign,
         )
+        self._kinematic = self._bind_kinematic()
+        self.rhs = self._bind_rhs()
+        """``ẋ = f(t, x)`` alone (the integrators' hot path: no diagnostics)."""
 
     @classmethod
     def for_runner(cls, runner: Any) -> CompiledRHS | None:
@@ -139,39 +145,89 @@ class CompiledRHS:
         )
         return cls(runner) if eligible else None
 
-    def _kinematic(self, t: float, x: np.ndarray):
-        """The plant's target kinematics and the kernel's kinematic side at ``(t, x)``:
-        ``(x, ẋ, status, ratio, proj_perp, proj_z, p_dot, camera angle [rad])``: a fresh ẋ
-        with its joint-position and kinematic-state rates filled, the kernel's outputs in
-        ``self.out`` (u, u̇, the kinematic state rate, e_o, p_v, ȧ, p_d, and σ, (v + u)/2,
-        (v − u)/2), the target's position in ``self.position`` (a view of ``data``)."""
-        n = self.n
-        x = np.ascontiguousarray(x, dtype=float)  # the kernels read raw float64 buffers
-        q, v = x[:n], x[n : 2 * n]
-        model, data, fid = self.model, self.data, self.fid
+    def _bind_kinematic(self):
+        """``kinematic(t, x) → (x, ẋ, kernel result, ṗ)``: the plant's target kinematics and
+        the kernel's kinematic side, for this runner's tensors. ẋ is fresh, with its joint
+        position and kinematic state rates filled; the kernel's result is ``(status, ratio,
+        proj_perp, proj_z, camera angle [rad])`` (status 0 ok, 1 singular Ĵ*, 2 not in front of
+        the camera), its outputs in :attr:`out`, the target's position in :attr:`position` (a
+        view of ``data``)."""
+        n, model, data, fid, none = self.n, self.model, self.data, self.fid, self.none
+        kernel, position, size, sk = self.kernel, self.position, self.size, self.sk
+        fk, place, velocity = pin.forwardKinematics, pin.updateFramePlacement, pin.getFrameVelocity
+        contiguous, empty = np.ascontiguousarray, np.empty
+        kin = self.runner.kinematic
         if self.shared_pass:  # one pass for J and J̇ on the plant, which leaves p in data
-            J, J_dot = self.target_jacobians(q, v, data)
-            B = (J, self.none, J_dot)
-        else:
-            pin.forwardKinematics(model, data, q, v)
-            pin.updateFramePlacement(model, data, fid)
-            if self.paper_sign:  # the paper 3R's tensors are computed in the kernel
-                B = ()
-            elif self.camera_only:  # the nominal robot's own J and J̇
-                J, J_dot = self.tensors(q, v)
-                B = (np.ascontiguousarray(J), self.none, np.ascontiguousarray(J_dot))
-            else:  # the kernel reads raw C-ordered buffers
-                B = tuple(np.ascontiguousarray(b) for b in self.tensors(q, v))
-        p_dot = pin.getFrameVelocity(model, data, fid, _LWA).linear
-        x_dot = np.empty(self.size)
-        status, ratio, proj_perp, proj_z, angle = self.kernel(
-            t, x[self.sk], q, v, self.position, p_dot, x_dot, *B
-        )
-        return x, x_dot, status, ratio, proj_perp, proj_z, p_dot, angle
+            jacobians = self.runner.plant.target_jacobians
+
+            def tensors(q, v):
+                J, J_dot = jacobians(q, v, data)
+                return J, none, J_dot
+
+        elif self.paper_sign:  # the paper 3R's tensors are computed in the kernel
+
+            def tensors(q, v):
+                fk(model, data, q, v)
+                place(model, data, fid)
+                return ()
+
+        elif kin.camera_only_:  # the nominal robot's own J and J̇
+            nominal = kin.regressor_.jacobians
+
+            def tensors(q, v):
+                fk(model, data, q, v)
+                place(model, data, fid)
+                J, J_dot = nominal(q, v)
+                return contiguous(J), none, contiguous(J_dot)
+
+        else:  # the kernel reads raw C-ordered buffers
+            regressor = kin.regressor_.tensors
+
+            def tensors(q, v):
+                fk(model, data, q, v)
+                place(model, data, fid)
+                return tuple(contiguous(b) for b in regressor(q, v))
+
+        def kinematic(t, x):
+            x = contiguous(x, dtype=float)  # the kernels read raw float64 buffers
+            q, v = x[:n], x[n : 2 * n]
+            B = tensors(q, v)
+            p_dot = velocity(model, data, fid, _LWA).linear
+            x_dot = empty(size)
+            return x, x_dot, kernel(t, x[sk], q, v, position, p_dot, x_dot, *B), p_dot
+
+        return kinematic
+
+    def _bind_rhs(self):
+        """:attr:`rhs`, bound for this runner's dynamic loop."""
+        kinematic, fallback = self._kinematic, self.runner._evaluate_full
+        step = self.dynamic_step
+        if step is None:  # any other dynamic loop: its compute
+
+            def rhs(t, x):
+                x, x_dot, result, _ = kinematic(t, x)
+                if result[0]:  # singular Ĵ* or target not in view: the Python path stops
+                    return fallback(t, x)[0]
+                self._dynamic(t, x, self.out.copy(), x_dot)  # compute may keep u, u̇ views
+                return x_dot
+
+            return rhs
+        n, sd, model, data, tau, aba = self.n, self.sd, self.model, self.data, self.tau, pin.aba
+
+        def rhs(t, x):
+            x, x_dot, result, _ = kinematic(t, x)
+            if result[0]:  # singular Ĵ* or target not in view: the Python path stops
+                return fallback(t, x)[0]
+            q, v = x[:n], x[n : 2 * n]
+            step(q, v, x[sd], x_dot[sd])
+            x_dot[n : 2 * n] = aba(model, data, q, v, tau)
+            return x_dot
+
+        return rhs
 
     def _dynamic(self, t: float, x: np.ndarray, out: np.ndarray, x_dot: np.ndarray):
-        """The dynamic loop on the kernel's ``(u, u̇)`` and the plant's ABA, their rates into
-        ``x_dot``: ``(τ, ddiag)``."""
+        """The dynamic loop's ``compute`` on the kernel's ``(u, u̇)`` and the plant's ABA, their
+        rates into ``x_dot``: ``(τ, ddiag)``."""
         n = self.n
         q, v = x[:n], x[n : 2 * n]
         inp = DynamicInput(q, v, out[:n], out[n : 2 * n])
@@ -179,26 +235,6 @@ class CompiledRHS:
         x_dot[n : 2 * n] = pin.aba(self.model, self.data, q, v, tau)
         x_dot[self.sd] = xd_dot
         return tau, ddiag
-
-    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
-        """``ẋ = f(t, x)`` alone (the integrators' hot path: no diagnostics)."""
-        x, x_dot, status = self._kinematic(t, x)[:3]
-        if status:  # singular Ĵ* or target not in view: the Python path raises the stop
-            return self.runner._evaluate_full(t, x)[0]
-        if self.dynamic_into is None:
-            out = self.out.copy()  # the dynamic loop may keep its inputs (u, u̇ views)
-            self._dynamic(t, x, out, x_dot)
-        else:
-            self._dynamic_kernel(x, x_dot, self.tau)
-        return x_dot
-
-    def _dynamic_kernel(self, x: np.ndarray, x_dot: np.ndarray, tau: np.ndarray) -> None:
-        """The built-in Slotine-Li's kernels on the kernel's outputs and the plant's ABA, their
-        rates into ``x_dot``, τ into ``tau``."""
-        n = self.n
-        q, v = x[:n], x[n : 2 * n]
-        self.dynamic_into(q, v, self.u, self.u_dot, *self.joint, x[self.sd], tau, x_dot[self.sd])
-        x_dot[n : 2 * n] = pin.aba(self.model, self.data, q, v, tau)
 
     def check(self, t: float, x: np.ndarray) -> None:
         """The runner's per-step check (``CascadeRunner._check``: a finite state, the target
@@ -213,17 +249,18 @@ class CompiledRHS:
     def evaluate(self, t: float, x: np.ndarray):
         """``(ẋ, (kin, p_v, p_d, ref, τ, kdiag, ddiag))`` at ``(t, x)``, as
         ``CascadeRunner._evaluate`` returns them (the signals are recorded from these)."""
-        x, x_dot, status, ratio, proj_perp, proj_z, p_dot, angle = self._kinematic(t, x)
+        x, x_dot, (status, ratio, proj_perp, proj_z, angle), p_dot = self._kinematic(t, x)
         if status:  # singular Ĵ* or target not in view: the Python path raises the stop
             return self.runner._evaluate_full(t, x)[:2]
         n = self.n
-        if self.dynamic_into is None:
+        if self.dynamic_step is None:
             out = self.out.copy()
             tau, ddiag = self._dynamic(t, x, out, x_dot)
         else:  # SlotineLiAdaptive.compute's diagnostics: σ
-            tau = np.empty(n)
-            self._dynamic_kernel(x, x_dot, tau)
-            out = self.out.copy()
+            q, v = x[:n], x[n : 2 * n]
+            self.dynamic_step(q, v, x[self.sd], x_dot[self.sd])
+            x_dot[n : 2 * n] = pin.aba(self.model, self.data, q, v, self.tau)
+            tau, out = self.tau.copy(), self.out.copy()
             ddiag = {"sigma": out[2 * n + 17 + self.m : 3 * n + 17 + self.m]}
         ref = VelocityReference(out[:n], out[n : 2 * n])
         p = self.position.copy()
