@@ -303,3 +303,14 @@ def test_make_dynamic_regressor_errors(robots):
         make_dynamic_regressor({"type": "base", "tol": "small"}, ur5)
     with pytest.raises(ValueError, match=r"tol must be a number in \(0, 1\)"):
         make_dynamic_regressor({"type": "base", "tol": 1.5}, ur5)
+
+
+def test_the_bound_polarized_functions_give_the_regressor_as_two_terms(robots):
+    """What Slotine-Li's kernel step binds: Y_g(q, (v + v_r)/2, a_r) − Y_0(q, (v − v_r)/2, 0)."""
+    robot = robots["ur5"]
+    reg = FullInertial(robot)
+    Y_g, Y_0, zero = reg.polarized_functions()
+    assert not zero.any() and not zero.flags.writeable
+    for q, v, v_r, a_r in random_states(robot.n, 4):
+        terms = Y_g(q, 0.5 * (v + v_r), a_r).copy() - Y_0(q, 0.5 * (v - v_r), zero)
+        np.testing.assert_array_equal(terms, reg.regressor(q, v, v_r, a_r))

@@ -187,30 +187,16 @@ class FullInertial(DynamicRegressor):
         self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_r: np.ndarray
     ) -> np.ndarray:
         """Slotine-Li regressor ``(n, 10 n_bodies)`` by two-call polarization (class docs)."""
-        with_inertia, correction = self.polarized_terms(q, v, v_r, a_r)
+        with_inertia = self._Y_g(q, 0.5 * (v + v_r), a_r)
+        correction = self._Y_0(q, 0.5 * (v - v_r), self._zero)
         return with_inertia - correction  # a fresh array even if the bindings return views
-
-    def polarized_terms(
-        self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_r: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """``(Y_g(q, (v + v_r)/2, a_r), Y_0(q, (v − v_r)/2, 0))``, whose difference is the
-        regressor (class docs); Slotine-Li's kernel takes the two as they are."""
-        return self.polarized_terms_of_halves(q, 0.5 * (v + v_r), 0.5 * (v - v_r), a_r)
-
-    def polarized_terms_of_halves(
-        self, q: np.ndarray, half_sum: np.ndarray, half_difference: np.ndarray, a_r: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`polarized_terms` from ``(v + v_r)/2`` and ``(v − v_r)/2`` [rad/s] (the
-        compiled cascade's kernel computes the two; the terms may be views of Pinocchio's
-        workspaces, valid until the next call)."""
-        return self._Y_g(q, half_sum, a_r), self._Y_0(q, half_difference, self._zero)
 
     def polarized_functions(self) -> tuple[Callable, Callable, np.ndarray]:
         """``(Y_g, Y_0, 0)``: Pinocchio's torque regressor ``(q, v, a) → (n, 10 n_bodies)``
         bound to this regressor's workspaces with and without gravity, and the zero
-        acceleration; ``(Y_g(q, (v + v_r)/2, a_r), Y_0(q, (v − v_r)/2, 0))`` are
-        :meth:`polarized_terms` (for callers that bind them once, as Slotine-Li's kernel
-        path)."""
+        acceleration: :meth:`regressor` is ``Y_g(q, (v + v_r)/2, a_r) − Y_0(q, (v − v_r)/2, 0)``
+        (for callers that bind them once and take the two terms as they are, as Slotine-Li's
+        kernel step; the terms may be views of the workspaces, valid until the next call)."""
         return self._Y_g, self._Y_0, self._zero
 
     def true_parameters(self, robot: Robot) -> np.ndarray:
