@@ -395,3 +395,16 @@ def test_in_view_passes_only_what_camera_visibility_accepts(bounds):
         assert not kernels.in_view(np.array([1.0, bad]), p, cam, flat)
     with pytest.raises(ValueError, match="in_view: buffer sizes"):
         kernels.in_view(x, p, cam, np.zeros(3))
+
+
+def test_all_finite_is_numpys_isfinite_on_both_buffers():
+    rng = np.random.default_rng(2)
+    a, b = rng.normal(size=7), rng.normal(size=40)
+    assert kernels.all_finite(a, b) and kernels.all_finite(np.zeros(0), b)
+    for bad in (np.nan, np.inf, -np.inf):
+        for which in (a, b):
+            which[3] = bad
+            assert not kernels.all_finite(a, b)
+            which[3] = 0.5
+    with pytest.raises(ValueError, match="all_finite: buffer sizes"):
+        kernels.all_finite(np.zeros(3), np.zeros(3, dtype=np.int32))

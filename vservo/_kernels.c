@@ -636,6 +636,27 @@ done:
     return result;
 }
 
+/* all_finite(a, b) -> bool: whether every entry of the float64 buffers a and b is finite
+ * (DigitalController.step's check of its command and next state, in one call) */
+static PyObject *all_finite(PyObject *self, PyObject *args) {
+    Py_buffer ba, bb;
+    if (!PyArg_ParseTuple(args, "y*y*", &ba, &bb)) return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t d = sizeof(double);
+    if (ba.len % d != 0 || bb.len % d != 0) {
+        PyErr_SetString(PyExc_ValueError, "all_finite: buffer sizes do not match");
+        goto done;
+    }
+    const double *a = ba.buf, *b = bb.buf;
+    int ok = 1;
+    for (Py_ssize_t i = 0; ok && i < ba.len / d; i++) ok = isfinite(a[i]);
+    for (Py_ssize_t i = 0; ok && i < bb.len / d; i++) ok = isfinite(b[i]);
+    result = PyBool_FromLong(ok);
+done:
+    PyBuffer_Release(&ba); PyBuffer_Release(&bb);
+    return result;
+}
+
 /* in_view(x, p_b, cam, bounds) -> bool: true when every x_i is finite and the target centre
  * p_b is strictly inside what Camera.visibility accepts (z_c > 0 and, when bounds (4: x_min,
  * x_max, y_min, y_max) is not empty, the centroid strictly inside them), with Camera's own
@@ -962,6 +983,7 @@ static PyMethodDef methods[] = {
      "The accepted-step loop of EmbeddedRK; see the C source."},
     {"slotine_li_paper3r", slotine_li_paper3r, METH_VARARGS,
      "The paper 3R Slotine-Li regressor and update in one call; see the C source."},
+    {"all_finite", all_finite, METH_VARARGS, "Whether two float64 buffers are finite."},
     {"in_view", in_view, METH_VARARGS, "The runner's per-step check, fast path; see the C source."},
     {"cascade_kinematic", cascade_kinematic, METH_VARARGS,
      "The ideal cascade's kinematic side in one call; see the C source."},

@@ -134,10 +134,12 @@ class SlotineLiAdaptive(DynamicController):
         if self.kernel_ready_:  # the regressor's terms and (21)-(22) through the kernels
             f64 = np.ascontiguousarray
             q, v, u = f64(inp.q, dtype=float), f64(inp.v, dtype=float), f64(inp.u, dtype=float)
-            tau, a_d_dot, sigma = np.empty(q.size), np.empty(x.size), v - u
-            step = self.kernel_step(
-                u, f64(inp.u_dot, dtype=float), sigma, 0.5 * (v + u), 0.5 * (v - u), tau
-            )
+            tau, a_d_dot = np.empty(q.size), np.empty(x.size)
+            if self.paper3r_kernel_:  # its kernel writes σ and needs no half-velocities
+                sigma, halves = np.empty(q.size), (_NONE, _NONE)
+            else:
+                sigma, halves = v - u, (0.5 * (v + u), 0.5 * (v - u))
+            step = self.kernel_step(u, f64(inp.u_dot, dtype=float), sigma, *halves, tau)
             step(q, v, f64(x, dtype=float), a_d_dot)
             return tau, a_d_dot, {"sigma": sigma}
         sigma = inp.v - inp.u
