@@ -220,3 +220,29 @@ def test_a_centroid_exactly_on_the_image_border_passes_as_in_python():
     on_border = _bounded_paper(x_max=float(x_c))
     on_border._check(0.0, x)  # Python: visible (the bounds are inclusive)
     on_border._compiled.check(0.0, x)
+
+
+def test_bindings_that_copy_frame_placements_turn_the_compiled_rhs_off(monkeypatch):
+    """The hot path reads the target's position from a view of Pinocchio's data; a Pinocchio
+    returning copies gets the Python evaluation (the same results), with a warning."""
+    from vservo.simulation import compiled
+
+    monkeypatch.setattr(compiled, "_placement_view", lambda *args: None)
+    with pytest.warns(RuntimeWarning, match="frame placements as copies"):
+        runner = _paper().runner()
+    assert runner._compiled is None
+    x = runner.initial_state()
+    assert np.isfinite(runner.rhs(0.3, x)).all()
+
+
+def test_the_placement_view_follows_the_data():
+    import pinocchio as pin
+
+    from vservo.simulation.compiled import _placement_view
+
+    runner = _paper().runner()
+    plant = runner.plant
+    view = _placement_view(plant.model, runner._data, plant.target_frame_id, runner.q0)
+    for q in (runner.q0 + 0.3, runner.q0 - 0.7):
+        pin.framesForwardKinematics(plant.model, runner._data, q)
+        np.testing.assert_allclose(view, plant.target_position(q), rtol=0, atol=1e-15)

@@ -31,6 +31,7 @@ raises the stop with its usual reason.
 from __future__ import annotations
 
 import functools
+import warnings
 from typing import Any
 
 import numpy as np
@@ -50,19 +51,14 @@ __all__ = ["CompiledRHS"]
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-def _placement_view(model: pin.Model, data: pin.Data, fid: int, q0: np.ndarray) -> np.ndarray:
-    """The translation of ``data.oMf[fid]`` as a view of ``data`` (no call per evaluation).
-
-    The bindings return it by reference; that is checked here (two placements, the view must
-    follow), and a RuntimeError names the binding if a Pinocchio version returns a copy."""
+def _placement_view(model: pin.Model, data: pin.Data, fid: int, q0: np.ndarray):
+    """The translation of ``data.oMf[fid]`` as a view of ``data`` (no call per evaluation), or
+    None if these bindings return a copy (checked: after two placements the view must follow)."""
     view = data.oMf[fid].translation
     for q in (q0, q0 + 0.5):
         pin.framesForwardKinematics(model, data, q)
         if not np.array_equal(view, data.oMf[fid].translation):
-            raise RuntimeError(
-                f"pinocchio {pin.__version__}: data.oMf[i].translation is a copy, not a view; "
-                "the compiled right-hand side needs the view (set VSERVO_KERNELS=0)"
-            )
+            return None
     return view
 
 
@@ -73,7 +69,7 @@ class CompiledRHS:
     :attr:`rhs` (the integrators' hot path) and :attr:`check` are bound at construction.
     """
 
-    def __init__(self, runner: Any) -> None:
+    def __init__(self, runner: Any, position: np.ndarray) -> None:
         kin = runner.kinematic
         cam = runner.camera
         self.runner = runner
@@ -94,7 +90,7 @@ class CompiledRHS:
         self.sk, self.sd = runner._sk, runner._sd
         self.model, self.data = runner.plant.model, runner._data
         self.fid = runner.plant.target_frame_id
-        self.position = _placement_view(self.model, self.data, self.fid, runner.q0)
+        self.position = position
         self.size = runner.initial_state().size
         self.out = out = np.empty(5 * n + 17 + self.m)
         # views of the kernel's outputs the dynamic side reads: u, u̇, and σ, (v + u)/2,
@@ -143,7 +139,19 @@ class CompiledRHS:
             and runner.camera.frame == WORLD_FRAME
             and type(runner.reference) is SumOfSines
         )
-        return cls(runner) if eligible else None
+        if not eligible:
+            return None
+        plant = runner.plant
+        position = _placement_view(plant.model, runner._data, plant.target_frame_id, runner.q0)
+        if position is None:  # a Pinocchio whose bindings copy: the Python path, same results
+            warnings.warn(
+                f"pinocchio {pin.__version__} returns frame placements as copies: the compiled "
+                "right-hand side is off (the Python evaluation runs, slower, same results)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return None
+        return cls(runner, position)
 
     def _bind_kinematic(self):
         """``kinematic(t, x) → (x, ẋ, kernel result, ṗ)``: the plant's target kinematics and
@@ -151,7 +159,7 @@ class CompiledRHS:
         position and kinematic state rates filled; the kernel's result is ``(status, ratio,
         proj_perp, proj_z, camera angle [rad])`` (status 0 ok, 1 singular Ĵ*, 2 not in front of
         the camera), its outputs in :attr:`out`, the target's position in :attr:`position` (a
-        view of ``data``)."""
+        view of ``data``, given by :meth:`for_runner`)."""
         n, model, data, fid, none = self.n, self.model, self.data, self.fid, self.none
         kernel, position, size, sk = self.kernel, self.position, self.size, self.sk
         fk, place, velocity = pin.forwardKinematics, pin.updateFramePlacement, pin.getFrameVelocity
