@@ -487,3 +487,23 @@ def test_plugin_integrator_errors_name_the_key(simulation, message):
 
     with pytest.raises(ConfigError, match=message):
         _paper_with(**simulation).build()
+
+
+@pytest.mark.parametrize("n", [1, 6, 7, 8, 9, 17, 64, 129, 300])
+def test_the_starting_step_is_hairers_rule_with_numpys_rms_to_the_bit(n):
+    """_initial_step's norms skip np.mean's Python-level cost, not its arithmetic."""
+    rng = np.random.default_rng(n)
+    integ = EmbeddedRK(rtol=1e-5, atol=1e-8)
+    A = rng.normal(size=(n, n))
+    x0 = rng.normal(size=n) * 10 ** rng.uniform(-3, 3, n)
+
+    def f(t, x):
+        return A @ x
+
+    f0 = f(0.0, x0)
+    scale = integ.atol + integ.rtol * np.abs(x0)
+    d0, d1 = np.sqrt(np.mean((x0 / scale) ** 2)), np.sqrt(np.mean((f0 / scale) ** 2))
+    h = min(1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1, 10.0)
+    d2 = np.sqrt(np.mean(((f(h, x0 + h * f0) - f0) / scale) ** 2)) / h
+    expected = min(100 * h, (0.01 / max(d1, d2)) ** (1.0 / 5), 10.0)
+    assert integ._initial_step(f, 0.0, x0, f0, 10.0, IntegrationStats()) == expected

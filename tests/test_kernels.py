@@ -398,6 +398,8 @@ def test_in_view_passes_only_what_camera_visibility_accepts(bounds):
 
 
 def test_all_finite_is_numpys_isfinite_on_both_buffers():
+    from vservo.kernels import all_finite
+
     rng = np.random.default_rng(2)
     a, b = rng.normal(size=7), rng.normal(size=40)
     assert kernels.all_finite(a, b) and kernels.all_finite(np.zeros(0), b)
@@ -405,6 +407,8 @@ def test_all_finite_is_numpys_isfinite_on_both_buffers():
         for which in (a, b):
             which[3] = bad
             assert not kernels.all_finite(a, b)
+            assert not all_finite(a, b) and not all_finite(which)
             which[3] = 0.5
+    assert all_finite(a, b) and all_finite(a[::2]) and all_finite(np.arange(4))
     with pytest.raises(ValueError, match="all_finite: buffer sizes"):
         kernels.all_finite(np.zeros(3), np.zeros(3, dtype=np.int32))

@@ -59,17 +59,9 @@ from typing import Any
 import numpy as np
 
 from vservo.controllers.base import StopSimulation, VelocityReference
-from vservo.kernels import compiled as kernels
+from vservo.kernels import all_finite
 
 __all__ = ["INTEGRATIONS", "Command", "DigitalController"]
-
-
-def _all_finite(tau: np.ndarray, x: np.ndarray) -> bool:
-    """Whether the command and the next state are finite (one kernel call when built)."""
-    if kernels is None:
-        return bool(np.isfinite(tau).all() and np.isfinite(x).all())
-    f64 = np.ascontiguousarray
-    return kernels.all_finite(f64(tau, dtype=float), f64(x, dtype=float))
 
 
 INTEGRATIONS = ("euler", "rk4")
@@ -236,7 +228,7 @@ class DigitalController:
         inputs = (q, v, q_k, v_k, p, a_dot)
         ref, tau, x_out, kdiag, ddiag = self._evaluate(t, x_now, *inputs)
         x_next = self._advance(t, x_now, x_out, inputs)
-        if not _all_finite(tau, x_next):
+        if not all_finite(tau, x_next):
             raise StopSimulation(f"non-finite controller output at t = {t:.4f} s")
         self.x = x_next
         self.ticks += 1

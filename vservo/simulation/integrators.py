@@ -15,6 +15,7 @@ accepted steps (exact at step ends), so recording never shortens a step; both ca
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -213,6 +214,7 @@ class EmbeddedRK(Integrator):
         self.rtol, self.atol = float(rtol), float(atol)
         self.h0, self.h_max, self.h_min = h0, h_max, float(h_min)
         self._tab = _TABLEAUS[method]
+        self._a_square = self._tab.a_square  # once: the sampled clock integrates every tick
 
     def describe(self) -> str:
         return f"adaptive {self.method} (rtol = {self.rtol:g}, atol = {self.atol:g})"
@@ -222,14 +224,22 @@ class EmbeddedRK(Integrator):
         return float(np.sqrt(np.mean((e / scale) ** 2)))
 
     def _initial_step(self, f, t0, x0, f0, span, stats) -> float:
+        """Hairer's starting step. The RMS norms are ``sqrt(sum(z²) / n)``: numpy's mean to the
+        bit (the same reduction, divided by the count) without its Python-level cost, which
+        matters because the sampled-data clock restarts the integrator at every event."""
         scale = self.atol + self.rtol * np.abs(x0)
-        d0 = np.sqrt(np.mean((x0 / scale) ** 2))
-        d1 = np.sqrt(np.mean((f0 / scale) ** 2))
+        n = x0.size
+
+        def rms(y: np.ndarray) -> float:
+            z = y / scale
+            return math.sqrt(float(np.add.reduce(z * z)) / n)
+
+        d0, d1 = rms(x0), rms(f0)
         h = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
         h = min(h, span)
         f1 = f(t0 + h, x0 + h * f0)
         stats.evaluations += 1
-        d2 = np.sqrt(np.mean(((f1 - f0) / scale) ** 2)) / h
+        d2 = rms(f1 - f0) / h
         big = max(d1, d2)
         h1 = max(1e-6, h * 1e-3) if big <= 1e-15 else (0.01 / big) ** (1.0 / self._tab.order)
         return min(100 * h, h1, span)
@@ -280,7 +290,7 @@ class EmbeddedRK(Integrator):
                 np.ascontiguousarray(samples, dtype=float),
                 k,
                 tab.c,
-                tab.a_square,
+                self._a_square,
                 tab.b,
                 tab.e,
                 tab.order,

@@ -49,6 +49,7 @@ from vservo.controllers.base import (
     StopSimulation,
 )
 from vservo.experiments.provenance import provenance
+from vservo.kernels import all_finite
 from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.reference import SumOfSines
 from vservo.model.robot import Robot
@@ -366,7 +367,7 @@ class CascadeRunner:
         return out
 
     def _check(self, t: float, x: np.ndarray) -> None:
-        if not np.all(np.isfinite(x)):
+        if not all_finite(x):
             raise StopSimulation(f"non-finite state at t = {t:.4f} s")
         reason = self.sensor.visibility(x[self._sq], x[self._sv])
         if reason is not None:

@@ -59,13 +59,16 @@ outside the image (``on_target_lost: stop``), a controller's
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from vservo.controllers.base import StopSimulation
+from vservo.kernels import all_finite
 from vservo.simulation.digital import DigitalController
 from vservo.simulation.integrators import IntegrationStats
 from vservo.simulation.recording import Recorder
@@ -170,6 +173,7 @@ class SampledRun:
             for name, sl in runner.state_slices.items()
         }
         self.held: dict[str, Any] = {}  # set at the first tick
+        self.plant_rhs = self._bind_plant_rhs()
         self.queue: deque = deque()  # (arrival time, Frame)
         self.frames = self.lost = self.samples = 0
         filtered = opt.area_rate == "filtered"
@@ -187,18 +191,29 @@ class SampledRun:
         )
 
     # ---------------------------------------------------------------- plant between events
-    def plant_rhs(self, t, x):
-        n = self.n
-        q, v = x[:n], x[n:]
-        out = np.empty(2 * n)
-        out[:n] = v
-        out[n:] = self.r._plant_accel(q, v, self.held["tau"])
-        return out
+    def _bind_plant_rhs(self):
+        """``plant_rhs(t, x)``: the plant ``[q̇, q̈]`` under the held torque (the runner's ABA
+        with the actuator's friction, ``CascadeRunner._plant_accel``), its calls bound once:
+        the integrator calls it every stage between events."""
+        n, held, empty = self.n, self.held, np.empty
+        r = self.r
+        aba = functools.partial(pin.aba, r.plant.model, r._data)
+        frictionless = r.actuator.viscous is None and r.actuator.coulomb is None
+        torque = r.actuator.plant_torque
+
+        def plant_rhs(t, x):
+            q, v = x[:n], x[n:]
+            out = empty(2 * n)
+            out[:n] = v
+            out[n:] = aba(q, v, held["tau"] if frictionless else torque(v, held["tau"]))
+            return out
+
+        return plant_rhs
 
     def check(self, t, x):
         """After each accepted plant step: finite, and (unless held) the target in view."""
         self._last = x
-        if not np.all(np.isfinite(x)):
+        if not all_finite(x):
             raise StopSimulation(f"non-finite state at t = {t:.4f} s")
         if not self.hold:
             reason = self.sensor.visibility(x[: self.n], x[self.n :])
