@@ -151,3 +151,19 @@ def test_torques_beyond_the_urdf_effort_limits_are_flagged():
     exp.duration = 0.05
     summary = exp.run().summary
     assert summary["over_effort_limit"] == {}  # the shipped scene stays within them
+
+
+@pytest.mark.parametrize("config", ["paper_3r.yaml", "panda_camera_only.yaml"])
+def test_a_runner_pickles_and_comes_back_with_its_compiled_rhs(config):
+    """Runners go to worker processes; the compiled rhs (closures over kernels, views of
+    Pinocchio's data) is left out of the pickle and bound again on loading."""
+    import pickle
+
+    runner = load_experiment(config).runner()
+    x = runner.initial_state()
+    x[runner.plant.n : 2 * runner.plant.n] = 0.1
+    loaded = pickle.loads(pickle.dumps(runner))
+    assert (loaded._compiled is None) == (runner._compiled is None)
+    if runner._compiled is not None:
+        assert loaded._compiled.runner is loaded and loaded._compiled.data is loaded._data
+    np.testing.assert_array_equal(loaded.rhs(0.4, x), runner.rhs(0.4, x))

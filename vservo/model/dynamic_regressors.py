@@ -169,10 +169,6 @@ class FullInertial(DynamicRegressor):
         self._data_no_gravity = self._model_no_gravity.createData()
         self._zero = np.zeros(robot.n)
         self._zero.flags.writeable = False
-        self._Y_g = functools.partial(pin.computeJointTorqueRegressor, model, self._data)
-        self._Y_0 = functools.partial(
-            pin.computeJointTorqueRegressor, self._model_no_gravity, self._data_no_gravity
-        )
         frames = list(model.frames)
         self.parameter_names = []
         for j in range(1, model.njoints):
@@ -187,17 +183,23 @@ class FullInertial(DynamicRegressor):
         self, q: np.ndarray, v: np.ndarray, v_r: np.ndarray, a_r: np.ndarray
     ) -> np.ndarray:
         """Slotine-Li regressor ``(n, 10 n_bodies)`` by two-call polarization (class docs)."""
-        with_inertia = self._Y_g(q, 0.5 * (v + v_r), a_r)
-        correction = self._Y_0(q, 0.5 * (v - v_r), self._zero)
-        return with_inertia - correction  # a fresh array even if the bindings return views
+        Y_g, Y_0, zero = self.polarized_functions()
+        with_inertia = Y_g(q, 0.5 * (v + v_r), a_r)
+        return with_inertia - Y_0(q, 0.5 * (v - v_r), zero)  # fresh, even if views come back
 
     def polarized_functions(self) -> tuple[Callable, Callable, np.ndarray]:
         """``(Y_g, Y_0, 0)``: Pinocchio's torque regressor ``(q, v, a) → (n, 10 n_bodies)``
         bound to this regressor's workspaces with and without gravity, and the zero
         acceleration: :meth:`regressor` is ``Y_g(q, (v + v_r)/2, a_r) − Y_0(q, (v − v_r)/2, 0)``
         (for callers that bind them once and take the two terms as they are, as Slotine-Li's
-        kernel step; the terms may be views of the workspaces, valid until the next call)."""
-        return self._Y_g, self._Y_0, self._zero
+        kernel step; the terms may be views of the workspaces, valid until the next call).
+        Made at each call (a regressor stays picklable)."""
+        regressor = pin.computeJointTorqueRegressor
+        return (
+            functools.partial(regressor, self._model, self._data),
+            functools.partial(regressor, self._model_no_gravity, self._data_no_gravity),
+            self._zero,
+        )
 
     def true_parameters(self, robot: Robot) -> np.ndarray:
         """Standard inertial parameters of ``robot``, which must share this robot's kinematics."""

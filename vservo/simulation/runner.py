@@ -179,6 +179,17 @@ class CascadeRunner:
         self._check_diagnostic_names()
         self._compiled = CompiledRHS.for_runner(self)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without the compiled right-hand side (closures over kernels and views of
+        Pinocchio's data): :meth:`__setstate__` binds it again."""
+        state = self.__dict__.copy()
+        state["_compiled"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._compiled = CompiledRHS.for_runner(self)
+
     def _clock(self, kinematic: KinematicController) -> None:
         """Resolve the controller clock: continuous, or sampled at a rate [Hz]."""
         clock = self.clock
