@@ -637,7 +637,7 @@ done:
 }
 
 /* all_finite(a, b) -> bool: whether every entry of the float64 buffers a and b is finite
- * (DigitalController.step's check of its command and next state, in one call) */
+ * (vservo.kernels.all_finite: the per-step and per-tick checks of states and commands) */
 static PyObject *all_finite(PyObject *self, PyObject *args) {
     Py_buffer ba, bb;
     if (!PyArg_ParseTuple(args, "y*y*", &ba, &bb)) return NULL;
