@@ -161,3 +161,48 @@ def test_config_runs():
     assert isinstance(exp.kinematic, DirectMRACIBVS)
     exp.duration = 1.0
     assert exp.run().summary["stop_reason"] is None
+
+
+@pytest.mark.parametrize("arm", ["paper_3r", "ur5"])
+def test_the_compiled_loop_is_the_python_reference(robot, arm):
+    """The kernel (vservo._kernels.mrac_ibvs) against compute_reference, at random states,
+    for n = 3 (J inverted) and n = 6 (J⁺ = Jᵀ(JJᵀ)⁻¹ and its rate)."""
+    kernels = pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
+    assert kernels.mrac_ibvs is not None
+    if arm == "ur5":
+        arm_robot = Robot.load("ur5", target_frame="tool0", target_offset=[0.0, 0.0, 0.05])
+        q0 = np.array([0.3, -1.2, 1.4, -1.7, -1.5, 0.2])
+    else:
+        arm_robot, q0 = robot, PAPER_Q0
+    rng = np.random.default_rng(3)
+    reference = paper_reference()
+    camera = paper_camera(20.0)
+    ctrl = configured(DirectMRACIBVS, arm_robot, **NOMINAL, phi0=10.0, p_f0=[0.0, 0.0])
+    for _ in range(20):
+        q = q0 + 0.1 * rng.standard_normal(q0.size)
+        v = 0.4 * rng.standard_normal(q0.size)
+        x = ctrl.initial_state() * (1 + 0.2 * rng.standard_normal(12))
+        t = float(rng.uniform(0, 10))
+        inp = inputs(arm_robot, camera, reference, t, q, v)
+        x[:2] = inp.p_xy + rng.normal(0, 3, 2)
+        (ref, x_dot, diag), (ref_p, x_dot_p, diag_p) = (
+            ctrl.compute(t, x, inp),
+            ctrl.compute_reference(t, x, inp),
+        )
+        for fast, python in ((ref.u, ref_p.u), (ref.u_dot, ref_p.u_dot), (x_dot, x_dot_p)):
+            np.testing.assert_allclose(fast, python, rtol=1e-9, atol=1e-9 * np.abs(python).max())
+        np.testing.assert_allclose(diag["e_f"], diag_p["e_f"], rtol=1e-12)
+        assert diag["jacobian_ratio"] == pytest.approx(diag_p["jacobian_ratio"], rel=1e-12)
+
+
+def test_the_compiled_loop_stops_on_a_singular_jacobian_as_the_reference_does(robot):
+    from vservo.controllers import SingularJacobianError
+
+    ctrl = configured(DirectMRACIBVS, robot, **NOMINAL, singular_tol=0.999, p_f0=[0.0, 0.0])
+    inp = inputs(robot, paper_camera(0.0), paper_reference(), 0.5, PAPER_Q0, np.zeros(3))
+    messages = []
+    for compute in (ctrl.compute, ctrl.compute_reference):
+        with pytest.raises(SingularJacobianError) as err:
+            compute(0.5, ctrl.initial_state(), inp)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1] and "singular at t = 0.5000 s" in messages[0]

@@ -636,6 +636,143 @@ done:
     return result;
 }
 
+/* u = A^+ nu and its rate for a 3 x n Jacobian A (row-major) with rate Ad: A^-1 for n = 3,
+ * A^T (A A^T)^-1 otherwise (ibvs_common.right_inverse_and_rate); returns the Hadamard ratio
+ * of A (A A^T) and sets *ok = 0 when it is below tol or the matrix is singular */
+static double right_inverse_and_rate(const double *A, const double *Ad, const double *nu,
+                                     const double *nud, int n, double tol, double *u,
+                                     double *ud, int *ok) {
+    double M[9], inv[9], w[3], r[3], y[3];
+    if (n == 3) {
+        memcpy(M, A, sizeof M);
+    } else {
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) {
+                double s = 0.0;
+                for (int k = 0; k < n; k++) s += A[i * n + k] * A[j * n + k];
+                M[3 * i + j] = s;
+            }
+    }
+    int invertible;
+    double ratio = inverse3(M, inv, &invertible);
+    *ok = invertible && ratio >= tol;
+    if (!*ok) return ratio;
+    if (n == 3) {
+        matvec3(inv, nu, u);
+        for (int i = 0; i < 3; i++) r[i] = Ad[3 * i] * u[0] + Ad[3 * i + 1] * u[1] + Ad[3 * i + 2] * u[2];
+        for (int i = 0; i < 3; i++) y[i] = nud[i] - r[i];
+        matvec3(inv, y, ud);
+        return ratio;
+    }
+    double Adw[MAXN];
+    matvec3(inv, nu, w);
+    for (int k = 0; k < n; k++) {
+        u[k] = A[k] * w[0] + A[n + k] * w[1] + A[2 * n + k] * w[2];
+        Adw[k] = Ad[k] * w[0] + Ad[n + k] * w[1] + Ad[2 * n + k] * w[2];
+    }
+    for (int i = 0; i < 3; i++) {
+        double s = 0.0;
+        for (int k = 0; k < n; k++) s += Ad[i * n + k] * u[k] + A[i * n + k] * Adw[k];
+        y[i] = nud[i] - s;
+    }
+    matvec3(inv, y, w);
+    for (int k = 0; k < n; k++) ud[k] = Adw[k] + A[k] * w[0] + A[n + k] * w[1] + A[2 * n + k] * w[2];
+    return ratio;
+}
+
+/* mrac_ibvs(x, J, J_dot, p_xy, a, a_dot, p_d, p_d_dot, p_d_ddot, par, gamma1, gamma2, out, n)
+ * -> (singular, ratio): the direct MRAC kinematic loop (DirectMRACIBVS.compute_reference):
+ *   x     (12)   [p_f (2), theta1 (5), theta2 (4), theta_a]
+ *   J, J_dot (3 x n) the target's Jacobian in the world and its rate
+ *   par   (12)   [O_x, O_y, k_xy, k_a, 1/tau_f, gamma_a, P (2 x 2 row-major), s_z, singular_tol]
+ *   gamma1 (5 x 5), gamma2 (4 x 4)
+ *   out   (2n + 14) written: [u (n), u_dot (n), x_dot (12), e_f (2)]
+ * singular: the Hadamard ratio of J (J J^T) is below singular_tol (out then incomplete) */
+static PyObject *mrac_ibvs(PyObject *self, PyObject *args) {
+    Py_buffer bx, bJ, bJd, bp, bpd, bpdd, bpddd, bpar, bG1, bG2, bout;
+    double a, a_dot;
+    int n;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*ddy*y*y*y*y*y*w*i", &bx, &bJ, &bJd, &bp, &a, &a_dot,
+                          &bpd, &bpdd, &bpddd, &bpar, &bG1, &bG2, &bout, &n))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t d = sizeof(double);
+    if (n < 3 || n > MAXN || bx.len != 12 * d || bJ.len != 3 * n * d || bJd.len != 3 * n * d ||
+        bp.len != 2 * d || bpd.len != 3 * d || bpdd.len != 3 * d || bpddd.len != 3 * d ||
+        bpar.len != 12 * d || bG1.len != 25 * d || bG2.len != 16 * d ||
+        bout.len != (2 * n + 14) * d) {
+        PyErr_SetString(PyExc_ValueError, "mrac_ibvs: buffer sizes do not match");
+        goto done;
+    }
+    const double *x = bx.buf, *pxy = bp.buf, *pd = bpd.buf, *vd = bpdd.buf, *ad = bpddd.buf;
+    const double *par = bpar.buf, *G1 = bG1.buf, *G2 = bG2.buf;
+    double *out = bout.buf, *xd = out + 2 * n;
+    double fx = x[0], fy = x[1], th_a = x[11];
+    const double *th1 = x + 2, *th2 = x + 7;
+    double px = pxy[0], py = pxy[1];
+    double Ox = par[0], Oy = par[1], k = par[2], ka = par[3], rf = par[4], ga = par[5];
+    double p00 = par[6], p01 = par[7], p10 = par[8], p11 = par[9], sz = par[10], tol = par[11];
+    /* filter, signals and control */
+    double fxd = rf * (px - fx), fyd = rf * (py - fy);
+    double nux = vd[0] - k * (fx - pd[0]), nuy = vd[1] - k * (fy - pd[1]);
+    double nux_d = ad[0] - k * (fxd - vd[0]), nuy_d = ad[1] - k * (fyd - vd[1]);
+    double e_a = a - pd[2];
+    double nua = vd[2] - ka * e_a;
+    double nua_d = ad[2] - ka * (a_dot - vd[2]);
+    double g = th_a * nua / (2.0 * a);
+    double cx = (fx - Ox) * g, cy = (fy - Oy) * g;
+    double w2[4] = {nux, nuy, cx, cy};
+    double u2 = 0.0;
+    for (int i = 0; i < 4; i++) u2 += th2[i] * w2[i];
+    double w1[5] = {nux, nuy, cx, cy, u2};
+    double u1 = 0.0;
+    for (int i = 0; i < 5; i++) u1 += th1[i] * w1[i];
+    double z = -th_a * nua * pow(a, -1.5) / 2.0;
+    /* adaptation (measured e_xy) and the depth law */
+    double ex = px - pd[0], ey = py - pd[1];
+    xd[0] = fxd; xd[1] = fyd;
+    for (int r = 0; r < 5; r++) {
+        double s = 0.0;
+        for (int c = 0; c < 5; c++) s += G1[5 * r + c] * w1[c];
+        xd[2 + r] = -ex * s;
+    }
+    for (int r = 0; r < 4; r++) {
+        double s = 0.0;
+        for (int c = 0; c < 4; c++) s += G2[4 * r + c] * w2[c];
+        xd[7 + r] = -ey * s;
+    }
+    double th_a_dot = -ga * e_a * nua;
+    xd[11] = th_a_dot;
+    /* rates of the control signals (all known) */
+    double g_d = (th_a_dot * nua + th_a * nua_d) / (2.0 * a) - g * a_dot / a;
+    double cx_d = fxd * g + (fx - Ox) * g_d, cy_d = fyd * g + (fy - Oy) * g_d;
+    double w2_d[4] = {nux_d, nuy_d, cx_d, cy_d};
+    double u2_d = 0.0;
+    for (int i = 0; i < 4; i++) u2_d += xd[7 + i] * w2[i] + th2[i] * w2_d[i];
+    double w1_d[5] = {nux_d, nuy_d, cx_d, cy_d, u2_d};
+    double u1_d = 0.0;
+    for (int i = 0; i < 5; i++) u1_d += xd[2 + i] * w1[i] + th1[i] * w1_d[i];
+    double z_d = -(th_a_dot * nua + th_a * nua_d) * pow(a, -1.5) / 2.0 +
+                 0.75 * th_a * nua * pow(a, -2.5) * a_dot;
+    /* the Cartesian command (PlanarCameraMixin._cartesian) and u = J^+ v_c */
+    double ra = pow(a, -0.5), ra_dot = -0.5 * a_dot * ra / a;
+    double m0 = p00 * u1 + p01 * u2, m1 = p10 * u1 + p11 * u2;
+    double vc[3] = {m0 * ra, m1 * ra, sz * z};
+    double vcd[3] = {(p00 * u1_d + p01 * u2_d) * ra + m0 * ra_dot,
+                     (p10 * u1_d + p11 * u2_d) * ra + m1 * ra_dot, sz * z_d};
+    int ok;
+    double ratio = right_inverse_and_rate(bJ.buf, bJd.buf, vc, vcd, n, tol, out, out + n, &ok);
+    out[2 * n + 12] = fx - px;
+    out[2 * n + 13] = fy - py;
+    result = Py_BuildValue("(id)", !ok, ratio);
+done:
+    PyBuffer_Release(&bx); PyBuffer_Release(&bJ); PyBuffer_Release(&bJd); PyBuffer_Release(&bp);
+    PyBuffer_Release(&bpd); PyBuffer_Release(&bpdd); PyBuffer_Release(&bpddd);
+    PyBuffer_Release(&bpar); PyBuffer_Release(&bG1); PyBuffer_Release(&bG2);
+    PyBuffer_Release(&bout);
+    return result;
+}
+
 /* all_finite(a, b) -> bool: whether every entry of the float64 buffers a and b is finite
  * (vservo.kernels.all_finite: the per-step and per-tick checks of states and commands) */
 static PyObject *all_finite(PyObject *self, PyObject *args) {
@@ -983,6 +1120,7 @@ static PyMethodDef methods[] = {
      "The accepted-step loop of EmbeddedRK; see the C source."},
     {"slotine_li_paper3r", slotine_li_paper3r, METH_VARARGS,
      "The paper 3R Slotine-Li regressor and update in one call; see the C source."},
+    {"mrac_ibvs", mrac_ibvs, METH_VARARGS, "The direct MRAC kinematic loop; see the C source."},
     {"all_finite", all_finite, METH_VARARGS, "Whether two float64 buffers are finite."},
     {"in_view", in_view, METH_VARARGS, "The runner's per-step check, fast path; see the C source."},
     {"cascade_kinematic", cascade_kinematic, METH_VARARGS,

@@ -53,6 +53,7 @@ from vservo.controllers.base import (
     KinematicController,
     KinematicInput,
     ParameterError,
+    SingularJacobianError,
     StateBlock,
     StateLayout,
     VelocityReference,
@@ -60,6 +61,7 @@ from vservo.controllers.base import (
 from vservo.controllers.gains import as_spd_matrix, as_vector
 from vservo.controllers.ibvs_common import right_inverse_and_rate
 from vservo.controllers.planar_camera import PlanarCameraMixin, planar_gain
+from vservo.kernels import compiled as kernels
 
 __all__ = ["DirectMRACIBVS", "mrac_true_parameters"]
 
@@ -170,6 +172,14 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
         )
         self.p_f_init_ = self._filter_initial()
         self.layout_ = StateLayout.of(self.state_blocks())
+        self.kernel_par_ = np.array(
+            [*self.O_, self.k_xy_, self.k_a_, self.rate_f_, self.gamma_a_, *self.P_.ravel(),
+             self.s_z_, self.singular_tol_]
+        )  # fmt: skip
+        self.kernel_gains_ = (
+            np.ascontiguousarray(self.gamma1_, dtype=float),
+            np.ascontiguousarray(self.gamma2_, dtype=float),
+        )
 
     def state_blocks(self) -> list[StateBlock]:
         return [
@@ -193,6 +203,43 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
     def compute(
         self, t: float, x: np.ndarray, inp: KinematicInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
+        """The loop at ``(t, x, inp)``: the compiled kernel when it is built (the same
+        equations as :meth:`compute_reference`, held to it to 1e-9), else the reference."""
+        if kernels is None:
+            return self.compute_reference(t, x, inp)
+        kin = self.robot_.target_kinematics(
+            inp.q, inp.v, self.data_, jacobian=True, jacobian_dot=True
+        )
+        n = self.n_
+        out = np.empty(2 * n + 14)
+        f64 = np.ascontiguousarray
+        singular, ratio = kernels.mrac_ibvs(
+            f64(x, dtype=float),
+            f64(kin.J, dtype=float),
+            f64(kin.J_dot, dtype=float),
+            f64(inp.p_xy, dtype=float),
+            inp.a,
+            inp.a_dot,
+            f64(inp.p_d, dtype=float),
+            f64(inp.p_d_dot, dtype=float),
+            f64(inp.p_d_ddot, dtype=float),
+            self.kernel_par_,
+            *self.kernel_gains_,
+            out,
+            n,
+        )
+        if singular:
+            raise SingularJacobianError(
+                f"feature Jacobian model singular at t = {t:.4f} s "
+                f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
+            )
+        diagnostics = {"jacobian_ratio": ratio, "e_f": out[2 * n + 12 :]}
+        return VelocityReference(out[:n], out[n : 2 * n]), out[2 * n : 2 * n + 12], diagnostics
+
+    def compute_reference(
+        self, t: float, x: np.ndarray, inp: KinematicInput
+    ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
+        """The loop's equations (module docs) in Python floats: the kernel's specification."""
         p_f, th1, th2, theta_a = self.layout_.split(x)
         fx, fy = p_f
         th_a = float(theta_a[0])
