@@ -167,3 +167,44 @@ def test_config_runs():
     assert isinstance(exp.kinematic, CalibratedIBVS)
     exp.duration = 1.0
     assert exp.run().summary["stop_reason"] is None
+
+
+@pytest.mark.parametrize("interaction", ["current", "desired", "mean"])
+@pytest.mark.parametrize("case", ["paper_misaligned", "ur5_pseudo_inverse"])
+def test_the_compiled_loop_is_the_python_reference(case, interaction, paper_robot, ur5):
+    """The kernel (vservo._kernels.calibrated_ibvs) against compute_reference at random
+    states: n = 3 (L inverted) and n = 6 (L⁺ and its rate), every interaction."""
+    pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
+    rng = np.random.default_rng(11)
+    reference = paper_reference()
+    if case == "ur5_pseudo_inverse":
+        robot, camera, params, q0 = ur5, UR5_CAMERA, UR5_BELIEF, UR5_Q
+    else:
+        robot, camera, params, q0 = paper_robot, paper_camera(), belief(40.0), PAPER_Q0
+    ctrl = configured(CalibratedIBVS, robot, **dict(params, interaction=interaction))
+    for _ in range(20):
+        q = q0 + 0.1 * rng.standard_normal(robot.n)
+        v = 0.4 * rng.standard_normal(robot.n)
+        t = float(rng.uniform(0.0, 10.0))
+        inp = inputs(robot, camera, reference, t, q, v)
+        (ref, x_dot, diag), (ref_p, x_dot_p, diag_p) = (
+            ctrl.compute(t, np.zeros(0), inp),
+            ctrl.compute_reference(t, np.zeros(0), inp),
+        )
+        for fast, python in ((ref.u, ref_p.u), (ref.u_dot, ref_p.u_dot)):
+            np.testing.assert_allclose(fast, python, rtol=1e-9, atol=1e-9 * np.abs(python).max())
+        assert x_dot.size == x_dot_p.size == 0
+        assert diag["jacobian_ratio"] == pytest.approx(diag_p["jacobian_ratio"], rel=1e-12)
+
+
+def test_the_compiled_loop_stops_on_a_singular_jacobian_as_the_reference_does(paper_robot):
+    from vservo.controllers import SingularJacobianError
+
+    ctrl = configured(CalibratedIBVS, paper_robot, **belief(0.0), singular_tol=0.999)
+    inp = inputs(paper_robot, paper_camera(), paper_reference(), 0.5, PAPER_Q0, np.zeros(3))
+    messages = []
+    for compute in (ctrl.compute, ctrl.compute_reference):
+        with pytest.raises(SingularJacobianError) as err:
+            compute(0.5, np.zeros(0), inp)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1] and "singular at t = 0.5000 s" in messages[0]

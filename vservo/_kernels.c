@@ -773,6 +773,106 @@ done:
     return result;
 }
 
+/* S(s) of the sphere's interaction model (calibrated_ibvs._S), row-major 3 x 3 */
+static void sphere_S(double sx, double sy, double sa, double Ox, double Oy, double *S) {
+    double r = pow(sa, 0.5);
+    S[0] = r; S[1] = 0.0; S[2] = -r * (sx - Ox);
+    S[3] = 0.0; S[4] = r; S[5] = -r * (sy - Oy);
+    S[6] = 0.0; S[7] = 0.0; S[8] = -2.0 * sa * r;
+}
+
+/* its rate along (vx, vy, va) (calibrated_ibvs._S_dot) */
+static void sphere_S_dot(double sx, double sy, double sa, double vx, double vy, double va,
+                         double Ox, double Oy, double *Sd) {
+    double r = pow(sa, 0.5), rd = 0.5 * va / r;
+    Sd[0] = rd; Sd[1] = 0.0; Sd[2] = -(rd * (sx - Ox) + r * vx);
+    Sd[3] = 0.0; Sd[4] = rd; Sd[5] = -(rd * (sy - Oy) + r * vy);
+    Sd[6] = 0.0; Sd[7] = 0.0; Sd[8] = -3.0 * r * va;
+}
+
+/* out (3 x n) = A (3 x 3) B (3 x n), both row-major */
+static void mat3n(const double *A, const double *B, int n, double *out) {
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < n; k++)
+            out[i * n + k] = A[3 * i] * B[k] + A[3 * i + 1] * B[n + k] + A[3 * i + 2] * B[2 * n + k];
+}
+
+/* calibrated_ibvs(J, J_dot, v, p_xy, a, a_dot, p_d, p_d_dot, p_d_ddot, M, K, par, mode, out, n)
+ * -> (singular, ratio): classical IBVS with a believed camera (CalibratedIBVS.
+ * compute_reference): M (3 x 3) = beta [K_perp; K_z] of the belief, K (3 x 3) the tracking
+ * gain, par = [O_x, O_y, singular_tol], mode 0 current, 1 desired, 2 mean interaction;
+ * out (2n) written: [u, u_dot]. singular: the Hadamard ratio of L (L L^T) below singular_tol */
+static PyObject *calibrated_ibvs(PyObject *self, PyObject *args) {
+    Py_buffer bJ, bJd, bv, bp, bpd, bpdd, bpddd, bM, bK, bpar, bout;
+    double a, a_dot;
+    int mode, n;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*ddy*y*y*y*y*y*iw*i", &bJ, &bJd, &bv, &bp, &a, &a_dot,
+                          &bpd, &bpdd, &bpddd, &bM, &bK, &bpar, &mode, &bout, &n))
+        return NULL;
+    PyObject *result = NULL;
+    Py_ssize_t d = sizeof(double);
+    if (n < 3 || n > MAXN || bJ.len != 3 * n * d || bJd.len != 3 * n * d || bv.len != n * d ||
+        bp.len != 2 * d || bpd.len != 3 * d || bpdd.len != 3 * d || bpddd.len != 3 * d ||
+        bM.len != 9 * d || bK.len != 9 * d || bpar.len != 3 * d || mode < 0 || mode > 2 ||
+        bout.len != 2 * n * d) {
+        PyErr_SetString(PyExc_ValueError, "calibrated_ibvs: buffer sizes do not match");
+        goto done;
+    }
+    const double *v = bv.buf, *pxy = bp.buf, *pd = bpd.buf, *vd = bpdd.buf, *ad = bpddd.buf;
+    const double *K = bK.buf, *par = bpar.buf;
+    double Ox = par[0], Oy = par[1], px = pxy[0], py = pxy[1];
+    double MJ[3 * MAXN], MJd[3 * MAXN], L[3 * MAXN], Ld[3 * MAXN], T[3 * MAXN];
+    mat3n(bM.buf, bJ.buf, n, MJ);
+    mat3n(bM.buf, bJd.buf, n, MJd);
+    double Sc[9], S[9], Sdot[9], Sd[9], Sd_dot[9], w[3];
+    sphere_S(px, py, a, Ox, Oy, Sc);
+    for (int i = 0; i < 3; i++) {  /* the modelled image velocity S_c MJ v */
+        double s = 0.0;
+        for (int k = 0; k < n; k++) s += MJ[i * n + k] * v[k];
+        w[i] = s;
+    }
+    double vx = Sc[0] * w[0] + Sc[1] * w[1] + Sc[2] * w[2];
+    double vy = Sc[3] * w[0] + Sc[4] * w[1] + Sc[5] * w[2];
+    if (mode == 0) {
+        memcpy(S, Sc, sizeof S);
+        sphere_S_dot(px, py, a, vx, vy, a_dot, Ox, Oy, Sdot);
+    } else {
+        sphere_S(pd[0], pd[1], pd[2], Ox, Oy, Sd);
+        sphere_S_dot(pd[0], pd[1], pd[2], vd[0], vd[1], vd[2], Ox, Oy, Sd_dot);
+        if (mode == 1) {
+            memcpy(S, Sd, sizeof S);
+            memcpy(Sdot, Sd_dot, sizeof Sdot);
+        } else {
+            double Sc_dot[9];
+            sphere_S_dot(px, py, a, vx, vy, a_dot, Ox, Oy, Sc_dot);
+            for (int i = 0; i < 9; i++) {
+                S[i] = 0.5 * (Sc[i] + Sd[i]);
+                Sdot[i] = 0.5 * (Sc_dot[i] + Sd_dot[i]);
+            }
+        }
+    }
+    mat3n(S, MJ, n, L);
+    mat3n(Sdot, MJ, n, Ld);
+    mat3n(S, MJd, n, T);
+    for (int i = 0; i < 3 * n; i++) Ld[i] += T[i];
+    double e[3] = {px - pd[0], py - pd[1], a - pd[2]};
+    double r[3] = {vx - vd[0], vy - vd[1], a_dot - vd[2]}, nu[3], nud[3];
+    for (int i = 0; i < 3; i++) {
+        nu[i] = vd[i] - (K[3 * i] * e[0] + K[3 * i + 1] * e[1] + K[3 * i + 2] * e[2]);
+        nud[i] = ad[i] - (K[3 * i] * r[0] + K[3 * i + 1] * r[1] + K[3 * i + 2] * r[2]);
+    }
+    int ok;
+    double *out = bout.buf;
+    double ratio = right_inverse_and_rate(L, Ld, nu, nud, n, par[2], out, out + n, &ok);
+    result = Py_BuildValue("(id)", !ok, ratio);
+done:
+    PyBuffer_Release(&bJ); PyBuffer_Release(&bJd); PyBuffer_Release(&bv); PyBuffer_Release(&bp);
+    PyBuffer_Release(&bpd); PyBuffer_Release(&bpdd); PyBuffer_Release(&bpddd);
+    PyBuffer_Release(&bM); PyBuffer_Release(&bK); PyBuffer_Release(&bpar);
+    PyBuffer_Release(&bout);
+    return result;
+}
+
 /* all_finite(a, b) -> bool: whether every entry of the float64 buffers a and b is finite
  * (vservo.kernels.all_finite: the per-step and per-tick checks of states and commands) */
 static PyObject *all_finite(PyObject *self, PyObject *args) {
@@ -1120,6 +1220,8 @@ static PyMethodDef methods[] = {
      "The accepted-step loop of EmbeddedRK; see the C source."},
     {"slotine_li_paper3r", slotine_li_paper3r, METH_VARARGS,
      "The paper 3R Slotine-Li regressor and update in one call; see the C source."},
+    {"calibrated_ibvs", calibrated_ibvs, METH_VARARGS,
+     "Classical IBVS with a believed camera; see the C source."},
     {"mrac_ibvs", mrac_ibvs, METH_VARARGS, "The direct MRAC kinematic loop; see the C source."},
     {"all_finite", all_finite, METH_VARARGS, "Whether two float64 buffers are finite."},
     {"in_view", in_view, METH_VARARGS, "The runner's per-step check, fast path; see the C source."},

@@ -48,11 +48,13 @@ from vservo.controllers.base import (
     KinematicController,
     KinematicInput,
     ParameterError,
+    SingularJacobianError,
     StateBlock,
     VelocityReference,
 )
 from vservo.controllers.gains import as_spd_matrix
 from vservo.controllers.ibvs_common import believed_beta, believed_camera, right_inverse_and_rate
+from vservo.kernels import compiled as kernels
 
 __all__ = ["INTERACTIONS", "CalibratedIBVS"]
 
@@ -149,6 +151,12 @@ class CalibratedIBVS(KinematicController):
         self.data_ = ctx.robot.new_data()
         self.M_ = self.beta_ * np.vstack([self.camera_.K_perp, self.camera_.K_z])
         self.O_ = tuple(self.camera_.principal_point.tolist())
+        self.kernel_args_ = (
+            np.ascontiguousarray(self.M_, dtype=float),
+            np.ascontiguousarray(self.K_k_, dtype=float),
+            np.array([*self.O_, tol]),
+            INTERACTIONS.index(self.interaction),
+        )
 
     def state_blocks(self) -> list[StateBlock]:
         return []
@@ -156,6 +164,45 @@ class CalibratedIBVS(KinematicController):
     def compute(
         self, t: float, x: np.ndarray, inp: KinematicInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
+        """The loop at ``(t, x, inp)``: the compiled kernel when it is built (the same
+        equations as :meth:`compute_reference`, held to it to 1e-9), else the reference."""
+        if kernels is None:
+            return self.compute_reference(t, x, inp)
+        kin = self.robot_.target_kinematics(
+            inp.q, inp.v, self.data_, jacobian=True, jacobian_dot=True
+        )
+        n = self.n_
+        out = np.empty(2 * n)
+        f64 = np.ascontiguousarray
+        M, K_k, par, mode = self.kernel_args_
+        singular, ratio = kernels.calibrated_ibvs(
+            f64(kin.J, dtype=float),
+            f64(kin.J_dot, dtype=float),
+            f64(inp.v, dtype=float),
+            f64(inp.p_xy, dtype=float),
+            inp.a,
+            inp.a_dot,
+            f64(inp.p_d, dtype=float),
+            f64(inp.p_d_dot, dtype=float),
+            f64(inp.p_d_ddot, dtype=float),
+            M,
+            K_k,
+            par,
+            mode,
+            out,
+            n,
+        )
+        if singular:
+            raise SingularJacobianError(
+                f"feature Jacobian model singular at t = {t:.4f} s "
+                f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
+            )
+        return VelocityReference(out[:n], out[n:]), np.zeros(0), {"jacobian_ratio": ratio}
+
+    def compute_reference(
+        self, t: float, x: np.ndarray, inp: KinematicInput
+    ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
+        """The loop's equations (module docs) in numpy: the kernel's specification."""
         kin = self.robot_.target_kinematics(
             inp.q, inp.v, self.data_, jacobian=True, jacobian_dot=True
         )
