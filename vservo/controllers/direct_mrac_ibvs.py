@@ -239,62 +239,59 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
     def compute_reference(
         self, t: float, x: np.ndarray, inp: KinematicInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
-        """The loop's equations (module docs) in Python floats: the kernel's specification."""
+        """The loop's equations (module docs) in numpy, as written there: the kernel's
+        specification (and the loop when the kernels are not built)."""
         p_f, th1, th2, theta_a = self.layout_.split(x)
-        fx, fy = p_f
         th_a = float(theta_a[0])
-        px, py = inp.p_xy.tolist()
         a, a_dot = float(inp.a), float(inp.a_dot)
-        pdx, pdy, pda = inp.p_d.tolist()
-        vdx, vdy, vda = inp.p_d_dot.tolist()
-        adx, ady, ada = inp.p_d_ddot.tolist()
-        Ox, Oy = self.O_
-        k, ka = self.k_xy_, self.k_a_
-        rf = self.rate_f_
+        p_d, p_d_dot, p_d_ddot = inp.p_d, inp.p_d_dot, inp.p_d_ddot
+        O_c = np.asarray(self.O_)
+        k_xy, k_a = self.k_xy_, self.k_a_
 
-        # filter, signals and control
-        fxd, fyd = rf * (px - fx), rf * (py - fy)
-        nux, nuy = vdx - k * (fx - pdx), vdy - k * (fy - pdy)
-        nux_d, nuy_d = adx - k * (fxd - vdx), ady - k * (fyd - vdy)
-        e_a = a - pda
-        nua = vda - ka * e_a
-        nua_d = ada - ka * (a_dot - vda)
-        g = th_a * nua / (2.0 * a)
-        cx, cy = (fx - Ox) * g, (fy - Oy) * g
-        w2 = np.array([nux, nuy, cx, cy])
+        # the filtered centroid ṗ_f = (p_xy − p_f)/τ_f and the reference models on it
+        p_f_dot = self.rate_f_ * (inp.p_xy - p_f)
+        nu_xy = p_d_dot[:2] - k_xy * (p_f - p_d[:2])
+        nu_xy_dot = p_d_ddot[:2] - k_xy * (p_f_dot - p_d_dot[:2])
+        e_a = a - p_d[2]
+        nu_a = p_d_dot[2] - k_a * e_a
+        nu_a_dot = p_d_ddot[2] - k_a * (a_dot - p_d_dot[2])
+
+        # depth law ż = −ϑ̂_a ν_a / (2 a^{3/2}); coupling c = (p_f − O_c) ϑ̂_a ν_a / (2 a)
+        g = th_a * nu_a / (2.0 * a)
+        c = (p_f - O_c) * g
+        z = -th_a * nu_a * a**-1.5 / 2.0
+        # triangular control: ω2 = [ν_xy; c], ū2 = ϑ̂2ᵀω2; ω1 = [ω2; ū2], ū1 = ϑ̂1ᵀω1
+        w2 = np.concatenate([nu_xy, c])
         u2 = float(th2 @ w2)
-        w1 = np.array([nux, nuy, cx, cy, u2])
+        w1 = np.append(w2, u2)
         u1 = float(th1 @ w1)
-        z_cmd = -th_a * nua * a**-1.5 / 2.0
 
-        # adaptation (measured e_xy) and depth law
-        ex, ey = px - pdx, py - pdy
-        th1_dot = -ex * (self.gamma1_ @ w1)
-        th2_dot = -ey * (self.gamma2_ @ w2)
-        th_a_dot = -self.gamma_a_ * e_a * nua
-        x_dot = np.empty(12)
-        x_dot[0], x_dot[1] = fxd, fyd
-        x_dot[2:7] = th1_dot
-        x_dot[7:11] = th2_dot
-        x_dot[11] = th_a_dot
+        # adaptation on the measured e_xy: ϑ̂̇_i = −Γ_i e_i ω_i, ϑ̂̇_a = −γ_a e_a ν_a
+        e_xy = inp.p_xy - p_d[:2]
+        th1_dot = -e_xy[0] * (self.gamma1_ @ w1)
+        th2_dot = -e_xy[1] * (self.gamma2_ @ w2)
+        th_a_dot = -self.gamma_a_ * e_a * nu_a
+        x_dot = np.concatenate([p_f_dot, th1_dot, th2_dot, [th_a_dot]])
 
-        # rates of the control signals (all known)
-        g_d = (th_a_dot * nua + th_a * nua_d) / (2.0 * a) - g * a_dot / a
-        cx_d = fxd * g + (fx - Ox) * g_d
-        cy_d = fyd * g + (fy - Oy) * g_d
-        w2_d = np.array([nux_d, nuy_d, cx_d, cy_d])
-        u2_d = float(th2_dot @ w2 + th2 @ w2_d)
-        w1_d = np.array([nux_d, nuy_d, cx_d, cy_d, u2_d])
-        u1_d = float(th1_dot @ w1 + th1 @ w1_d)
-        z_cmd_d = (
-            -(th_a_dot * nua + th_a * nua_d) * a**-1.5 / 2.0 + 0.75 * th_a * nua * a**-2.5 * a_dot
+        # the control signals' rates, all known (no image velocity)
+        g_dot = (th_a_dot * nu_a + th_a * nu_a_dot) / (2.0 * a) - g * a_dot / a
+        c_dot = p_f_dot * g + (p_f - O_c) * g_dot
+        w2_dot = np.concatenate([nu_xy_dot, c_dot])
+        u2_dot = float(th2_dot @ w2 + th2 @ w2_dot)
+        w1_dot = np.append(w2_dot, u2_dot)
+        u1_dot = float(th1_dot @ w1 + th1 @ w1_dot)
+        z_dot = (
+            -(th_a_dot * nu_a + th_a * nu_a_dot) * a**-1.5 / 2.0
+            + 0.75 * th_a * nu_a * a**-2.5 * a_dot
         )
-        v_c, v_c_dot = self._cartesian((u1, u2), (u1_d, u2_d), z_cmd, z_cmd_d, a, a_dot)
+
+        # the Cartesian command and u = J⁺ v_c, u̇ = J⁺(v̇_c − J̇ u) (+ pseudo-inverse terms)
+        v_c, v_c_dot = self._cartesian((u1, u2), (u1_dot, u2_dot), z, z_dot, a, a_dot)
         kin = self.robot_.target_kinematics(
             inp.q, inp.v, self.data_, jacobian=True, jacobian_dot=True
         )
         u, u_dot, ratio = right_inverse_and_rate(
             kin.J, kin.J_dot, v_c, v_c_dot, t, self.singular_tol_
         )
-        diagnostics = {"jacobian_ratio": ratio, "e_f": np.array([fx - px, fy - py])}
+        diagnostics = {"jacobian_ratio": ratio, "e_f": p_f - inp.p_xy}
         return VelocityReference(u, u_dot), x_dot, diagnostics
