@@ -48,12 +48,17 @@ from vservo.controllers.base import (
     KinematicController,
     KinematicInput,
     ParameterError,
-    SingularJacobianError,
     StateBlock,
     VelocityReference,
 )
 from vservo.controllers.gains import as_spd_matrix
-from vservo.controllers.ibvs_common import believed_beta, believed_camera, right_inverse_and_rate
+from vservo.controllers.ibvs_common import (
+    believed_beta,
+    believed_camera,
+    kernel_feature_inputs,
+    right_inverse_and_rate,
+    singular_model_error,
+)
 from vservo.kernels import compiled as kernels
 
 __all__ = ["INTERACTIONS", "CalibratedIBVS"]
@@ -174,29 +179,17 @@ class CalibratedIBVS(KinematicController):
         n = self.n_
         out = np.empty(2 * n)
         f64 = np.ascontiguousarray
-        M, K_k, par, mode = self.kernel_args_
         singular, ratio = kernels.calibrated_ibvs(
             f64(kin.J, dtype=float),
             f64(kin.J_dot, dtype=float),
             f64(inp.v, dtype=float),
-            f64(inp.p_xy, dtype=float),
-            inp.a,
-            inp.a_dot,
-            f64(inp.p_d, dtype=float),
-            f64(inp.p_d_dot, dtype=float),
-            f64(inp.p_d_ddot, dtype=float),
-            M,
-            K_k,
-            par,
-            mode,
+            *kernel_feature_inputs(inp),
+            *self.kernel_args_,
             out,
             n,
         )
         if singular:
-            raise SingularJacobianError(
-                f"feature Jacobian model singular at t = {t:.4f} s "
-                f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
-            )
+            raise singular_model_error(t, ratio, self.singular_tol_)
         return VelocityReference(out[:n], out[n:]), np.zeros(0), {"jacobian_ratio": ratio}
 
     def compute_reference(

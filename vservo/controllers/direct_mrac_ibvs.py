@@ -53,13 +53,16 @@ from vservo.controllers.base import (
     KinematicController,
     KinematicInput,
     ParameterError,
-    SingularJacobianError,
     StateBlock,
     StateLayout,
     VelocityReference,
 )
 from vservo.controllers.gains import as_spd_matrix, as_vector
-from vservo.controllers.ibvs_common import right_inverse_and_rate
+from vservo.controllers.ibvs_common import (
+    kernel_feature_inputs,
+    right_inverse_and_rate,
+    singular_model_error,
+)
 from vservo.controllers.planar_camera import PlanarCameraMixin, planar_gain
 from vservo.kernels import compiled as kernels
 
@@ -217,22 +220,14 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
             f64(x, dtype=float),
             f64(kin.J, dtype=float),
             f64(kin.J_dot, dtype=float),
-            f64(inp.p_xy, dtype=float),
-            inp.a,
-            inp.a_dot,
-            f64(inp.p_d, dtype=float),
-            f64(inp.p_d_dot, dtype=float),
-            f64(inp.p_d_ddot, dtype=float),
+            *kernel_feature_inputs(inp),
             self.kernel_par_,
             *self.kernel_gains_,
             out,
             n,
         )
         if singular:
-            raise SingularJacobianError(
-                f"feature Jacobian model singular at t = {t:.4f} s "
-                f"(Hadamard ratio {ratio:.2e} < {self.singular_tol_:.0e})"
-            )
+            raise singular_model_error(t, ratio, self.singular_tol_)
         diagnostics = {"jacobian_ratio": ratio, "e_f": out[2 * n + 12 :]}
         return VelocityReference(out[:n], out[n : 2 * n]), out[2 * n : 2 * n + 12], diagnostics
 

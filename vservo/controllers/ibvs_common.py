@@ -79,6 +79,27 @@ def believed_beta(beta, radius, camera: Camera) -> float:
     return value
 
 
+def singular_model_error(t: float, ratio: float, tol: float) -> SingularJacobianError:
+    """The stop of a loop whose feature Jacobian model's Hadamard ratio fell below ``tol``."""
+    return SingularJacobianError(
+        f"feature Jacobian model singular at t = {t:.4f} s (Hadamard ratio {ratio:.2e} < {tol:.0e})"
+    )
+
+
+def kernel_feature_inputs(inp) -> tuple:
+    """``(p_xy, a, ȧ, p_d, ṗ_d, p̈_d)`` of a sphere loop's input as the planar-camera kernels
+    read them (C-contiguous float64 arrays, floats)."""
+    f64 = np.ascontiguousarray
+    return (
+        f64(inp.p_xy, dtype=float),
+        float(inp.a),
+        float(inp.a_dot),
+        f64(inp.p_d, dtype=float),
+        f64(inp.p_d_dot, dtype=float),
+        f64(inp.p_d_ddot, dtype=float),
+    )
+
+
 def right_inverse_and_rate(
     A: np.ndarray,
     A_dot: np.ndarray,
@@ -95,10 +116,7 @@ def right_inverse_and_rate(
     M = A if n == 3 else A @ A.T
     inv, ratio = inverse3(M)
     if not ratio >= tol:
-        raise SingularJacobianError(
-            f"feature Jacobian model singular at t = {t:.4f} s "
-            f"(Hadamard ratio {ratio:.2e} < {tol:.0e})"
-        )
+        raise singular_model_error(t, ratio, tol)
     if n == 3:
         u = matvec3(inv, *nu)
         r0, r1, r2 = (A_dot @ u).tolist()
