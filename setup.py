@@ -1,8 +1,8 @@
 """The one thing pyproject.toml cannot yet say stably: the optional C extension.
 
-``vservo._kernels`` (vservo/_kernels.c, plain C on the Python API) holds the compiled kernels of
-the built-in controllers. It is optional: without a C compiler the install still succeeds and
-the Python references run (vservo/kernels.py).
+``vservo._kernels`` (vservo/_kernels.c and vservo/_rigid_body.c, plain C on the Python API)
+holds the compiled kernels of the built-in controllers. It is optional: without a C compiler
+the install still succeeds and the Python references run (vservo/kernels.py).
 """
 
 from setuptools import Extension, setup
@@ -11,7 +11,7 @@ setup(
     ext_modules=[
         Extension(
             "vservo._kernels",
-            sources=["vservo/_kernels.c"],
+            sources=["vservo/_kernels.c", "vservo/_rigid_body.c"],
             optional=True,
             extra_compile_args=["-O2"],
         )

@@ -81,7 +81,9 @@ def test_adaptation_bandwidth_scales_the_update_by_the_loop_frequency(source, re
         M = robot.mass_matrix(q)
         omega2 = np.trace(np.linalg.solve(M, Y @ (0.5 * np.eye(reg.n_params)) @ Y.T))
         rho = 1.0 / (1.0 + omega2 / 40.0**2)
-        np.testing.assert_array_equal(tau1, tau0)  # the torque law is the paper's
+        # the torque law is the paper's (the plain arm's through the O(n) tree kernel, the
+        # bounded one's through the formed regressor: equal to rounding)
+        np.testing.assert_allclose(tau1, tau0, rtol=1e-12, atol=1e-12 * np.abs(tau0).max())
         np.testing.assert_allclose(diag["adaptation_scale"], rho, rtol=1e-10)
         np.testing.assert_allclose(rate1, rho * rate0, rtol=1e-10, atol=1e-14)
         rhos.append(rho)

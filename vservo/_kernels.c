@@ -1215,7 +1215,12 @@ done:
     return result;
 }
 
+/* in _rigid_body.c */
+PyObject *slotine_li_tree(PyObject *self, PyObject *args);
+
 static PyMethodDef methods[] = {
+    {"slotine_li_tree", slotine_li_tree, METH_VARARGS,
+     "Slotine-Li on a tree of 1-DoF joints, no regressor formed; see _rigid_body.c."},
     {"erk_integrate", erk_integrate, METH_VARARGS,
      "The accepted-step loop of EmbeddedRK; see the C source."},
     {"slotine_li_paper3r", slotine_li_paper3r, METH_VARARGS,

@@ -103,6 +103,12 @@ class SlotineLiAdaptive(DynamicController):
             full = self.regressor_._full if base else self.regressor_
             columns = self.regressor_.independent_columns if base else []
             self.polarized_ = (full, np.ascontiguousarray(columns, dtype=np.int64))
+        # a tree of 1-DoF joints: Y â and Yᵀσ in O(n) without Y (vservo/_rigid_body.c),
+        # which takes a diagonal Γ_d as its diagonal
+        self.tree_ = None if self.polarized_ is None else self.polarized_[0].tree
+        G = self.gamma_d_
+        diagonal = not np.any(G - np.diag(np.diag(G)))
+        self.gamma_kernel_ = np.ascontiguousarray(np.diag(G)) if diagonal else G
         self.omega2_max_ = None
         self.kernel_ready_ = False  # kernel_step applies (set below)
         if self.adaptation_bandwidth is not None:
@@ -135,7 +141,7 @@ class SlotineLiAdaptive(DynamicController):
             f64 = np.ascontiguousarray
             q, v, u = f64(inp.q, dtype=float), f64(inp.v, dtype=float), f64(inp.u, dtype=float)
             tau, a_d_dot = np.empty(q.size), np.empty(x.size)
-            if self.paper3r_kernel_:  # its kernel writes σ and needs no half-velocities
+            if self.paper3r_kernel_ or self.tree_ is not None:  # their kernels write σ
                 sigma, halves = np.empty(q.size), (_NONE, _NONE)
             else:
                 sigma, halves = v - u, (0.5 * (v + u), 0.5 * (v - u))
@@ -184,14 +190,20 @@ class SlotineLiAdaptive(DynamicController):
         bound buffers before each call. Only when :attr:`kernel_ready_`.
 
         ``u`` [rad/s], ``u_dot`` [rad/s²], ``sigma = v − u``, ``half_sum = (v + u)/2`` and
-        ``half_difference = (v − u)/2`` [rad/s] are read at each call (the paper 3R's kernel
-        writes σ itself); ``tau`` [N·m] and ``â̇_d`` are written. Every array is float64 and
-        C-contiguous.
+        ``half_difference = (v − u)/2`` [rad/s] are read at each call (the paper 3R's kernel and
+        the tree kernel write σ themselves); ``tau`` [N·m] and ``â̇_d`` are written. Every array
+        is float64 and C-contiguous.
         """
         K_D, gamma = self.K_D_, self.gamma_d_
         if self.paper3r_kernel_:  # the regressor and (21)-(22) in one call
             return functools.partial(kernels.slotine_li_paper3r, u, u_dot, K_D, gamma, tau, sigma)
-        full, columns = self.polarized_  # Y's two polarized terms and its columns, to C
+        full, columns = self.polarized_
+        if self.tree_ is not None:  # Y â and Yᵀσ in one O(n) pass, σ written
+            return functools.partial(
+                kernels.slotine_li_tree, self.tree_, columns, u, u_dot, K_D, self.gamma_kernel_,
+                tau, sigma,
+            )  # fmt: skip
+        # Y's two polarized terms and its columns, to C
         Y_g, Y_0, zero = full.polarized_functions()
         update = functools.partial(kernels.slotine_li, columns, sigma, K_D, gamma, tau)
 

@@ -43,6 +43,7 @@ __all__ = [
     "DynamicRegressor",
     "FullInertial",
     "Paper3RDynamics",
+    "kinematic_tree",
     "make_dynamic_regressor",
 ]
 
@@ -92,6 +93,43 @@ class DynamicRegressor(ABC):
         ValueError
             The robot cannot be represented: different kinematics or structure.
         """
+
+
+_REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
+_PRISMATIC = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
+TREE_RECORD = 18
+"""Numbers per joint in :func:`kinematic_tree` (as ``TREE_RECORD`` in vservo/_rigid_body.c)."""
+
+
+def kinematic_tree(model: pin.Model) -> np.ndarray | None:
+    """The model's geometry packed for the compiled Slotine-Li kernel ``slotine_li_tree``
+    (vservo/_rigid_body.c), or None when it has a joint that kernel does not know.
+
+    Layout (float64): ``[n, g_x, g_y, g_z]`` (the gravity [m/s²]), then per joint ``i = 1…n``
+    (parents first): ``[parent, kind, idx_v, axis (3), R0 (9, row-major), p0 (3)]`` with
+    ``kind`` 0 for a revolute joint (about the unit ``axis``, in the joint's frame) and 1 for a
+    prismatic one (along it), ``(R0, p0)`` its placement in the parent joint's frame at
+    ``q = 0`` [m]. Known joints: revolute and prismatic, axis-aligned or not (what a URDF's
+    ``revolute``/``prismatic`` joints become); anything else (a continuous joint's ``(cos,
+    sin)`` pair, a spherical joint...) returns None and the caller keeps Pinocchio's regressor.
+    """
+    if np.any(model.gravity.angular != 0.0):
+        return None
+    out = [float(model.njoints - 1), *model.gravity.linear]
+    q = pin.neutral(model)
+    for i in range(1, model.njoints):
+        joint = model.joints[i]
+        kind = joint.shortname()
+        if kind not in _REVOLUTE | _PRISMATIC or joint.nv != 1 or joint.nq != 1:
+            return None
+        joint_data = joint.createData()
+        joint.calc(joint_data, q)  # S is constant for these joints: [v; w] per unit rate
+        S = np.asarray(joint_data.S).ravel()
+        axis = S[3:] if kind in _REVOLUTE else S[:3]
+        placement = model.jointPlacements[i]
+        out += [model.parents[i], 0.0 if kind in _REVOLUTE else 1.0, joint.idx_v, *axis]
+        out += [*placement.rotation.ravel(), *placement.translation]
+    return np.array(out, dtype=float)
 
 
 def _standard_parameters(robot: Robot) -> np.ndarray:
@@ -157,11 +195,19 @@ class FullInertial(DynamicRegressor):
     ----------
     robot : Robot
         The (nominal) robot whose kinematics define the regressor.
+
+    Attributes
+    ----------
+    tree : ndarray or None
+        The robot's geometry for the compiled Slotine-Li kernel, which takes ``Y a`` and
+        ``Yᵀ σ`` in O(n) without forming ``Y`` (:func:`kinematic_tree`; None for a joint it
+        does not know).
     """
 
     def __init__(self, robot: Robot) -> None:
         self.robot = robot
         model = robot.model
+        self.tree = kinematic_tree(model)
         self._model = model
         self._data = robot.new_data()
         self._model_no_gravity = model.copy()

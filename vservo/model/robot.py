@@ -40,9 +40,17 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 TARGET_FRAME = "vservo_target"
 
 
-def _skew(w: np.ndarray) -> np.ndarray:
-    """``[w]×``, the cross-product matrix: ``[w]× x = w × x``."""
-    return np.array(((0.0, -w[2], w[1]), (w[2], 0.0, -w[0]), (-w[1], w[0], 0.0)))
+_skew = pin.skew
+"""``[w]×``, the cross-product matrix: ``[w]× x = w × x`` (Pinocchio's: ≈ 0.7 µs against ≈ 5 µs
+for a numpy array built in Python)."""
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` for 3-vectors, the same floating-point operations as ``np.cross`` (whose axis
+    handling costs ≈ 60 µs a call where a numpy add costs 1 µs)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
 def _locked_q(source: str, name: str, joint: pin.JointModel, value) -> np.ndarray:
@@ -510,9 +518,10 @@ class Robot:
     def _relative_kinematics(self, q, v, data, frame_id, jacobian, jacobian_dot):
         """:meth:`target_kinematics` relative to the frame ``frame_id`` (its docstring)."""
         model, tid = self.model, self.target_frame_id
-        if jacobian_dot:
+        if jacobian_dot:  # its forward pass leaves the placements and velocities too
             pin.computeJointJacobiansTimeVariation(model, data, q, v)
-        pin.forwardKinematics(model, data, q, v)
+        else:
+            pin.forwardKinematics(model, data, q, v)
         if jacobian and not jacobian_dot:
             pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacement(model, data, frame_id)
@@ -524,7 +533,7 @@ class Robot:
         p_dot = pin.getFrameVelocity(model, data, tid, _LWA).linear
         d_dot = p_dot - v_F
         r = R.T @ d
-        r_dot = R.T @ (d_dot - np.cross(w_F, d))
+        r_dot = R.T @ (d_dot - _cross(w_F, d))
         J_r = J_r_dot = None
         if jacobian or jacobian_dot:
             JF = pin.getFrameJacobian(model, data, frame_id, _LWA)

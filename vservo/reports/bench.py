@@ -65,20 +65,26 @@ def rhs_cost_us(runner: CascadeRunner, calls: int = 2000, repeats: int = 7) -> f
 
 
 def pinocchio_floor_us(runner: CascadeRunner, generic: bool, calls=2000, repeats=7) -> float:
-    """Cost of the Pinocchio calls one rhs makes: plant FK + ABA (+ J, J̇, 2 regressors)."""
+    """Cost of the Pinocchio calls one rhs makes: the target's placement and velocity, ABA;
+    generic (camera-only IBVS with Slotine-Li on a tree of 1-DoF joints): the placement, J and
+    J̇ from one pass instead of forward kinematics (Slotine-Li makes no Pinocchio call)."""
     robot, data = runner.plant, runner.plant.new_data()
     model, fid = robot.model, robot.target_frame_id
     n = robot.n
     q, v, a = runner.q0, np.full(n, 0.1), np.zeros(n)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
     def calls_once() -> None:
-        pin.forwardKinematics(model, data, q, v)
-        pin.updateFramePlacement(model, data, fid)
-        pin.aba(model, data, q, v, a)
         if generic:
             pin.computeJointJacobiansTimeVariation(model, data, q, v)
-            pin.computeJointTorqueRegressor(model, data, q, v, a)
-            pin.computeJointTorqueRegressor(model, data, q, v, a)
+            pin.updateFramePlacement(model, data, fid)
+            pin.getFrameJacobian(model, data, fid, lwa)
+            pin.getFrameJacobianTimeVariation(model, data, fid, lwa)
+        else:
+            pin.forwardKinematics(model, data, q, v)
+            pin.updateFramePlacement(model, data, fid)
+        pin.getFrameVelocity(model, data, fid, lwa)
+        pin.aba(model, data, q, v, a)
 
     return _median_call_us(calls_once, calls, repeats)
 
