@@ -183,6 +183,53 @@ def test_a_lagged_kinematic_loop_runs_on_the_encoders_of_t_minus_L():
     np.testing.assert_allclose(cmds[0].u, ref0.u + lag * ref0.u_dot, rtol=1e-12)
 
 
+@pytest.mark.parametrize("config", ["paper_3r.yaml", "panda_camera_only.yaml"])
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"integration": "rk4"}, {"lag": 0.0025}, {"prediction": True, "lag": 0.001}],
+    ids=["euler", "rk4", "lag", "lag+prediction"],
+)
+def test_the_bound_tick_is_the_loops_compute_bit_for_bit(config, options):
+    """The built-in indirect IBVS + Slotine-Li tick runs through its kernels bound once
+    (DigitalController._bind_evaluate); every output equals the loops' compute to the bit."""
+    data, label = load_yaml(config)
+    exp = experiment_from_dict(data, label)
+    runner = exp.runner()
+    n = exp.plant.n
+    nk = runner._sk.stop - runner._sk.start
+    x0 = runner.initial_state()[2 * n :]
+    bound = DigitalController(runner, x0, nk, 1000.0, **options)
+    plain = DigitalController(runner, x0, nk, 1000.0, **options)
+    assert "_evaluate" in vars(bound)  # the bound path is on
+    del plain._evaluate  # the loops' compute
+    rng = np.random.default_rng(4)
+    qs = [exp.q0 + 0.003 * k * rng.normal(size=n) for k in range(8)]
+    frame_time = 0.0 if options.get("prediction") else None
+    for a, b in zip(
+        _ticks(bound, exp, qs, None, frame_time),
+        _ticks(plain, exp, qs, None, frame_time),
+        strict=True,
+    ):
+        for field in ("u", "u_dot", "tau_cmd", "tau", "x", "p"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+        assert a.kinematic_diagnostics.keys() == b.kinematic_diagnostics.keys()
+        for key, value in a.kinematic_diagnostics.items():
+            np.testing.assert_array_equal(value, b.kinematic_diagnostics[key], err_msg=key)
+        np.testing.assert_array_equal(
+            a.dynamic_diagnostics["sigma"], b.dynamic_diagnostics["sigma"]
+        )
+    np.testing.assert_array_equal(bound.x, plain.x)
+
+
+def test_the_bound_tick_is_off_for_another_loop_or_option():
+    exp = paper()
+    runner = exp.runner()
+    assert "_evaluate" in vars(DigitalController(runner, runner.initial_state()[6:], 8, 1000.0))
+    runner.dynamic.adaptation_bandwidth = 300.0  # outside the Slotine-Li kernel step
+    runner.dynamic.configure(ControllerContext(exp.nominal))
+    assert "_evaluate" not in vars(DigitalController(runner, runner.initial_state()[6:], 8, 1000.0))
+
+
 def test_prediction_leaves_a_fresh_frame_and_moves_an_old_one_by_the_model():
     exp = paper()
     runner = exp.runner()

@@ -25,6 +25,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TextIO
 
@@ -477,7 +478,173 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return _visualize(args, result)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _run_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", nargs="?", help="experiment YAML (default: paper_3r)")
+    parser.add_argument("--out", help="result folder (default: runs/<name>-<timestamp>)")
+    parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    parser.add_argument("--plot", action="store_true", help="write the paper's Figs. 1-4 as PNG")
+    parser.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    parser.add_argument(
+        "--integrator",
+        choices=("rk4", "adaptive"),
+        help="override simulation.integrator (with its defaults)",
+    )
+    parser.add_argument(
+        "--dt", type=float, help="RK4 step [s] (default 1 ms with --integrator rk4)"
+    )
+    _add_set_argument(parser)
+    _add_viz_arguments(parser)
+    parser.set_defaults(func=_cmd_run)
+
+
+def _replay_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("result", help="result folder (with result.npz and summary.json)")
+    _add_viz_arguments(parser)
+    parser.set_defaults(func=_cmd_replay)
+
+
+def _bench_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions, no reference")
+    parser.set_defaults(func=_cmd_bench)
+
+
+def _compare_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", help="comparison YAML (e.g. compare_paper.yaml)")
+    parser.add_argument("--out", help="output folder (default: runs/<name>-<timestamp>)")
+    parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    parser.add_argument(
+        "--workers",
+        type=_worker_count,
+        default=1,
+        help="run variants on N local Dask workers (default 1: one after another, in-process, "
+        "so wall times do not include contention)",
+    )
+    parser.add_argument("--scheduler", help="address of an existing Dask scheduler")
+    parser.add_argument("--no-plot", action="store_true", help="skip the overlay plot")
+    parser.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    _add_set_argument(parser, "of every variant")
+    parser.set_defaults(func=_cmd_compare)
+
+
+def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", help="sweep YAML (e.g. sweep_misalignment.yaml)")
+    parser.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
+    parser.add_argument(
+        "--workers",
+        type=_worker_count,
+        help="local worker processes (default: one per core; 0: no Dask)",
+    )
+    parser.add_argument("--scheduler", help="address of an existing Dask scheduler")
+    parser.add_argument("--force", action="store_true", help="discard a previous sweep in --out")
+    parser.add_argument("--retry-failed", action="store_true", help="redo runs that failed")
+    parser.add_argument("--no-plot", action="store_true", help="skip the plots")
+    parser.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    _add_set_argument(parser, "of every variant (part of the sweep's config hash)")
+    parser.set_defaults(func=_cmd_sweep)
+
+
+def _list_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "what",
+        nargs="?",
+        choices=("all", "controllers", "parameterizations", "robots", "configs"),
+        help="one section only (default: all)",
+    )
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="load every robot and mark the usable arms (fixed base or lockable to one)",
+    )
+    parser.set_defaults(func=_cmd_list)
+
+
+def _inspect_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", nargs="?", help="experiment YAML (default: the paper's)")
+    _add_set_argument(parser)
+    parser.set_defaults(func=_cmd_inspect)
+
+
+def _init_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("robot", help="example-robot-data name, shipped robot or URDF path")
+    parser.add_argument("--out", default="experiment.yaml", help="YAML to write")
+    parser.add_argument("--target-frame", help="frame carrying the sphere (default: the last)")
+    parser.add_argument("--force", action="store_true", help="overwrite --out")
+    parser.set_defaults(func=_cmd_init)
+
+
+SUBCOMMANDS: dict[str, tuple[dict[str, str], Callable[[argparse.ArgumentParser], None]]] = {
+    "run": (
+        dict(
+            help="run an experiment (default: the paper scenario)",
+            description="Run an experiment file. With no CONFIG, the shipped paper scenario.",
+        ),
+        _run_arguments,
+    ),
+    "replay": (
+        dict(
+            help="replay a saved result: live Meshcat viewer (--viz) or HTML file (--html)",
+            description="Replay a result folder written by 'vservo run' (result.npz + "
+            "summary.json).",
+        ),
+        _replay_arguments,
+    ),
+    "bench": (
+        dict(help="print the speed figures: rhs cost, wall time per integrator"),
+        _bench_arguments,
+    ),
+    "compare": (
+        dict(
+            help="run a comparison of controller variants (table, CSV, overlay plots)",
+            description="Run every variant of a comparison file on the same time grid.",
+        ),
+        _compare_arguments,
+    ),
+    "sweep": (
+        dict(
+            help="run a parameter sweep on Dask (resumable)",
+            description="Run a sweep file on a local Dask cluster or an existing scheduler. "
+            "Rerunning the same command resumes an interrupted sweep.",
+        ),
+        _sweep_arguments,
+    ),
+    "list": (
+        dict(
+            help="list controllers, parameterizations, robots and shipped configs",
+            description="List what a config can name: controllers per loop (with their "
+            "parameters and defaults), kinematic parameterizations, dynamic regressors, robots, "
+            "shipped configs.",
+        ),
+        _list_arguments,
+    ),
+    "inspect": (
+        dict(
+            help="what an experiment starts from: features, priors vs truth, Ĵ*(0), masses",
+            description="Report an experiment at t = 0 without running it: the initial features "
+            "and whether the target is in view, the reference's start, each estimated vector's "
+            "prior and true values with the names of the run's own basis, the Hadamard ratio of "
+            "Ĵ*(0), and the nominal mass-matrix diagonal.",
+        ),
+        _inspect_arguments,
+    ),
+    "init": (
+        dict(
+            help="write a working starter experiment for an arm (a name or a URDF)",
+            description="Write a commented starter experiment for a fixed-base arm: a dexterous "
+            "q0, a camera that sees the target, a reference starting at the first image, priors "
+            "by meaning and per-joint gains from the arm's mass matrix. Robots: `vservo list "
+            "robots` or a URDF path.",
+        ),
+        _init_arguments,
+    ),
+}
+"""The subcommands: ``add_parser`` keywords and the function adding the arguments."""
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``vservo`` parser. When ``argv`` starts with a subcommand, only that one is built:
+    argparse's construction is a tenth of a short run's start-up (≈ 5 ms a subcommand on a slow
+    VM, mostly gettext look-ups); otherwise every one, for the top-level help and choices."""
     parser = argparse.ArgumentParser(
         prog="vservo",
         description="Adaptive visual servoing of robot arms: run experiments from YAML.",
@@ -486,121 +653,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--version", action="version", version=f"vservo {__version__}", help="print the version"
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser(
-        "run",
-        help="run an experiment (default: the paper scenario)",
-        description="Run an experiment file. With no CONFIG, the shipped paper scenario.",
-    )
-    run.add_argument("config", nargs="?", help="experiment YAML (default: paper_3r)")
-    run.add_argument("--out", help="result folder (default: runs/<name>-<timestamp>)")
-    run.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    run.add_argument("--plot", action="store_true", help="write the paper's Figs. 1-4 as PNG")
-    run.add_argument("--quiet", action="store_true", help="no progress and no summary")
-    run.add_argument(
-        "--integrator",
-        choices=("rk4", "adaptive"),
-        help="override simulation.integrator (with its defaults)",
-    )
-    run.add_argument("--dt", type=float, help="RK4 step [s] (default 1 ms with --integrator rk4)")
-    _add_set_argument(run)
-    _add_viz_arguments(run)
-    run.set_defaults(func=_cmd_run)
-    replay = sub.add_parser(
-        "replay",
-        help="replay a saved result: live Meshcat viewer (--viz) or HTML file (--html)",
-        description="Replay a result folder written by 'vservo run' (result.npz + summary.json).",
-    )
-    replay.add_argument("result", help="result folder (with result.npz and summary.json)")
-    _add_viz_arguments(replay)
-    replay.set_defaults(func=_cmd_replay)
-    bench = sub.add_parser(
-        "bench", help="print the speed figures: rhs cost, wall time per integrator"
-    )
-    bench.add_argument("--quick", action="store_true", help="fewer repetitions, no reference")
-    bench.set_defaults(func=_cmd_bench)
-    compare = sub.add_parser(
-        "compare",
-        help="run a comparison of controller variants (table, CSV, overlay plots)",
-        description="Run every variant of a comparison file on the same time grid.",
-    )
-    compare.add_argument("config", help="comparison YAML (e.g. compare_paper.yaml)")
-    compare.add_argument("--out", help="output folder (default: runs/<name>-<timestamp>)")
-    compare.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    compare.add_argument(
-        "--workers",
-        type=_worker_count,
-        default=1,
-        help="run variants on N local Dask workers (default 1: one after another, in-process, "
-        "so wall times do not include contention)",
-    )
-    compare.add_argument("--scheduler", help="address of an existing Dask scheduler")
-    compare.add_argument("--no-plot", action="store_true", help="skip the overlay plot")
-    compare.add_argument("--quiet", action="store_true", help="no progress and no summary")
-    _add_set_argument(compare, "of every variant")
-    compare.set_defaults(func=_cmd_compare)
-    sweep = sub.add_parser(
-        "sweep",
-        help="run a parameter sweep on Dask (resumable)",
-        description="Run a sweep file on a local Dask cluster or an existing scheduler. "
-        "Rerunning the same command resumes an interrupted sweep.",
-    )
-    sweep.add_argument("config", help="sweep YAML (e.g. sweep_misalignment.yaml)")
-    sweep.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
-    sweep.add_argument(
-        "--workers",
-        type=_worker_count,
-        help="local worker processes (default: one per core; 0: no Dask)",
-    )
-    sweep.add_argument("--scheduler", help="address of an existing Dask scheduler")
-    sweep.add_argument("--force", action="store_true", help="discard a previous sweep in --out")
-    sweep.add_argument("--retry-failed", action="store_true", help="redo runs that failed")
-    sweep.add_argument("--no-plot", action="store_true", help="skip the plots")
-    sweep.add_argument("--quiet", action="store_true", help="no progress and no summary")
-    _add_set_argument(sweep, "of every variant (part of the sweep's config hash)")
-    sweep.set_defaults(func=_cmd_sweep)
-    listing = sub.add_parser(
-        "list",
-        help="list controllers, parameterizations, robots and shipped configs",
-        description="List what a config can name: controllers per loop (with their parameters "
-        "and defaults), kinematic parameterizations, dynamic regressors, robots, shipped configs.",
-    )
-    listing.add_argument(
-        "what",
-        nargs="?",
-        choices=("all", "controllers", "parameterizations", "robots", "configs"),
-        help="one section only (default: all)",
-    )
-    listing.add_argument("--json", action="store_true", help="machine-readable output")
-    listing.add_argument(
-        "--check",
-        action="store_true",
-        help="load every robot and mark the usable arms (fixed base or lockable to one)",
-    )
-    listing.set_defaults(func=_cmd_list)
-    inspect = sub.add_parser(
-        "inspect",
-        help="what an experiment starts from: features, priors vs truth, Ĵ*(0), masses",
-        description="Report an experiment at t = 0 without running it: the initial features and "
-        "whether the target is in view, the reference's start, each estimated vector's prior and "
-        "true values with the names of the run's own basis, the Hadamard ratio of Ĵ*(0), and "
-        "the nominal mass-matrix diagonal.",
-    )
-    inspect.add_argument("config", nargs="?", help="experiment YAML (default: the paper's)")
-    _add_set_argument(inspect)
-    inspect.set_defaults(func=_cmd_inspect)
-    init = sub.add_parser(
-        "init",
-        help="write a working starter experiment for an arm (a name or a URDF)",
-        description="Write a commented starter experiment for a fixed-base arm: a dexterous "
-        "q0, a camera that sees the target, a reference starting at the first image, priors "
-        "by meaning and per-joint gains from the arm's mass matrix. Robots: `vservo list "
-        "robots` or a URDF path.",
-    )
-    init.add_argument("robot", help="example-robot-data name, shipped robot or URDF path")
-    init.add_argument("--out", default="experiment.yaml", help="YAML to write")
-    init.add_argument("--target-frame", help="frame carrying the sphere (default: the last)")
-    init.add_argument("--force", action="store_true", help="overwrite --out")
-    init.set_defaults(func=_cmd_init)
+    names = [argv[0]] if argv and argv[0] in SUBCOMMANDS else list(SUBCOMMANDS)
+    for name in names:
+        keywords, add_arguments = SUBCOMMANDS[name]
+        add_arguments(sub.add_parser(name, **keywords))
     return parser
 
 
@@ -611,7 +667,8 @@ def _terminate(signum: int, frame: object) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``vservo`` console script."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(argv).parse_args(argv)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _terminate)
     try:

@@ -76,9 +76,8 @@ def _vector(name: str, value: ArrayLike, key: str) -> np.ndarray:
     return v
 
 
-def _skew(w: np.ndarray) -> np.ndarray:
-    """``[w]_×`` with ``[w]_× u = w × u``."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+_skew = pin.skew
+"""``[w]_×`` with ``[w]_× u = w × u`` (Pinocchio's: ≈ 0.7 µs, a numpy array built in Python ≈ 5)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,13 +229,14 @@ class View:
         pin.forwardKinematics(model, data, q, v)
         if jacobian:
             pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
+        pin.updateFramePlacement(model, data, self.camera_fid)  # these two, not every frame
+        pin.updateFramePlacement(model, data, self.target_fid)
         cam, tgt = data.oMf[self.camera_fid], data.oMf[self.target_fid]
         R_c, c = self.camera_pose(data)
         arm_c = cam.rotation @ self.camera.position  # camera centre − frame origin (world)
         vel_c = pin.getFrameVelocity(model, data, self.camera_fid, _LWA)
         w_c = vel_c.angular
-        W_c = _skew(w_c)  # w_c × · (np.cross costs ~15 µs a call)
+        W_c = _skew(w_c)  # w_c × · (np.cross costs 15-60 µs a call)
         c_dot = vel_c.linear + W_c @ arm_c
         arms_t = self.points_in_frame @ tgt.rotation.T  # p_i − o_t (world)
         p = tgt.translation + arms_t
