@@ -464,3 +464,28 @@ def test_a_bad_set_is_a_one_line_usage_error(work: Path, item: str, message: str
     proc = vservo("run", "short.yaml", "--quiet", "--out", str(never), "--set", item, cwd=work)
     assert message in assert_one_error_line(proc)
     assert not never.exists()
+
+
+def test_a_short_paper_run_loads_only_what_it_uses(tmp_path) -> None:
+    """Start-up: a paper run imports neither numpy.random, importlib.metadata, Dask,
+    matplotlib nor meshcat, and builds the parser of its own subcommand only."""
+    code = (
+        "import json, sys, argparse\n"
+        "built = []\n"
+        "init = argparse.ArgumentParser.__init__\n"
+        "def spy(self, *a, **k):\n"
+        "    built.append(k.get('prog'))\n"
+        "    init(self, *a, **k)\n"
+        "argparse.ArgumentParser.__init__ = spy\n"
+        "from vservo.cli import main\n"
+        f"code = main(['run', '--set', 'simulation.duration=0.01', '--quiet', '--out', "
+        f"{str(tmp_path / 'run')!r}])\n"
+        "heavy = ('numpy.random', 'importlib.metadata', 'dask', 'matplotlib', 'meshcat')\n"
+        "print(json.dumps([code, [m for m in heavy if m in sys.modules], built]))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    ).stdout
+    code, loaded, built = json.loads(out.splitlines()[-1])
+    assert code == 0 and loaded == []
+    assert built == ["vservo", "vservo run"]

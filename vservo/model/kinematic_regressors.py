@@ -441,6 +441,11 @@ class CameraGeometry(KinematicRegressor):
         return base[:2].ravel(), base[2]
 
 
+_GENERIC_3R = ((0.7, -1.1, 2.3), (-2.4, 0.4, -0.9), (1.9, 2.8, -2.2))
+"""Three generic configurations [rad] for the paper-3R structure check (fixed numbers, not
+draws: importing ``numpy.random`` costs ≈ 13 ms of a short run's start-up)."""
+
+
 class Paper3R(KinematicRegressor):
     """The paper's 3R arm: 4 planar + 2 depth parameters, closed form (docs/math.md §2(iii)).
 
@@ -504,9 +509,7 @@ class Paper3R(KinematicRegressor):
             )
         l2 = float(np.linalg.norm(model.jointPlacements[3].translation))
         l3 = float(np.linalg.norm(model.frames[robot.target_frame_id].placement.translation))
-        rng = np.random.default_rng(0)
-        for _ in range(3):
-            q1, q2, q3 = rng.uniform(-np.pi, np.pi, 3)
+        for q1, q2, q3 in _GENERIC_3R:
             reach = l2 * math.cos(q2) + l3 * math.cos(q2 + q3)
             expected = [
                 math.cos(q1) * reach,
