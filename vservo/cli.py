@@ -642,9 +642,9 @@ SUBCOMMANDS: dict[str, tuple[dict[str, str], Callable[[argparse.ArgumentParser],
 
 
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
-    """The ``vservo`` parser. When ``argv`` starts with a subcommand, only that one is built:
-    argparse's construction is a tenth of a short run's start-up (≈ 5 ms a subcommand on a slow
-    VM, mostly gettext look-ups); otherwise every one, for the top-level help and choices."""
+    """The ``vservo`` parser. When ``argv`` starts with a subcommand, only that one is built
+    (all eight cost ≈ 11 ms on a slow VM, mostly argparse's gettext look-ups; one ≈ 5 ms);
+    otherwise every one, for the top-level help and its choices."""
     parser = argparse.ArgumentParser(
         prog="vservo",
         description="Adaptive visual servoing of robot arms: run experiments from YAML.",
