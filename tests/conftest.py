@@ -1,4 +1,4 @@
-"""Test-session set-up: the browser the viz tests drive.
+"""Test-session set-up: the browser the viz tests drive, and the shipped arms.
 
 The browser tests (``tests/test_viz_*.py``) need Debian's ``chromium`` (never Playwright's
 own download). So that the README's test command works on a fresh Debian machine, a session
@@ -13,6 +13,10 @@ import os
 import shutil
 import subprocess
 import sys
+
+import pytest
+
+from vservo.model.robot import Robot
 
 CHROMIUM = "/usr/bin/chromium"
 
@@ -31,3 +35,18 @@ def pytest_collection_finish(session) -> None:
     can_install = hasattr(os, "geteuid") and os.geteuid() == 0 and shutil.which("apt-get")
     if wants_browser and not os.path.exists(CHROMIUM) and can_install:
         _install_chromium()
+
+
+@pytest.fixture(scope="session")
+def robots() -> dict[str, Robot]:
+    """The UR5, the Panda (fingers locked) and the paper 3R, loaded once (robots are
+    immutable)."""
+    return {
+        "ur5": Robot.load("ur5"),
+        "panda": Robot.load(
+            "panda",
+            target_frame="panda_hand",
+            locked_joints=["panda_finger_joint1", "panda_finger_joint2"],
+        ),
+        "paper_3r": Robot.load("paper_3r"),
+    }

@@ -22,19 +22,6 @@ BASE_COUNTS = {"ur5": 36, "panda": 43, "paper_3r": 15}
 
 
 @pytest.fixture(scope="module")
-def robots() -> dict[str, Robot]:
-    return {
-        "ur5": Robot.load("ur5"),
-        "panda": Robot.load(
-            "panda",
-            target_frame="panda_hand",
-            locked_joints=["panda_finger_joint1", "panda_finger_joint2"],
-        ),
-        "paper_3r": Robot.load("paper_3r"),
-    }
-
-
-@pytest.fixture(scope="module")
 def base(robots) -> dict[str, BaseParameters]:
     return {name: BaseParameters(robot) for name, robot in robots.items()}
 

@@ -23,19 +23,6 @@ F_PAPER = 581.816
 BETA = 0.1
 
 
-@pytest.fixture(scope="module")
-def robots() -> dict[str, Robot]:
-    return {
-        "ur5": Robot.load("ur5"),
-        "panda": Robot.load(
-            "panda",
-            target_frame="panda_hand",
-            locked_joints=["panda_finger_joint1", "panda_finger_joint2"],
-        ),
-        "paper_3r": Robot.load("paper_3r"),
-    }
-
-
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
     Q, R = np.linalg.qr(rng.standard_normal((3, 3)))
     Q = Q * np.sign(np.diag(R))

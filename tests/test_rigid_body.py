@@ -56,17 +56,9 @@ def _branching_tree() -> pin.Model:
 
 
 @pytest.fixture(scope="module")
-def robots() -> dict[str, Robot]:
-    return {
-        "ur5": Robot.load("ur5"),
-        "panda": Robot.load(
-            "panda",
-            target_frame="panda_hand",
-            locked_joints=["panda_finger_joint1", "panda_finger_joint2"],
-        ),
-        "paper_3r": Robot.load("paper_3r"),
-        "branching tree": Robot(_branching_tree(), "b5", name="branching tree"),
-    }
+def trees(robots) -> dict[str, Robot]:
+    """The shipped arms (tests/conftest.py) and the branching tree."""
+    return {**robots, "branching tree": Robot(_branching_tree(), "b5", name="branching tree")}
 
 
 def _call(reg, gamma, q, v, u, u_dot, a_hat):
@@ -85,8 +77,8 @@ def _call(reg, gamma, q, v, u, u_dot, a_hat):
 @pytest.mark.parametrize("name", ["ur5", "panda", "paper_3r", "branching tree"])
 @pytest.mark.parametrize("parameters", ["full", "base"])
 @pytest.mark.parametrize("gamma_form", ["full", "diagonal"])
-def test_the_tree_kernel_is_the_polarized_regressor(robots, name, parameters, gamma_form):
-    robot = robots[name]
+def test_the_tree_kernel_is_the_polarized_regressor(trees, name, parameters, gamma_form):
+    robot = trees[name]
     reg = FullInertial(robot) if parameters == "full" else BaseParameters(robot)
     assert kinematic_tree(robot.model) is not None
     n, d = robot.n, reg.n_params
@@ -112,9 +104,9 @@ def test_the_tree_kernel_is_the_polarized_regressor(robots, name, parameters, ga
         np.testing.assert_allclose(a_dot, expected_rate, rtol=0, atol=1e-12 * scale_rate)
 
 
-def test_the_tree_kernel_reproduces_pinocchio_dynamics(robots):
+def test_the_tree_kernel_reproduces_pinocchio_dynamics(trees):
     """With the plant's own parameters, u = v and u̇ = q̈: the torque is Pinocchio's RNEA."""
-    robot = robots["branching tree"]
+    robot = trees["branching tree"]
     reg = FullInertial(robot)
     rng = np.random.default_rng(2)
     q, v, a = rng.normal(size=(3, robot.n))
@@ -124,8 +116,8 @@ def test_the_tree_kernel_reproduces_pinocchio_dynamics(robots):
     np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
 
 
-def test_the_packed_tree_follows_the_model(robots):
-    tree = kinematic_tree(robots["branching tree"].model)
+def test_the_packed_tree_follows_the_model(trees):
+    tree = kinematic_tree(trees["branching tree"].model)
     n = 6
     assert tree.shape == (4 + TREE_RECORD * n,)
     assert tree[0] == n
@@ -170,8 +162,8 @@ def test_without_a_tree_slotine_li_keeps_pinocchios_regressor():
     np.testing.assert_allclose(a_dot, -0.5 * (Y.T @ (v - u)), rtol=1e-12, atol=1e-12)
 
 
-def test_slotine_li_takes_the_tree_kernel_with_a_diagonal_gain_as_its_diagonal(robots):
-    robot = robots["ur5"]
+def test_slotine_li_takes_the_tree_kernel_with_a_diagonal_gain_as_its_diagonal(trees):
+    robot = trees["ur5"]
     for gamma_d, diagonal in ((0.5, True), (np.eye(36) + 0.01, False)):
         ctrl = SlotineLiAdaptive(np.zeros(36), "base", gamma_d=gamma_d)
         ctrl.configure(ControllerContext(robot))
@@ -189,8 +181,8 @@ def _bad_call(tree, columns, d=60, n=6, gamma=None):
     )  # fmt: skip
 
 
-def test_the_tree_kernel_refuses_what_does_not_fit(robots):
-    tree = kinematic_tree(robots["ur5"].model)
+def test_the_tree_kernel_refuses_what_does_not_fit(trees):
+    tree = kinematic_tree(trees["ur5"].model)
     _bad_call(tree, [])  # fits
     _bad_call(tree, [0, 5, 59], d=3)
     bad_parent = tree.copy()
