@@ -183,7 +183,7 @@ def test_a_lagged_kinematic_loop_runs_on_the_encoders_of_t_minus_L():
     np.testing.assert_allclose(cmds[0].u, ref0.u + lag * ref0.u_dot, rtol=1e-12)
 
 
-@pytest.mark.parametrize("config", ["paper_3r.yaml", "panda_camera_only.yaml"])
+@pytest.mark.parametrize("config", ["paper_3r.yaml", "panda_camera_only.yaml", "camera angle"])
 @pytest.mark.parametrize(
     "options",
     [{}, {"integration": "rk4"}, {"lag": 0.0025}, {"prediction": True, "lag": 0.001}],
@@ -191,8 +191,14 @@ def test_a_lagged_kinematic_loop_runs_on_the_encoders_of_t_minus_L():
 )
 def test_the_bound_tick_is_the_loops_compute_bit_for_bit(config, options):
     """The built-in indirect IBVS + Slotine-Li tick runs through its kernels bound once
-    (DigitalController._bind_evaluate); every output equals the loops' compute to the bit."""
-    data, label = load_yaml(config)
+    (DigitalController._bind_evaluate); every output equals the loops' compute to the bit.
+    "camera angle": the 60 Hz config's loops with the camera-angle structure, without the
+    bandwidth option (which keeps compute)."""
+    if config == "camera angle":
+        data, label = load_yaml("paper_3r_camera_60hz.yaml")
+        del data["dynamic_loop"]["params"]["adaptation_bandwidth"]
+    else:
+        data, label = load_yaml(config)
     exp = experiment_from_dict(data, label)
     runner = exp.runner()
     n = exp.plant.n

@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from vservo.model.robot import Robot, RobotError, available_robots
+from vservo.model.robot import Robot, RobotError, _cross, available_robots
 
 PANDA_FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
 OFFSET = np.array([0.01, -0.02, 0.05])
@@ -454,3 +454,11 @@ def test_a_urdf_is_parsed_once_and_again_when_it_changes(tmp_path):
     edited = Robot.load(str(path))
     assert Robot._load_model(str(path), [])[0] is not parsed[0]
     assert np.linalg.norm(edited.target_position(q) - first.target_position(q)) > 0.05
+
+
+def test_the_cross_product_helper_is_numpys_bit_for_bit():
+    """Robot's hot path uses a three-line cross product (np.cross costs ≈ 60 µs a call on
+    numpy 2.4): it must give np.cross's bits, so no run changes by it."""
+    rng = np.random.default_rng(9)
+    for a, b in rng.normal(0.0, 10.0, (500, 2, 3)):
+        np.testing.assert_array_equal(_cross(a, b), np.cross(a, b))

@@ -349,6 +349,7 @@ class DigitalController:
             tensors = kin.regressor_.tensors
         f64 = np.ascontiguousarray
         par, gamma, flags, n_z = kin.kernel_par_, kin.gamma_, kin.kernel_flags_, m - n_perp
+        camera_angle = kin.structure_ is not None  # a diagnostic of the camera-angle structure
 
         def evaluate(t, x, q, v, q_k, v_k, p, a_dot):
             s_k = t - lag
@@ -381,7 +382,7 @@ class DigitalController:
                 "projection_perp": proj_perp,
                 "projection_z": proj_z,
             }
-            if kin.structure_ is not None:
+            if camera_angle:
                 kdiag["camera_angle"] = np.degrees(angle)
             ref = VelocityReference(u_dyn.copy(), u_dot.copy())
             return ref, tau.copy(), x_dot, kdiag, {"sigma": sigma.copy()}
