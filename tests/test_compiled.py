@@ -246,3 +246,64 @@ def test_the_placement_view_follows_the_data():
     for q in (runner.q0 + 0.3, runner.q0 - 0.7):
         pin.framesForwardKinematics(plant.model, runner._data, q)
         np.testing.assert_allclose(view, plant.target_position(q), rtol=0, atol=1e-15)
+
+
+def _camera_angle_continuous():
+    """The paper scene with the kinematic loop's camera-angle structure."""
+    params = _paper().config["kinematic_loop"]["params"]
+    structure = {"type": "camera_angle", "min_fraction": 0.9}
+    return _paper(kinematic_loop={"params": {**params, "structure": structure}})
+
+
+def _recorded_both_ways(exp, monkeypatch):
+    """The run's Result through its CompiledRecorder and through the runner's signals."""
+    from vservo.simulation.compiled import CompiledRecorder, CompiledRHS
+
+    runner = exp.runner()
+    assert isinstance(runner._compiled.recorder(3, 1.0, None), CompiledRecorder)
+    fast = exp.run()
+    monkeypatch.setattr(CompiledRHS, "recorder", lambda self, *args: None)
+    return fast, exp.run()
+
+
+@pytest.mark.parametrize(
+    "config", ["paper_3r.yaml", "ur5_camera_only.yaml", "panda_camera_only.yaml", "camera angle"]
+)
+def test_the_compiled_recorder_records_what_signals_records_bit_for_bit(config, monkeypatch):
+    exp = _camera_angle_continuous() if config == "camera angle" else load_experiment(config)
+    exp.duration = 1.5
+    fast, python = _recorded_both_ways(exp, monkeypatch)
+    assert list(fast.signals) == list(python.signals)  # the same names, in the same order
+    assert ("camera_angle" in fast.signals) == (config == "camera angle")
+    for name, value in python.signals.items():
+        got = fast.signals[name]
+        assert got.dtype == value.dtype and got.flags.c_contiguous, name
+        np.testing.assert_array_equal(got, value, err_msg=name)
+    for key in ("rms_exy_window", "rms_ea_window", "peak_tau", "converged"):
+        assert fast.summary[key] == python.summary[key], key
+
+
+def test_a_run_stopped_early_keeps_the_same_rows_either_way(monkeypatch):
+    """The target leaves a narrow image mid-run: the same stop, the same rows (no NaN row)."""
+    exp = _paper(camera={"image_bounds": [[-800.0, 225.0], [-300.0, 300.0]]})
+    fast, python = _recorded_both_ways(exp, monkeypatch)
+    assert fast.summary["stop_reason"] == python.summary["stop_reason"]
+    assert "image" in fast.summary["stop_reason"]
+    assert 0 < len(fast.signals["t"]) == len(python.signals["t"]) < 3001
+    for name, value in python.signals.items():
+        np.testing.assert_array_equal(fast.signals[name], value, err_msg=name)
+
+
+def test_a_row_the_kernel_flags_is_recorded_through_the_runner():
+    """Ĵ* singular at an output time: the recorder asks the runner, which raises its stop."""
+    runner = _paper().runner()
+    recorder = runner._compiled.recorder(3, 1.0, None)
+    x = runner.initial_state()
+    recorder.sample(0.0, x)
+    x[runner.state_slices["a_perp"]] = 0.0
+    with pytest.raises(StopSimulation) as fast:
+        recorder.sample(0.01, x)
+    with pytest.raises(StopSimulation) as python:
+        runner.signals(0.01, x)
+    assert str(fast.value) == str(python.value)
+    assert recorder.count == 1 and len(recorder.signals()["t"]) == 1

@@ -54,3 +54,16 @@ def test_a_programming_error_is_not_swallowed() -> None:
     with RunStop() as stop:
         pass
     assert stop.reason is None
+
+
+def test_given_buffers_are_filled_in_place_and_returned_contiguous() -> None:
+    packed = np.full((4, 3), np.nan)  # two signals as column views of one packed array
+    rec = Recorder(4, 1.0, None, {"t": packed[:, 0], "q": packed[:, 1:]})
+    rec.add(0.0, {"t": 0.0, "q": [1.0, 2.0]})
+    rec.add(0.5, {"t": 0.5, "q": [3.0, 4.0]})
+    np.testing.assert_array_equal(packed[:2], [[0.0, 1.0, 2.0], [0.5, 3.0, 4.0]])
+    out = rec.signals()
+    assert list(out) == ["t", "q"] and all(a.flags.c_contiguous for a in out.values())
+    np.testing.assert_array_equal(out["q"], [[1.0, 2.0], [3.0, 4.0]])
+    with pytest.raises(KeyError):  # a name outside the given layout is refused
+        rec.add(1.0, {"t": 1.0, "q": [0.0, 0.0], "x": 1.0})

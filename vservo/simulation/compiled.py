@@ -45,8 +45,9 @@ from vservo.model.camera import WORLD_FRAME, Camera
 from vservo.model.kinematic_regressors import Paper3R
 from vservo.model.reference import SumOfSines
 from vservo.model.robot import TargetKinematics
+from vservo.simulation.recording import Progress, Recorder
 
-__all__ = ["CompiledRHS"]
+__all__ = ["CompiledRHS", "CompiledRecorder"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -244,6 +245,15 @@ class CompiledRHS:
         x_dot[self.sd] = xd_dot
         return tau, ddiag
 
+    def recorder(
+        self, n_samples: int, duration: float, progress: Progress | None
+    ) -> CompiledRecorder | None:
+        """The recorder of a run through this right-hand side (:class:`CompiledRecorder`), or
+        None when its dynamic loop has no kernel step (the runner's ``signals`` then record)."""
+        if self.dynamic_step is None:
+            return None
+        return CompiledRecorder(self, n_samples, duration, progress)
+
     def check(self, t: float, x: np.ndarray) -> None:
         """The runner's per-step check (``CascadeRunner._check``: a finite state, the target
         imaged), one kernel call after the target's placement; a state the kernel does not
@@ -283,3 +293,71 @@ class CompiledRHS:
         if self.runner.kinematic.structure_ is not None:
             kdiag["camera_angle"] = np.degrees(angle)
         return x_dot, (target, out[at + 2 : at + 5], out[at + 6 : at + 9], ref, tau, kdiag, ddiag)
+
+
+class CompiledRecorder(Recorder):
+    """The signals of a compiled run, recorded from the kernels' own buffers.
+
+    Each output row is one kinematic kernel call and one Slotine-Li kernel step (no ABA: no
+    signal reads q̈), written as five packed rows: the state x, the kernel's outputs (u, u̇, ê_o,
+    the features p_v and p_d, σ), τ, the target's position p, and the scalars (t, the
+    Jacobian ratio, both projection factors, the camera angle, e_xy, e_a). Each recorded signal
+    is a column view of one of them, named and ordered as the runner's ``signals`` records it,
+    with the same values bit for bit (``tests/test_compiled.py``). A state the kernel flags
+    (singular Ĵ*, target not in front of the camera) is recorded through the runner's
+    ``signals``, which raises the stop with its reason.
+    """
+
+    def __init__(
+        self, rhs: CompiledRHS, n_samples: int, duration: float, progress: Progress | None
+    ) -> None:
+        runner, n = rhs.runner, rhs.n
+        self._rhs = rhs
+        self._x = x = np.full((n_samples, rhs.size), np.nan)
+        self._out = out = np.full((n_samples, rhs.out.size), np.nan)
+        self._tau = tau = np.full((n_samples, n), np.nan)
+        self._p = p = np.full((n_samples, 3), np.nan)
+        self._scalars = sc = np.full((n_samples, 8), np.nan)
+        self._at = at = 2 * n + 2 + rhs.m  # e_o, then p_v and ȧ, then p_d (CompiledRHS.evaluate)
+        sigma = 2 * n + 17 + rhs.m
+        self._angle = runner.kinematic.structure_ is not None
+        buffers = {"t": sc[:, 0], "q": x[:, :n], "v": x[:, n : 2 * n], "p": p}
+        buffers.update(p_v=out[:, at + 2 : at + 5], p_d=out[:, at + 6 : at + 9])
+        buffers.update(e_xy=sc[:, 5:7], e_a=sc[:, 7])
+        buffers.update(u=out[:, :n], u_dot=out[:, n : 2 * n], tau=tau)
+        for name, sl in runner.state_slices.items():
+            buffers[name] = x[:, sl]
+        buffers.update(e_o=out[:, at : at + 2], jacobian_ratio=sc[:, 1])
+        buffers.update(projection_perp=sc[:, 2], projection_z=sc[:, 3])
+        if self._angle:
+            buffers["camera_angle"] = sc[:, 4]
+        buffers["sigma"] = out[:, sigma : sigma + n]
+        super().__init__(n_samples, duration, progress, buffers)
+
+    def sample(self, t: float, x: np.ndarray) -> None:
+        """Record the row at ``(t, x)`` [s, state]; report progress."""
+        rhs = self._rhs
+        x, x_dot, (status, ratio, proj_perp, proj_z, angle), _ = rhs._kinematic(t, x)
+        if status:  # the runner's evaluation raises the stop (or records the row)
+            self.add(t, rhs.runner.signals(t, x))
+            return
+        n, sd = rhs.n, rhs.sd
+        rhs.dynamic_step(x[:n], x[n : 2 * n], x[sd], x_dot[sd])
+        k, out, at = self.count, rhs.out, self._at
+        self._x[k] = x
+        self._out[k] = out
+        self._tau[k] = rhs.tau
+        self._p[k] = rhs.position
+        self._scalars[k] = (
+            t,
+            ratio,
+            proj_perp,
+            proj_z,
+            np.degrees(angle) if self._angle else np.nan,
+            out[at + 2] - out[at + 6],
+            out[at + 3] - out[at + 7],
+            out[at + 4] - out[at + 8],
+        )
+        self.count = k + 1
+        if self.progress is not None:
+            self.progress(t, self.duration)

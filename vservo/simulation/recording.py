@@ -48,13 +48,25 @@ class RunStop:
 
 class Recorder:
     """Signals at the output times, one row per call, into buffers allocated at the first row
-    (so memory is bounded by ``n_samples`` rows whatever the run does)."""
+    (so memory is bounded by ``n_samples`` rows whatever the run does).
 
-    def __init__(self, n_samples: int, duration: float, progress: Progress | None) -> None:
+    ``buffers`` (name → array of ``n_samples`` rows, in recording order) are given instead by a
+    writer that fills whole rows itself (:class:`~vservo.simulation.compiled.CompiledRecorder`):
+    :meth:`add` then writes a row's named values into them and :meth:`signals` returns them
+    contiguous.
+    """
+
+    def __init__(
+        self,
+        n_samples: int,
+        duration: float,
+        progress: Progress | None,
+        buffers: dict[str, np.ndarray] | None = None,
+    ) -> None:
         self.n_samples = n_samples
         self.duration = duration
         self.progress = progress
-        self.buffers: dict[str, np.ndarray] = {}
+        self.buffers: dict[str, np.ndarray] = {} if buffers is None else buffers
         self.count = 0
 
     def add(self, t: float, row: dict[str, Any]) -> None:
@@ -72,7 +84,7 @@ class Recorder:
 
     def signals(self) -> dict[str, np.ndarray]:
         """The rows recorded so far, by name (``{"t": []}`` when none)."""
-        out = {name: buf[: self.count] for name, buf in self.buffers.items()}
+        out = {name: np.ascontiguousarray(buf[: self.count]) for name, buf in self.buffers.items()}
         return out or {"t": np.zeros(0)}
 
 

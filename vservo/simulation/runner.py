@@ -427,10 +427,18 @@ class CascadeRunner:
                 frames_lost=run.lost,
             )
         else:
-            recorder = Recorder(len(times), duration, progress)
+            compiled = self._compiled
+            recorder = (
+                None if compiled is None else compiled.recorder(len(times), duration, progress)
+            )
+            if recorder is None:
+                recorder = Recorder(len(times), duration, progress)
 
-            def on_sample(t: float, x: np.ndarray) -> None:
-                recorder.add(t, self.signals(t, x))
+                def on_sample(t: float, x: np.ndarray) -> None:
+                    recorder.add(t, self.signals(t, x))
+
+            else:
+                on_sample = recorder.sample
 
             stats = IntegrationStats()
             with RunStop() as stop, np.errstate(all="ignore"):  # non-finite values reported
