@@ -13,7 +13,7 @@ setup(
             "vservo._kernels",
             sources=["vservo/_kernels.c", "vservo/_rigid_body.c"],
             optional=True,
-            extra_compile_args=["-O2"],
+            extra_compile_args=["-O2", "-ffp-contract=off"],  # no fused multiply-adds: the same bits everywhere
         )
     ]
 )

@@ -223,11 +223,12 @@ def test_a_centroid_exactly_on_the_image_border_passes_as_in_python():
 
 
 def test_bindings_that_copy_frame_placements_turn_the_compiled_rhs_off(monkeypatch):
-    """The hot path reads the target's position from a view of Pinocchio's data; a Pinocchio
-    returning copies gets the Python evaluation (the same results), with a warning."""
+    """The hot path reads the target's position and its joint's motion from views of
+    Pinocchio's data; a Pinocchio returning copies gets the Python evaluation (the same
+    results), with a warning."""
     from vservo.simulation import compiled
 
-    monkeypatch.setattr(compiled, "_placement_view", lambda *args: None)
+    monkeypatch.setattr(compiled, "_data_views", lambda *args: None)
     with pytest.warns(RuntimeWarning, match="frame placements as copies"):
         runner = _paper().runner()
     assert runner._compiled is None
@@ -235,17 +236,31 @@ def test_bindings_that_copy_frame_placements_turn_the_compiled_rhs_off(monkeypat
     assert np.isfinite(runner.rhs(0.3, x)).all()
 
 
-def test_the_placement_view_follows_the_data():
+@pytest.mark.parametrize("config", ["paper_3r.yaml", "panda_camera_only.yaml"])
+def test_the_data_views_follow_the_data_and_give_getframevelocity_to_the_bit(config):
+    """The kernel's ṗ = R (v + ω × arm) from the views equals Pinocchio's LOCAL_WORLD_ALIGNED
+    frame velocity bit for bit (the operations in the order of its Eigen, no fused
+    multiply-adds), so the compiled runs keep their bits."""
     import pinocchio as pin
 
-    from vservo.simulation.compiled import _placement_view
-
-    runner = _paper().runner()
-    plant = runner.plant
-    view = _placement_view(plant.model, runner._data, plant.target_frame_id, runner.q0)
-    for q in (runner.q0 + 0.3, runner.q0 - 0.7):
-        pin.framesForwardKinematics(plant.model, runner._data, q)
-        np.testing.assert_allclose(view, plant.target_position(q), rtol=0, atol=1e-15)
+    runner = load_experiment(config).runner()
+    compiled, plant = runner._compiled, runner.plant
+    model, fid = plant.model, plant.target_frame_id
+    rng = np.random.default_rng(7)
+    x0 = runner.initial_state()
+    for _ in range(50):
+        x = x0.copy()
+        x[: 2 * plant.n] += rng.normal(0.0, 0.5, 2 * plant.n)
+        compiled._kinematic(float(rng.uniform(0, 30)), x)
+        q, v = x[: plant.n], x[plant.n : 2 * plant.n]
+        np.testing.assert_allclose(compiled.position, plant.target_position(q), rtol=0, atol=0)
+        # the same data the kernel read (the Panda's comes from the Jacobian-rate pass)
+        expected = pin.getFrameVelocity(model, runner._data, fid, pin.LOCAL_WORLD_ALIGNED)
+        np.testing.assert_array_equal(compiled.p_dot, expected.linear)
+        fresh = pin.Data(model)
+        pin.forwardKinematics(model, fresh, q, v)
+        linear = pin.getFrameVelocity(model, fresh, fid, pin.LOCAL_WORLD_ALIGNED).linear
+        np.testing.assert_allclose(compiled.p_dot, linear, rtol=1e-12, atol=1e-14)
 
 
 def _camera_angle_continuous():

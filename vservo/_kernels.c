@@ -542,10 +542,30 @@ static void slotine_core(const double *Y, const double *ah, const double *sg, co
     }
 }
 
+/* The linear velocity of a point at arm (3, joint frame) on a joint with world rotation R
+ * (column-major 9) and spatial velocity m = [v, w] (joint frame): R (v + w x arm), as
+ * Pinocchio's getFrameVelocity (LOCAL_WORLD_ALIGNED) evaluates it in its wheels' Eigen
+ * (two-double packets): the first two rows summed over the columns left to right, the last
+ * row as a reduction, r0 + (r1 + r2). Both then give the same bits (tests/test_compiled.py). */
+static void frame_velocity_lwa(const double *R, const double *m, const double *arm, double *out) {
+    const double *w = m + 3;
+    double c[3] = {m[0] + (w[1] * arm[2] - w[2] * arm[1]), m[1] + (w[2] * arm[0] - w[0] * arm[2]),
+                   m[2] + (w[0] * arm[1] - w[1] * arm[0])};
+    out[0] = R[0] * c[0] + R[3] * c[1] + R[6] * c[2];
+    out[1] = R[1] * c[0] + R[4] * c[1] + R[7] * c[2];
+    out[2] = R[2] * c[0] + (R[5] * c[1] + R[8] * c[2]);
+}
+
 /* cascade_kinematic(cam, beta, terms, offset, par, gamma, out, n, p, q, flags, paper_sign,
- *                   t, xk, q, v, p_b, p_b_dot, x_dot[, B_perp, B_z, B_perp_dot, B_z_dot])
+ *                   rot, motion, arm, p_b_dot,
+ *                   t, xk, q, v, p_b, x_dot[, B_perp, B_z, B_perp_dot, B_z_dot])
  * The ideal cascade's kinematic side in one call (CascadeRunner's compiled right-hand side;
  * the arguments fixed over a run come first, so the caller can bind them once):
+ * the target's velocity p_b_dot (written) from its parent joint's world rotation rot (9,
+ * column-major: Pinocchio's oMi[j].rotation memory), the joint's spatial velocity motion
+ * (6: linear, angular, in the joint frame: Pinocchio's v[j]) and the target's arm in the joint
+ * frame (3), as Pinocchio's LOCAL_WORLD_ALIGNED frame velocity, p_b_dot = R (v + w x arm)
+ * with the same operations in the same order (frame_velocity_lwa); then
  * the law (7) features and area rate of the target at p_b (camera cam = [R row-major (9),
  * centre (3), fa_x, fa_y, O_x, O_y], beta), the SumOfSines reference at t (terms, offset as
  * in sum_of_sines), the kinematic regressor tensors (the paper 3R closed form when
@@ -561,13 +581,14 @@ static void slotine_core(const double *Y, const double *ah, const double *sg, co
  * not in front of the camera (the caller's Python path then raises the right stop).
  */
 static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
-    Py_buffer bx, bq, bv, bp, bpd, bcam, bterms, boff, bpar, bgam, bout, bxd;
+    Py_buffer bx, bq, bv, bp, bpd, bcam, bterms, boff, bpar, bgam, bout, bxd, brot, bmot, barm;
     Py_buffer bbp = {0}, bbz = {0}, bbpd = {0}, bbzd = {0}; /* optional: empty when omitted */
     double t, beta, paper_sign;
     int n, p, q, flags;
-    if (!PyArg_ParseTuple(args, "y*dy*y*y*y*w*iiiiddy*y*y*y*y*w*|y*y*y*y*", &bcam, &beta,
+    if (!PyArg_ParseTuple(args, "y*dy*y*y*y*w*iiiidy*y*y*w*dy*y*y*y*w*|y*y*y*y*", &bcam, &beta,
                           &bterms, &boff, &bpar, &bgam, &bout, &n, &p, &q, &flags, &paper_sign,
-                          &t, &bx, &bq, &bv, &bp, &bpd, &bxd, &bbp, &bbz, &bbpd, &bbzd))
+                          &brot, &bmot, &barm, &bpd, &t, &bx, &bq, &bv, &bp, &bxd, &bbp, &bbz,
+                          &bbpd, &bbzd))
         return NULL;
     PyObject *result = NULL;
     int m = p + q;
@@ -577,6 +598,7 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     const double *Bp, *Bz, *Bpd, *Bzd;
     if (n < 3 || n > MAXN || m > MAXP || bx.len != (2 + m) * d || bq.len != n * d ||
         bv.len != n * d || bp.len != 3 * d || bpd.len != 3 * d || bcam.len != 16 * d ||
+        brot.len != 9 * d || bmot.len != 6 * d || barm.len != 3 * d ||
         bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != NPAR * d ||
         ((flags & CAMERA_ANGLE) && (p != 4 || q != 2)) ||
         bgam.len != m * m * d || bout.len != (5 * n + 17 + m) * d ||
@@ -589,6 +611,7 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     }
     const double *pb = bp.buf, *pbd = bpd.buf, *cam = bcam.buf;
     double *out = bout.buf;
+    frame_velocity_lwa(brot.buf, bmot.buf, barm.buf, bpd.buf);
     /* law (7): features and the measured area rate (Camera.measure) */
     double dx = pb[0] - cam[9], dy = pb[1] - cam[10], dz = pb[2] - cam[11];
     double zc = cam[6] * dx + cam[7] * dy + cam[8] * dz;
@@ -633,6 +656,7 @@ done:
     PyBuffer_Release(&boff); PyBuffer_Release(&bbp); PyBuffer_Release(&bbz);
     PyBuffer_Release(&bbpd); PyBuffer_Release(&bbzd); PyBuffer_Release(&bpar);
     PyBuffer_Release(&bgam); PyBuffer_Release(&bout); PyBuffer_Release(&bxd);
+    PyBuffer_Release(&brot); PyBuffer_Release(&bmot); PyBuffer_Release(&barm);
     return result;
 }
 

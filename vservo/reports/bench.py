@@ -65,9 +65,10 @@ def rhs_cost_us(runner: CascadeRunner, calls: int = 2000, repeats: int = 7) -> f
 
 
 def pinocchio_floor_us(runner: CascadeRunner, generic: bool, calls=2000, repeats=7) -> float:
-    """Cost of the Pinocchio calls one rhs makes: the target's placement and velocity, ABA;
-    generic (camera-only IBVS with Slotine-Li on a tree of 1-DoF joints): the placement, J and
-    J̇ from one pass instead of forward kinematics (Slotine-Li makes no Pinocchio call)."""
+    """Cost of the Pinocchio calls one rhs makes: forward kinematics and the target's placement
+    (the kernel reads the target's velocity from ``data``), ABA; generic (camera-only IBVS with
+    Slotine-Li on a tree of 1-DoF joints): the placement, J and J̇ from one pass instead of
+    forward kinematics (Slotine-Li makes no Pinocchio call)."""
     robot, data = runner.plant, runner.plant.new_data()
     model, fid = robot.model, robot.target_frame_id
     n = robot.n
@@ -83,7 +84,6 @@ def pinocchio_floor_us(runner: CascadeRunner, generic: bool, calls=2000, repeats
         else:
             pin.forwardKinematics(model, data, q, v)
             pin.updateFramePlacement(model, data, fid)
-        pin.getFrameVelocity(model, data, fid, lwa)
         pin.aba(model, data, q, v, a)
 
     return _median_call_us(calls_once, calls, repeats)

@@ -6,9 +6,12 @@ built-in :class:`~vservo.controllers.indirect_ibvs.IndirectAdaptiveIBVS` with it
 options, with the law (7) camera and a :class:`~vservo.model.reference.SumOfSines` reference, one
 evaluation ``ẋ = f(t, x)`` makes a few calls instead of some forty:
 
-1. Pinocchio: the target's position and velocity on the plant (for camera-only IBVS on the
-   plant itself, with its J and J̇ in the same pass);
-2. ``_kernels.cascade_kinematic``: the features and area rate, the reference, the kinematic
+1. Pinocchio: the plant's forward kinematics, which leave the target's position and its parent
+   joint's motion in ``data`` (for camera-only IBVS on the plant itself, with its J and J̇ in
+   the same pass);
+2. ``_kernels.cascade_kinematic``: the target's velocity (read from views of ``data``, as
+   Pinocchio's ``getFrameVelocity`` computes it, to the bit), the features and area rate, the
+   reference, the kinematic
    regressor tensors (the paper 3R closed form in C; other parameterizations pass the tensors
    their ``tensors`` computes) and the indirect loop with its closed-form u̇, written into ẋ;
 3. the dynamic loop: the built-in Slotine-Li as its kernel step
@@ -49,18 +52,24 @@ from vservo.simulation.recording import Progress, Recorder
 
 __all__ = ["CompiledRHS", "CompiledRecorder"]
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
+def _data_views(model: pin.Model, data: pin.Data, fid: int, q0: np.ndarray):
+    """Views of ``data`` that the kernel reads each evaluation (no call to fetch them): the
+    translation of ``data.oMf[fid]`` and, for the frame's parent joint j, the memory of
+    ``data.oMi[j].rotation`` (column-major, as a C-ordered transpose) and ``data.v[j]``; None
+    if these bindings return copies (checked: after two passes each view must follow)."""
+    joint = model.frames[fid].parentJoint
+    views = (data.oMf[fid].translation, data.oMi[joint].rotation.T, data.v[joint].vector)
 
-def _placement_view(model: pin.Model, data: pin.Data, fid: int, q0: np.ndarray):
-    """The translation of ``data.oMf[fid]`` as a view of ``data`` (no call per evaluation), or
-    None if these bindings return a copy (checked: after two placements the view must follow)."""
-    view = data.oMf[fid].translation
-    for q in (q0, q0 + 0.5):
-        pin.framesForwardKinematics(model, data, q)
-        if not np.array_equal(view, data.oMf[fid].translation):
+    def fresh():
+        return (data.oMf[fid].translation, data.oMi[joint].rotation.T, data.v[joint].vector)
+
+    for k, q in enumerate((q0, q0 + 0.5)):
+        pin.forwardKinematics(model, data, q, np.full(model.nv, 0.3 + k))
+        pin.updateFramePlacement(model, data, fid)
+        if not all(np.array_equal(a, b) for a, b in zip(views, fresh(), strict=True)):
             return None
-    return view
+    return views
 
 
 class CompiledRHS:
@@ -70,7 +79,7 @@ class CompiledRHS:
     :attr:`rhs` (the integrators' hot path) and :attr:`check` are bound at construction.
     """
 
-    def __init__(self, runner: Any, position: np.ndarray) -> None:
+    def __init__(self, runner: Any, views: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
         kin = runner.kinematic
         cam = runner.camera
         self.runner = runner
@@ -91,7 +100,9 @@ class CompiledRHS:
         self.sk, self.sd = runner._sk, runner._sd
         self.model, self.data = runner.plant.model, runner._data
         self.fid = runner.plant.target_frame_id
-        self.position = position
+        self.position, rotation, motion = views
+        self.p_dot = np.empty(3)  # the target's velocity: written by the kernel
+        arm = np.array(self.model.frames[self.fid].placement.translation)
         self.size = runner.initial_state().size
         self.out = out = np.empty(5 * n + 17 + self.m)
         # views of the kernel's outputs the dynamic side reads: u, u̇, and σ, (v + u)/2,
@@ -119,6 +130,10 @@ class CompiledRHS:
             self.n_z,
             kin.kernel_flags_,
             self.paper_sign,
+            rotation,
+            motion,
+            arm,
+            self.p_dot,
         )
         self._kinematic = self._bind_kinematic()
         self.rhs = self._bind_rhs()
@@ -143,8 +158,8 @@ class CompiledRHS:
         if not eligible:
             return None
         plant = runner.plant
-        position = _placement_view(plant.model, runner._data, plant.target_frame_id, runner.q0)
-        if position is None:  # a Pinocchio whose bindings copy: the Python path, same results
+        views = _data_views(plant.model, runner._data, plant.target_frame_id, runner.q0)
+        if views is None:  # a Pinocchio whose bindings copy: the Python path, same results
             warnings.warn(
                 f"pinocchio {pin.__version__} returns frame placements as copies: the compiled "
                 "right-hand side is off (the Python evaluation runs, slower, same results)",
@@ -152,7 +167,7 @@ class CompiledRHS:
                 stacklevel=2,
             )
             return None
-        return cls(runner, position)
+        return cls(runner, views)
 
     def _bind_kinematic(self):
         """``kinematic(t, x) → (x, ẋ, kernel result, ṗ)``: the plant's target kinematics and
@@ -160,10 +175,11 @@ class CompiledRHS:
         position and kinematic state rates filled; the kernel's result is ``(status, ratio,
         proj_perp, proj_z, camera angle [rad])`` (status 0 ok, 1 singular Ĵ*, 2 not in front of
         the camera), its outputs in :attr:`out`, the target's position in :attr:`position` (a
-        view of ``data``, given by :meth:`for_runner`)."""
+        view of ``data``, given by :meth:`for_runner`) and ṗ (written by the kernel) in
+        :attr:`p_dot`."""
         n, model, data, fid, none = self.n, self.model, self.data, self.fid, self.none
         kernel, position, size, sk = self.kernel, self.position, self.size, self.sk
-        fk, place, velocity = pin.forwardKinematics, pin.updateFramePlacement, pin.getFrameVelocity
+        fk, place, p_dot = pin.forwardKinematics, pin.updateFramePlacement, self.p_dot
         contiguous, empty = np.ascontiguousarray, np.empty
         kin = self.runner.kinematic
         if self.shared_pass:  # one pass for J and J̇ on the plant, which leaves p in data
@@ -201,9 +217,8 @@ class CompiledRHS:
             x = contiguous(x, dtype=float)  # the kernels read raw float64 buffers
             q, v = x[:n], x[n : 2 * n]
             B = tensors(q, v)
-            p_dot = velocity(model, data, fid, _LWA).linear
             x_dot = empty(size)
-            return x, x_dot, kernel(t, x[sk], q, v, position, p_dot, x_dot, *B), p_dot
+            return x, x_dot, kernel(t, x[sk], q, v, position, x_dot, *B), p_dot
 
         return kinematic
 
@@ -282,7 +297,7 @@ class CompiledRHS:
             ddiag = {"sigma": out[2 * n + 17 + self.m : 3 * n + 17 + self.m]}
         ref = VelocityReference(out[:n], out[n : 2 * n])
         p = self.position.copy()
-        target = TargetKinematics(x[:n], x[n : 2 * n], p, p_dot, None, None, self.data)
+        target = TargetKinematics(x[:n], x[n : 2 * n], p, p_dot.copy(), None, None, self.data)
         at = 2 * n + 2 + self.m  # e_o, then p_v and ȧ, then p_d
         kdiag = {
             "e_o": out[at : at + 2],
