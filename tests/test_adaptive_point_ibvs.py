@@ -167,3 +167,34 @@ def test_a_matrix_gain_stays_positive_definite_when_preconditioned(ur5) -> None:
     scalar, _ = configured(ur5, "eye_in_hand", K_k=3.0)
     three, _ = configured(ur5, "eye_in_hand", K_k=(3.0 * np.eye(6)).tolist())
     np.testing.assert_allclose(three.K_k_, scalar.K_k_, rtol=1e-12)
+
+
+@pytest.mark.parametrize("kind", SCENES)
+@pytest.mark.parametrize("K_p", [0.0, 1.0])
+def test_the_compiled_rates_are_the_reference(ur5, kind, K_p) -> None:
+    """_rates through vservo/_point_ibvs.c equals _rates_reference (numpy) to 1e-12 relative,
+    and a lost orientation (an estimated depth ≤ 0) stops both with the same reason."""
+    from vservo.controllers.base import StopSimulation
+    from vservo.kernels import compiled
+
+    if compiled is None:
+        pytest.skip("the compiled kernels are not built")
+    ctrl, scene = configured(ur5, kind, K_k=3.0, K_p=K_p)
+    truth = ctrl.true_state(ur5, scene, None)["m_hat"]
+    rng = np.random.default_rng(23)
+    for _ in range(20):
+        q, v = Q0 + rng.uniform(-0.1, 0.1, 6), rng.normal(size=6)
+        M = ctrl._full(truth * (1.0 + 0.2 * rng.normal(size=11)))
+        s = scene.measure(q, v, ur5.new_data()).s - ctrl.centres_
+        s_d = scene.features_at(Q_STAR) - ctrl.centres_
+        for got, want in zip(ctrl._rates(q, v, M, s, s_d), ctrl._rates_reference(q, v, M, s, s_d),
+                             strict=True):  # fmt: skip
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    M = ctrl._full(truth)
+    M[2] *= -1.0  # every estimated depth negative
+    reasons = []
+    for rates in (ctrl._rates, ctrl._rates_reference):
+        with pytest.raises(StopSimulation) as stop:
+            rates(Q0, np.zeros(6), M, s, s_d)
+        reasons.append(str(stop.value))
+    assert reasons[0] == reasons[1] and "lost the camera's orientation" in reasons[0]

@@ -196,3 +196,39 @@ def test_a_camera_gives_its_mount_and_a_point_config_takes_the_spheres_camera_gr
     scene = experiment_from_dict(data, label).scene
     assert scene.camera.fixed
     np.testing.assert_allclose(scene.camera.rotation[2], [0.0, 0.0, -1.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", VIEWS)
+@pytest.mark.parametrize("jacobian", [False, True])
+def test_the_compiled_view_is_the_reference(ur5: Robot, kind: str, jacobian: bool) -> None:
+    """View.kinematics through vservo/_mounts.c equals kinematics_reference (numpy) to 1e-12
+    at random states, twist and ∂P/∂θ included."""
+    from vservo.kernels import compiled
+
+    if compiled is None:
+        pytest.skip("the compiled kernels are not built")
+    view = VIEWS[kind](ur5)
+    data = ur5.new_data()
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q, v = Q0 + rng.normal(0.0, 0.3, 6), rng.normal(0.0, 1.0, 6)
+        fast = view.kinematics(q, v, data, jacobian=jacobian)
+        ref = view.kinematics_reference(q, v, ur5.new_data(), jacobian=jacobian)
+        assert fast.points_jacobian is not None if jacobian else fast.twist is None
+        for name in ("P", "P_dot", "twist", "dP_dq") if jacobian else ("P", "P_dot"):
+            got, want = getattr(fast, name), getattr(ref, name)
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    assert view._views[id(data)][1] is not None  # the views were found once for this data
+
+
+def test_bindings_that_copy_turn_the_compiled_view_off(ur5: Robot, monkeypatch) -> None:
+    """A data object whose views do not follow it gets the reference, the same results."""
+    view = eye_in_hand(ur5)
+    data = ur5.new_data()
+    monkeypatch.setattr(View, "_data_views", lambda self, data: None)
+    q, v = Q0 + 0.1, np.full(6, 0.2)
+    got = view.kinematics(q, v, data, jacobian=True)
+    want = view.kinematics_reference(q, v, ur5.new_data(), jacobian=True)
+    assert got.points_jacobian is None
+    for name in ("P", "P_dot", "twist", "dP_dq"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))

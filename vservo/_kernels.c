@@ -1241,8 +1241,16 @@ done:
 
 /* in _rigid_body.c */
 PyObject *slotine_li_tree(PyObject *self, PyObject *args);
+/* in _mounts.c */
+PyObject *view_kinematics(PyObject *self, PyObject *args);
+/* in _point_ibvs.c */
+PyObject *point_rates(PyObject *self, PyObject *args);
 
 static PyMethodDef methods[] = {
+    {"point_rates", point_rates, METH_VARARGS,
+     "The adaptive point IBVS law's rates; see _point_ibvs.c."},
+    {"view_kinematics", view_kinematics, METH_VARARGS,
+     "A View's points and their rates in the camera frame; see _mounts.c."},
     {"slotine_li_tree", slotine_li_tree, METH_VARARGS,
      "Slotine-Li on a tree of 1-DoF joints, no regressor formed; see _rigid_body.c."},
     {"erk_integrate", erk_integrate, METH_VARARGS,

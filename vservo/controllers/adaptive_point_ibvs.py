@@ -67,6 +67,7 @@ from vservo.controllers.base import (
 )
 from vservo.controllers.gains import as_spd_matrix
 from vservo.controllers.ibvs_common import believed_camera
+from vservo.kernels import compiled as kernels
 from vservo.model.mounts import CameraMount, View
 from vservo.model.scene import PointScene
 
@@ -75,6 +76,14 @@ __all__ = ["AdaptivePointIBVS", "projection_matrix"]
 _H = 1e-7  # step [s] of the u̇ forward difference
 _DAMPING = 1e-2  # μ / λ_max(D̂₀ᵀD̂₀) of the preconditioner (the weak modes' gain is bounded)
 _FIXED = 11  # index of m_34 in the row-major 3×4 M: fixed (the scale)
+
+
+def _lost_orientation(z_min: float) -> StopSimulation:
+    """The stop when an estimated depth ``ẑ_i`` is not > 0 (its smallest, ``z_min`` [m])."""
+    return StopSimulation(
+        f"estimated depth of a point ≤ 0 ({z_min:.3g}): the estimate of M lost the camera's "
+        "orientation"
+    )
 
 
 def projection_matrix(focal, principal_point, rotation, position) -> np.ndarray:
@@ -172,6 +181,7 @@ class AdaptivePointIBVS(KinematicController):
             focal = float(np.prod(prior.focal))
             gamma = [float(gamma)] * 8 + [float(gamma) / focal] * 3
         self.gamma_ = as_spd_matrix(gamma, _FIXED, "gamma")
+        self.gamma_c_ = np.ascontiguousarray(self.gamma_, float)  # what the kernel reads
         K_p = float(self.K_p)
         if not (np.isfinite(K_p) and K_p >= 0):
             raise ParameterError("K_p", f"must be ≥ 0, got {self.K_p!r}")
@@ -180,10 +190,12 @@ class AdaptivePointIBVS(KinematicController):
         self.geometry_ = View(ctx.robot, CameraMount(scene.camera.frame), scene.target,
                               scene.features.points)  # fmt: skip
         self.n_points_ = len(scene.features.points)
+        self.centres_ = np.tile(self.centre_, self.n_points_)  # Ô for every point's (u, v)
         self.data_ = ctx.robot.new_data()
         self.zero_v_ = np.zeros(ctx.n)
         if self.precondition:
             self.K_k_ = self._preconditioned(ctx)
+        self.K_k_c_ = np.ascontiguousarray(self.K_k_, float)
 
     def _preconditioned(self, ctx: ControllerContext) -> np.ndarray:
         """``K_k ẑ₀ (D̂₀ᵀ D̂₀)⁻¹`` at the initial configuration and image (the prior's M̂)."""
@@ -191,7 +203,7 @@ class AdaptivePointIBVS(KinematicController):
             raise ParameterError(
                 "precondition", "needs the initial configuration and image (the runner's)"
             )
-        s0 = np.asarray(ctx.initial_features, float) - np.tile(self.centre_, self.n_points_)
+        s0 = np.asarray(ctx.initial_features, float) - self.centres_
         _, A, J_r, r, _, _ = self._parts(np.asarray(ctx.q0, float), self.M0_, s0, s0)
         D = (A @ J_r).reshape(-1, self.n_)
         z0 = float(np.mean(np.column_stack([r, np.ones(len(r))]) @ self.M0_[2]))
@@ -227,8 +239,11 @@ class AdaptivePointIBVS(KinematicController):
         return {"m_hat": np.delete((M * (self.M0_[2, 3] / M[2, 3])).ravel(), _FIXED)}
 
     def _full(self, x: np.ndarray) -> np.ndarray:
-        """The 3×4 estimate M̂ from the state (``m_34`` fixed)."""
-        return np.insert(np.asarray(x, float), _FIXED, self.M0_[2, 3]).reshape(3, 4)
+        """The 3×4 estimate M̂ from the state: its 11 free entries, then ``m_34`` (fixed)."""
+        M = np.empty(12)
+        M[:_FIXED] = x
+        M[_FIXED] = self.M0_[2, 3]
+        return M.reshape(3, 4)
 
     def _parts(self, q: np.ndarray, M: np.ndarray, s: np.ndarray, s_d: np.ndarray):
         """``(g, A, J_r, r, e, y)``: the law's vector g and the per-point pieces at (q, M̂, s)."""
@@ -244,7 +259,27 @@ class AdaptivePointIBVS(KinematicController):
         return g, A, J_r, r, e, y
 
     def _rates(self, q, v, M, s, s_d):
-        """``(u, Ṁ̂ (11), ŷ̇)`` at one point of the known-rate path."""
+        """``(u, Ṁ̂ (11), ŷ̇, g)`` at one point of the known-rate path: :meth:`_rates_reference`
+        through the compiled kernel (``vservo/_point_ibvs.c``) when the kernels are built,
+        the same to rounding."""
+        if kernels is None:
+            return self._rates_reference(q, v, M, s, s_d)
+        kin = self.geometry_.kinematics(q, self.zero_v_, self.data_, jacobian=True)
+        n, N = self.n_, self.n_points_
+        u, g, M_dot, y_dot = np.empty(n), np.empty(n), np.empty(_FIXED), np.empty((N, 2))
+        z_min = kernels.point_rates(
+            self.K_k_c_, self.gamma_c_, self.K_p_, np.ascontiguousarray(M, float).ravel(),
+            np.ascontiguousarray(kin.P).ravel(), np.ascontiguousarray(kin.dP_dq),
+            np.ascontiguousarray(s, float),
+            np.ascontiguousarray(s_d, float), np.ascontiguousarray(v, float), u, M_dot, y_dot, g,
+        )  # fmt: skip
+        if not z_min > 0:
+            raise _lost_orientation(z_min)
+        return u, M_dot, y_dot, g
+
+    def _rates_reference(self, q, v, M, s, s_d):
+        """``(u, Ṁ̂ (11), ŷ̇, g)`` in numpy, the law of the module docs: the specification the
+        compiled kernel is tested against."""
         g, A, J_r, r, e, y = self._parts(q, M, s, s_d)
         u = -self.K_k_ @ g
         r_dot = J_r @ v  # (N, 3)
@@ -261,10 +296,7 @@ class AdaptivePointIBVS(KinematicController):
         M_dot = self.gamma_ @ np.delete(w.ravel(), _FIXED)
         z_hat = rh @ M[2]
         if not np.all(z_hat > 0):
-            raise StopSimulation(
-                f"estimated depth of a point ≤ 0 ({z_hat.min():.3g}): the estimate of M lost "
-                "the camera's orientation"
-            )
+            raise _lost_orientation(z_hat.min())
         y_dot = np.einsum("ikj,ij->ik", A, r_dot) / z_hat[:, None]
         return u, M_dot, y_dot, g
 
@@ -273,8 +305,7 @@ class AdaptivePointIBVS(KinematicController):
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         q, v = inp.q, inp.v
         M = self._full(x)
-        centre = np.tile(self.centre_, len(inp.s) // 2)
-        s, s_d = inp.s - centre, inp.s_d - centre
+        s, s_d = inp.s - self.centres_, inp.s_d - self.centres_
         u, M_dot, y_dot, g = self._rates(q, v, M, s, s_d)
         h = _H
         M_ahead = self._full(x + h * M_dot)

@@ -44,6 +44,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from vservo.kernels import compiled as kernels
 from vservo.model.camera import WORLD_FRAME, Camera, CameraError
 from vservo.model.robot import Robot
 
@@ -160,6 +161,8 @@ class ViewKinematics:
     P: np.ndarray
     P_dot: np.ndarray
     twist: np.ndarray | None = None
+    points_jacobian: np.ndarray | None = None
+    """:attr:`dP_dq` when computed with the twist (the compiled view), else None."""
 
     @property
     def dP_dq(self) -> np.ndarray | None:
@@ -168,6 +171,8 @@ class ViewKinematics:
         T = self.twist
         if T is None:
             return None
+        if self.points_jacobian is not None:
+            return self.points_jacobian
         out = np.empty((3 * len(self.P), T.shape[1]))
         for i, P_i in enumerate(self.P):
             out[3 * i : 3 * i + 3] = _skew(P_i) @ T[3:] - T[:3]
@@ -215,6 +220,14 @@ class View:
         # the points in the target mount's frame: p_f = R_ft P + t_ft
         self.points_in_frame = P @ target.rotation.T + target.offset
         self.n_points = P.shape[0]
+        self._fixed = (  # the compiled view's arguments fixed for this view (vservo/_mounts.c)
+            np.ascontiguousarray(camera.rotation, float).ravel(),
+            np.ascontiguousarray(camera.position, float),
+            np.ascontiguousarray(self.points_in_frame).ravel(),
+            np.array(model.frames[self.camera_fid].placement.translation),
+            np.array(model.frames[self.target_fid].placement.translation),
+        )
+        self._views: dict[int, tuple[pin.Data, tuple[np.ndarray, ...] | None]] = {}
 
     def camera_pose(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
         """``(R_c, c)``: world → camera rotation and the optical centre in the world [m], from
@@ -223,14 +236,78 @@ class View:
         R_f = frame.rotation
         return self.camera.rotation @ R_f.T, frame.translation + R_f @ self.camera.position
 
-    def kinematics(self, q: np.ndarray, v: np.ndarray, data: pin.Data, *, jacobian=False):
-        """:class:`ViewKinematics` at ``(q, v)``, computed in ``data`` (one forward pass)."""
+    def _data_views(self, data: pin.Data) -> tuple[np.ndarray, ...] | None:
+        """What the compiled view reads from ``data``, as views (found once per ``data``):
+        each frame's placement and its parent joint's world rotation and spatial velocity
+        (rotations as their column-major memory); None without the kernels or when these
+        bindings return copies (checked: after two passes each view must follow)."""
+        entry = self._views.get(id(data))
+        if entry is not None and entry[0] is data:
+            return entry[1]
+        model = self.model
+
+        def fetch():
+            out = []
+            for fid in (self.camera_fid, self.target_fid):
+                joint = model.frames[fid].parentJoint
+                out += [data.oMf[fid].rotation.T, data.oMf[fid].translation]
+                out += [data.oMi[joint].rotation.T, data.v[joint].vector]
+            return out
+
+        views = None
+        if kernels is not None:
+            views = tuple(fetch())
+            q0 = pin.neutral(model)
+            for k, q in enumerate((q0, q0 + 0.5)):
+                self._pass(q, np.full(model.nv, 0.3 + k), data, False)
+                if not all(np.array_equal(a, b) for a, b in zip(views, fetch(), strict=True)):
+                    views = None
+                    break
+        if len(self._views) > 64:  # data objects come and go (each controller has its own)
+            self._views.clear()
+        self._views[id(data)] = (data, views)
+        return views
+
+    def _pass(self, q: np.ndarray, v: np.ndarray, data: pin.Data, jacobian: bool) -> None:
+        """Pinocchio's pass: joint placements and velocities (and Jacobians), and the two
+        frames' placements (not every frame's)."""
         model = self.model
         pin.forwardKinematics(model, data, q, v)
         if jacobian:
             pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, self.camera_fid)  # these two, not every frame
+        pin.updateFramePlacement(model, data, self.camera_fid)
         pin.updateFramePlacement(model, data, self.target_fid)
+
+    def kinematics(self, q: np.ndarray, v: np.ndarray, data: pin.Data, *, jacobian=False):
+        """:class:`ViewKinematics` at ``(q, v)``, computed in ``data`` (one forward pass):
+        :meth:`kinematics_reference`'s equations through the compiled view
+        (``vservo/_mounts.c``) when the kernels are built, the same to rounding."""
+        views = self._data_views(data)
+        if views is None:
+            return self.kinematics_reference(q, v, data, jacobian=jacobian)
+        self._pass(q, v, data, jacobian)
+        N = self.n_points
+        P, P_dot = np.empty((N, 3)), np.empty((N, 3))
+        if not jacobian:
+            kernels.view_kinematics(*self._fixed, *views, P, P_dot)
+            return ViewKinematics(P, P_dot)
+        model, lwa = self.model, _LWA
+        J_cam = pin.getFrameJacobian(model, data, self.camera_fid, lwa)
+        J_tgt = pin.getFrameJacobian(model, data, self.target_fid, lwa)
+        twist, dP_dq = np.empty((6, model.nv)), np.empty((3 * N, model.nv))
+        # J.T: C-ordered, its memory J's columns (the kernel reads column-major Jacobians)
+        kernels.view_kinematics(*self._fixed, *views, P, P_dot,
+                                np.ascontiguousarray(J_cam.T), np.ascontiguousarray(J_tgt.T),
+                                twist, dP_dq)  # fmt: skip
+        return ViewKinematics(P, P_dot, twist, dP_dq)
+
+    def kinematics_reference(
+        self, q: np.ndarray, v: np.ndarray, data: pin.Data, *, jacobian: bool = False
+    ) -> ViewKinematics:
+        """:class:`ViewKinematics` at ``(q, v)`` in numpy, the equations of the module docs:
+        the specification the compiled view is tested against."""
+        model = self.model
+        self._pass(q, v, data, jacobian)
         cam, tgt = data.oMf[self.camera_fid], data.oMf[self.target_fid]
         R_c, c = self.camera_pose(data)
         arm_c = cam.rotation @ self.camera.position  # camera centre − frame origin (world)
