@@ -1,14 +1,15 @@
 """The compiled kernels of the built-in controllers, camera and reference, or None.
 
-``vservo._kernels`` is a small C extension (``vservo/_kernels.c`` and ``vservo/_rigid_body.c``,
-plain C on the Python API: no numpy headers, no Pinocchio headers) built by ``pip install`` when
-a C compiler is there.
+``vservo._kernels`` is a small C extension (``vservo/_kernels.c``, ``vservo/_rigid_body.c``,
+``vservo/_mounts.c`` and ``vservo/_point_ibvs.c``, plain C on the Python API: no numpy headers,
+no Pinocchio headers) built by ``pip install`` when a C compiler is there.
 Each kernel has a Python reference beside it, the specification it is tested against to 1e-9
 (``tests/test_kernels.py`` and the controllers' tests): ``IndirectAdaptiveIBVS.compute_reference``,
 ``DirectMRACIBVS.compute_reference``, ``CalibratedIBVS.compute_reference``,
 ``Paper3R.tensors_reference``, ``Paper3RDynamics.regressor_reference``,
 ``SumOfSines.evaluate_reference``, ``FullInertial.regressor`` (Pinocchio's, for the tree kernel
-of Slotine-Li), and :mod:`vservo.simulation.compiled` against the runner's
+of Slotine-Li), ``View.kinematics_reference``, ``AdaptivePointIBVS._rates_reference``, and
+:mod:`vservo.simulation.compiled` against the runner's
 Python evaluation. Without the extension, or with the environment variable ``VSERVO_KERNELS=0``,
 every built-in runs its Python reference (slower, same results to rounding).
 """
