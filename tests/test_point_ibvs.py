@@ -206,3 +206,44 @@ def test_bad_point_configs_name_the_key(section, change, message) -> None:
             node[key] = value
     with pytest.raises(ConfigError, match=message):
         experiment_from_dict(cfg, "points.yaml")
+
+
+@pytest.mark.parametrize("interaction", ["current", "desired", "mean"])
+@pytest.mark.parametrize("depth", ["model", 0.7])
+@pytest.mark.parametrize("make", [eye_in_hand, eye_to_hand], ids=["in_hand", "to_hand"])
+def test_the_compiled_law_is_the_reference(ur5, make, depth, interaction) -> None:
+    """_law through vservo/_point_ibvs.c (a one-sided Jacobi SVD) equals _law_reference
+    (LAPACK's SVD) to 1e-11 relative; wrong believed intrinsics and a gain matrix included."""
+    from vservo.kernels import compiled
+
+    if compiled is None:
+        pytest.skip("the compiled kernels are not built")
+    scene = make(ur5)
+    K = np.diag(np.linspace(0.5, 2.0, 8)) + 0.05
+    ctrl = PointIBVS(K_k=K, interaction=interaction, depth=depth, focal=[640.0, 590.0],
+                     principal_point=[330.0, 250.0])  # fmt: skip
+    ctrl.configure(ControllerContext(ur5, scene=scene))
+    rng = np.random.default_rng(8)
+    for _ in range(10):
+        q = Q0 + rng.uniform(-0.05, 0.05, 6)
+        s = scene.features_at(q)
+        s_d, s_d_dot = s + rng.normal(0.0, 15.0, 8), rng.normal(0.0, 2.0, 8)
+        fast, ref = ctrl._law(0.0, q, s, s_d, s_d_dot), ctrl._law_reference(0.0, q, s, s_d, s_d_dot)
+        for got, want in zip(fast, ref, strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-11 * np.abs(want).max())
+
+
+def test_a_state_the_compiled_law_refuses_stops_as_the_reference_does(ur5) -> None:
+    """A singular Ĵ_s (here: a tolerance no Jacobian passes) gives the reference's stop."""
+    from vservo.controllers.base import SingularJacobianError
+
+    scene = eye_to_hand(ur5)
+    ctrl = PointIBVS(singular_tol=0.999)
+    ctrl.configure(ControllerContext(ur5, scene=scene))
+    s = scene.features_at(Q0)
+    messages = []
+    for law in (ctrl._law, ctrl._law_reference):
+        with pytest.raises(SingularJacobianError) as stop:
+            law(0.2, Q0, s, s + 1.0, np.zeros(8))
+        messages.append(str(stop.value))
+    assert messages[0] == messages[1] and "singular" in messages[0]

@@ -1245,10 +1245,13 @@ PyObject *slotine_li_tree(PyObject *self, PyObject *args);
 PyObject *view_kinematics(PyObject *self, PyObject *args);
 /* in _point_ibvs.c */
 PyObject *point_rates(PyObject *self, PyObject *args);
+PyObject *point_ibvs_law(PyObject *self, PyObject *args);
 
 static PyMethodDef methods[] = {
     {"point_rates", point_rates, METH_VARARGS,
      "The adaptive point IBVS law's rates; see _point_ibvs.c."},
+    {"point_ibvs_law", point_ibvs_law, METH_VARARGS,
+     "Classical point IBVS, u = J_s^+ nu; see _point_ibvs.c."},
     {"view_kinematics", view_kinematics, METH_VARARGS,
      "A View's points and their rates in the camera frame; see _mounts.c."},
     {"slotine_li_tree", slotine_li_tree, METH_VARARGS,

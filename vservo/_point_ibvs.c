@@ -1,4 +1,5 @@
-/* The adaptive point IBVS law's rates at one point of the known-rate path.
+/* The image-point loops' laws: the adaptive point IBVS law's rates at one point of its
+ * known-rate path, and classical point IBVS's u = J_s^+ nu (below).
  *
  * Part of the optional extension vservo._kernels (declared in _kernels.c). The Python
  * reference, which tests/test_adaptive_point_ibvs.py holds this kernel to, is
@@ -16,6 +17,8 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
+#include <string.h>
 
 #define MAXPTS 64
 #define MAXN 64
@@ -106,5 +109,138 @@ done:
     PyBuffer_Release(&bK); PyBuffer_Release(&bG); PyBuffer_Release(&bM); PyBuffer_Release(&br);
     PyBuffer_Release(&bJ); PyBuffer_Release(&by); PyBuffer_Release(&byd); PyBuffer_Release(&bv);
     PyBuffer_Release(&bu); PyBuffer_Release(&bMd); PyBuffer_Release(&byv); PyBuffer_Release(&bg);
+    return result;
+}
+
+/* Classical point IBVS: one evaluation of the law u = J_s^+ nu (PointIBVS._law_reference in
+ * vservo/controllers/point_ibvs.py, the specification this is tested against).
+ *
+ * The interaction matrix of point i at image (u_i, v_i) and depth Z_i, with the believed
+ * intrinsics (x = (u_i - O_x) / fa_x, y = (v_i - O_y) / fa_y, iz = 1 / Z_i):
+ *     fa_x [-iz, 0,  x iz, x y,     -(1 + x^2), y ]
+ *     fa_y [0,  -iz, y iz, 1 + y^2, -x y,       -x]
+ * at the measured features (mode 0), the desired ones (1) or their mean (2); J_s = L T, and
+ * u = V S^-1 U^T nu from a one-sided Jacobi SVD of J_s (Hestenes: rotate column pairs until
+ * they are orthogonal; the singular values are the column norms), nu = s_d_dot - K (s - s_d).
+ */
+
+#define MAXM 128 /* features */
+
+/* the interaction matrix's rows of one point, scaled by w, added into L (2 x 6, row-major) */
+static void interaction_rows(double fx, double fy, double x, double y, double iz, double w,
+                             double *L) {
+    double r0[6] = {-iz, 0.0, x * iz, x * y, -(1.0 + x * x), y};
+    double r1[6] = {0.0, -iz, y * iz, 1.0 + y * y, -x * y, -x};
+    for (int c = 0; c < 6; c++) {
+        L[c] += w * (fx * r0[c]);
+        L[6 + c] += w * (fy * r1[c]);
+    }
+}
+
+/* point_ibvs_law(intrinsics, K, mode, s, s_d, s_d_dot, Z, twist, u, J) -> (status, s_min, s_max)
+ * intrinsics = [fa_x, fa_y, O_x, O_y]; K (m x m); s, s_d, s_d_dot (m = 2N); Z (N); twist
+ * (6 x n, row-major); writes u (n) and J (m x n, row-major). status 0: done; 1: a depth not
+ * > 0, or fewer features than joints (the caller's reference then raises or solves), with u
+ * not written.
+ */
+PyObject *point_ibvs_law(PyObject *self, PyObject *args) {
+    Py_buffer bi, bK, bs, bsd, bsdd, bZ, bT, bu, bJ;
+    int mode;
+    if (!PyArg_ParseTuple(args, "y*y*iy*y*y*y*y*w*w*", &bi, &bK, &mode, &bs, &bsd, &bsdd, &bZ,
+                          &bT, &bu, &bJ))
+        return NULL;
+    PyObject *result = NULL;
+    const Py_ssize_t d = sizeof(double);
+    Py_ssize_t m = bs.len / d, N = bZ.len / d, n = bu.len / d;
+    if (bi.len != 4 * d || m != 2 * N || N < 1 || m > MAXM || n < 1 || n > MAXN ||
+        bK.len != m * m * d || bsd.len != m * d || bsdd.len != m * d || bT.len != 6 * n * d ||
+        bJ.len != m * n * d || mode < 0 || mode > 2) {
+        PyErr_SetString(PyExc_ValueError, "point_ibvs_law: buffer sizes do not match");
+        goto done;
+    }
+    const double *in = bi.buf, *K = bK.buf, *s = bs.buf, *sd = bsd.buf, *sdd = bsdd.buf;
+    const double *Z = bZ.buf, *T = bT.buf;
+    double *u = bu.buf, *J = bJ.buf;
+    int ok = m >= n;
+    for (Py_ssize_t i = 0; i < N; i++) ok = ok && Z[i] > 0.0;
+    if (!ok) {
+        result = Py_BuildValue("(idd)", 1, 0.0, 0.0);
+        goto done;
+    }
+    const double fx = in[0], fy = in[1], ox = in[2], oy = in[3];
+    for (Py_ssize_t i = 0; i < N; i++) {
+        double L[12] = {0.0}, iz = 1.0 / Z[i];
+        const double *at[2] = {s + 2 * i, sd + 2 * i};
+        for (int k = 0; k < 2; k++) {
+            if ((mode == 0 && k == 1) || (mode == 1 && k == 0)) continue;
+            double x = (at[k][0] - ox) / fx, y = (at[k][1] - oy) / fy;
+            interaction_rows(fx, fy, x, y, iz, mode == 2 ? 0.5 : 1.0, L);
+        }
+        for (int r = 0; r < 2; r++)
+            for (Py_ssize_t j = 0; j < n; j++) {
+                double acc = 0.0;
+                for (int c = 0; c < 6; c++) acc += L[6 * r + c] * T[c * n + j];
+                J[(2 * i + r) * n + j] = acc;
+            }
+    }
+    /* one-sided Jacobi SVD of A = J (m x n, m >= n): A V = U S */
+    double A[MAXM * MAXN], V[MAXN * MAXN];
+    memcpy(A, J, (size_t)(m * n) * sizeof(double));
+    for (Py_ssize_t a = 0; a < n; a++)
+        for (Py_ssize_t b2 = 0; b2 < n; b2++) V[a * n + b2] = a == b2 ? 1.0 : 0.0;
+    for (int sweep = 0; sweep < 60; sweep++) {
+        int rotated = 0;
+        for (Py_ssize_t p = 0; p < n - 1; p++)
+            for (Py_ssize_t q = p + 1; q < n; q++) {
+                double al = 0.0, be = 0.0, ga = 0.0;
+                for (Py_ssize_t r = 0; r < m; r++) {
+                    double x = A[r * n + p], y = A[r * n + q];
+                    al += x * x; be += y * y; ga += x * y;
+                }
+                if (ga == 0.0 || fabs(ga) <= 1e-15 * sqrt(al * be)) continue;
+                rotated = 1;
+                double zeta = (be - al) / (2.0 * ga);
+                double t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1.0 + zeta * zeta));
+                double c = 1.0 / sqrt(1.0 + t * t), sn = c * t;
+                for (Py_ssize_t r = 0; r < m; r++) {
+                    double x = A[r * n + p], y = A[r * n + q];
+                    A[r * n + p] = c * x - sn * y;
+                    A[r * n + q] = sn * x + c * y;
+                }
+                for (Py_ssize_t r = 0; r < n; r++) {
+                    double x = V[r * n + p], y = V[r * n + q];
+                    V[r * n + p] = c * x - sn * y;
+                    V[r * n + q] = sn * x + c * y;
+                }
+            }
+        if (!rotated) break;
+    }
+    double nu[MAXM], smin = 0.0, smax = 0.0, sig2[MAXN];
+    for (Py_ssize_t a = 0; a < m; a++) {
+        double acc = 0.0;
+        for (Py_ssize_t b2 = 0; b2 < m; b2++) acc += K[a * m + b2] * (s[b2] - sd[b2]);
+        nu[a] = sdd[a] - acc;
+    }
+    for (Py_ssize_t j = 0; j < n; j++) {
+        double acc = 0.0;
+        for (Py_ssize_t r = 0; r < m; r++) acc += A[r * n + j] * A[r * n + j];
+        sig2[j] = acc;
+        double sv = sqrt(acc);
+        if (j == 0 || sv < smin) smin = sv;
+        if (j == 0 || sv > smax) smax = sv;
+    }
+    for (Py_ssize_t a = 0; a < n; a++) u[a] = 0.0;
+    if (smin > 0.0) /* u = sum_j V_j (A_j . nu) / sigma_j^2 */
+        for (Py_ssize_t j = 0; j < n; j++) {
+            double acc = 0.0;
+            for (Py_ssize_t r = 0; r < m; r++) acc += A[r * n + j] * nu[r];
+            acc /= sig2[j];
+            for (Py_ssize_t a = 0; a < n; a++) u[a] += V[a * n + j] * acc;
+        }
+    result = Py_BuildValue("(idd)", 0, smin, smax);
+done:
+    PyBuffer_Release(&bi); PyBuffer_Release(&bK); PyBuffer_Release(&bs); PyBuffer_Release(&bsd);
+    PyBuffer_Release(&bsdd); PyBuffer_Release(&bZ); PyBuffer_Release(&bT); PyBuffer_Release(&bu);
+    PyBuffer_Release(&bJ);
     return result;
 }

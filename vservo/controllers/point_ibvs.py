@@ -48,6 +48,7 @@ from vservo.controllers.base import (
     VelocityReference,
 )
 from vservo.controllers.gains import as_spd_matrix
+from vservo.kernels import compiled as kernels
 
 __all__ = ["INTERACTIONS", "PointIBVS"]
 
@@ -131,6 +132,12 @@ class PointIBVS(KinematicController):
         self.view_ = scene.view
         self.data_ = ctx.robot.new_data()
         self.zero_v_ = np.zeros(ctx.n)
+        # what the compiled law reads (vservo/_point_ibvs.c)
+        self.kernel_intrinsics_ = np.array([*self.features_.focal, *self.features_.principal_point])
+        self.kernel_mode_ = INTERACTIONS.index(self.interaction)
+        self.K_k_c_ = np.ascontiguousarray(self.K_k_, float)
+        if self.depth_ is not None:
+            self.depths_ = np.full(len(truth.points), self.depth_)
 
     def state_blocks(self) -> list[StateBlock]:
         return []
@@ -144,7 +151,30 @@ class PointIBVS(KinematicController):
         return self.features_.interaction_matrix(P)
 
     def _law(self, t, q, s, s_d, s_d_dot) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(u, Ĵ_s, σ_max/σ_min)`` at one point of the known-rate path."""
+        """``(u, Ĵ_s, σ_max/σ_min)`` at one point of the known-rate path: :meth:`_law_reference`
+        through the compiled kernel (``vservo/_point_ibvs.c``: its SVD a one-sided Jacobi one)
+        when the kernels are built, the same to rounding. A state the kernel does not take (a
+        depth not > 0, fewer features than joints, Ĵ_s singular within the tolerance) goes to
+        the reference, which raises the stop with its reason."""
+        if kernels is None:
+            return self._law_reference(t, q, s, s_d, s_d_dot)
+        kin = self.view_.kinematics(q, self.zero_v_, self.data_, jacobian=True)
+        Z = kin.P[:, 2] if self.depth_ is None else self.depths_
+        n = len(q)
+        u, J = np.empty(n), np.empty((self.m_, n))
+        f64 = np.ascontiguousarray
+        status, s_min, s_max = kernels.point_ibvs_law(
+            self.kernel_intrinsics_, self.K_k_c_, self.kernel_mode_, f64(s, dtype=float),
+            f64(s_d, dtype=float), f64(s_d_dot, dtype=float), f64(Z, dtype=float),
+            f64(kin.twist, dtype=float), u, J,
+        )  # fmt: skip
+        if status or not s_min > self.singular_tol_ * s_max:
+            return self._law_reference(t, q, s, s_d, s_d_dot)
+        return u, J, s_max / s_min
+
+    def _law_reference(self, t, q, s, s_d, s_d_dot) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(u, Ĵ_s, σ_max/σ_min)`` in numpy (LAPACK's SVD), the law of the module docs: the
+        specification the compiled kernel is tested against."""
         kin = self.view_.kinematics(q, self.zero_v_, self.data_, jacobian=True)
         Z = kin.P[:, 2] if self.depth_ is None else np.full(kin.P.shape[0], self.depth_)
         if self.interaction == "current":
