@@ -462,3 +462,41 @@ def test_the_cross_product_helper_is_numpys_bit_for_bit():
     rng = np.random.default_rng(9)
     for a, b in rng.normal(0.0, 10.0, (500, 2, 3)):
         np.testing.assert_array_equal(_cross(a, b), np.cross(a, b))
+
+
+@pytest.mark.parametrize(
+    ("target_frame", "offset", "frame"),
+    [("universe", [0.61, 0.11, -0.3], "tool0"), ("tool0", [0, 0, 0.1], "forearm_link")],
+    ids=["world sphere, camera on the hand", "both on the arm"],
+)
+def test_the_compiled_relative_kinematics_are_the_reference(target_frame, offset, frame):
+    """_relative_kinematics through vservo/_mounts.c equals _relative_kinematics_reference
+    (numpy) to 1e-12 with and without J and J̇, and a pickled robot rebuilds its views."""
+    import pickle
+
+    from vservo.kernels import compiled
+
+    if compiled is None:
+        pytest.skip("the compiled kernels are not built")
+    robot = Robot.load("ur5", target_frame=target_frame, target_offset=offset)
+    fid, data = robot.frame_id(frame), robot.new_data()
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        q, v = rng.uniform(-1.5, 1.5, 6), rng.normal(size=6)
+        for flags in ((False, False), (True, False), (True, True)):
+            fast = robot._relative_kinematics(q, v, data, fid, *flags)
+            ref = robot._relative_kinematics_reference(q, v, robot.new_data(), fid, *flags)
+            for name in ("p", "p_dot", "J", "J_dot"):
+                got, want = getattr(fast, name), getattr(ref, name)
+                if want is None:
+                    assert got is None, name
+                    continue
+                np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    assert robot._views[(id(data), fid)][1] is not None
+    bare = Robot(robot.model, robot.target_frame, offset)  # no meshes: a small pickle
+    bare.target_kinematics(q, v, data, jacobian=True, frame_id=fid)
+    assert bare._views
+    again = pickle.loads(pickle.dumps(bare))
+    assert again._views == {}  # views into data do not survive a pickle
+    kin = again.target_kinematics(q, v, again.new_data(), jacobian=True, frame_id=fid)
+    np.testing.assert_allclose(kin.J, ref.J, rtol=0, atol=1e-12 * np.abs(ref.J).max())

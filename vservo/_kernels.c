@@ -1243,6 +1243,7 @@ done:
 PyObject *slotine_li_tree(PyObject *self, PyObject *args);
 /* in _mounts.c */
 PyObject *view_kinematics(PyObject *self, PyObject *args);
+PyObject *relative_kinematics(PyObject *self, PyObject *args);
 /* in _point_ibvs.c */
 PyObject *point_rates(PyObject *self, PyObject *args);
 PyObject *point_ibvs_law(PyObject *self, PyObject *args);
@@ -1254,6 +1255,8 @@ static PyMethodDef methods[] = {
      "Classical point IBVS, u = J_s^+ nu; see _point_ibvs.c."},
     {"view_kinematics", view_kinematics, METH_VARARGS,
      "A View's points and their rates in the camera frame; see _mounts.c."},
+    {"relative_kinematics", relative_kinematics, METH_VARARGS,
+     "The target relative to a moving frame, with J and J_dot; see _mounts.c."},
     {"slotine_li_tree", slotine_li_tree, METH_VARARGS,
      "Slotine-Li on a tree of 1-DoF joints, no regressor formed; see _rigid_body.c."},
     {"erk_integrate", erk_integrate, METH_VARARGS,

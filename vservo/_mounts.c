@@ -1,4 +1,5 @@
-/* A View's kinematics: a target's points seen from a camera, both on robot frames.
+/* A View's kinematics: a target's points seen from a camera, both on robot frames; and the
+ * sphere target's kinematics relative to a moving frame (relative_kinematics, at the end).
  *
  * Part of the optional extension vservo._kernels (declared in _kernels.c). The Python
  * reference, which tests/test_mounts.py holds this kernel to, is View.kinematics_reference in
@@ -139,5 +140,90 @@ PyObject *view_kinematics(PyObject *self, PyObject *args) {
 done:
     for (int k = 0; k < 15; k++) PyBuffer_Release(&b[k]);
     for (int k = 0; k < 4; k++) PyBuffer_Release(&bj[k]);
+    return result;
+}
+
+/* relative_kinematics(R_F, o_F, R_jF, m_F, arm_F, p_t, R_jt, m_t, arm_t, r, r_dot
+ *                     [, J_F, J_t, J_r [, Jd_F, Jd_t, Jd_r]])
+ * The target point p_t relative to a moving frame F (Robot._relative_kinematics_reference in
+ * vservo/model/robot.py, the specification this is tested against): with d = p_t - o_F,
+ * d_dot = p_t_dot - v_F,
+ *   r = R_F^T d,   r_dot = R_F^T (d_dot - w_F x d),
+ *   A = J_t - J_vF + [d]x J_wF,   J_r = R_F^T A,
+ *   A_dot = J_t_dot - J_vF_dot + [d_dot]x J_wF + [d]x J_wF_dot,   J_r_dot = R_F^T (A_dot - [w_F]x A).
+ * R_F, o_F: F's placement; R_jF, m_F, arm_F and R_jt, m_t, arm_t: each frame's parent joint
+ * (world rotation, spatial velocity) and its arm, as in view_kinematics; p_t: the target
+ * frame's origin. J_F, J_t (6 x n) and their rates: LOCAL_WORLD_ALIGNED frame Jacobians,
+ * column-major memory. Writes r, r_dot (3) and J_r, J_r_dot (3 x n, row-major) when given.
+ */
+PyObject *relative_kinematics(PyObject *self, PyObject *args) {
+    Py_buffer b[11] = {{0}};
+    Py_buffer bj[6] = {{0}};
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*w*w*|y*y*w*y*y*w*", &b[0], &b[1], &b[2],
+                          &b[3], &b[4], &b[5], &b[6], &b[7], &b[8], &b[9], &b[10], &bj[0],
+                          &bj[1], &bj[2], &bj[3], &bj[4], &bj[5]))
+        return NULL;
+    PyObject *result = NULL;
+    const Py_ssize_t d = sizeof(double);
+    const Py_ssize_t sizes[11] = {9, 3, 9, 6, 3, 3, 9, 6, 3, 3, 3};
+    int ok = 1;
+    for (int k = 0; k < 11; k++)
+        if (b[k].len != sizes[k] * d) ok = 0;
+    Py_ssize_t nv = bj[0].len / (6 * d);
+    int jac = bj[0].len > 0, jdot = bj[3].len > 0;
+    if (jac)
+        ok = ok && nv >= 1 && nv <= MAXV && bj[0].len == 6 * nv * d && bj[1].len == 6 * nv * d &&
+             bj[2].len == 3 * nv * d;
+    if (jdot)
+        ok = ok && jac && bj[3].len == 6 * nv * d && bj[4].len == 6 * nv * d &&
+             bj[5].len == 3 * nv * d;
+    if (!ok || (!jac && (bj[1].len || bj[2].len))) {
+        PyErr_SetString(PyExc_ValueError, "relative_kinematics: buffer sizes do not match");
+        goto done;
+    }
+    const double *R = b[0].buf, *oF = b[1].buf, *pt = b[5].buf;
+    double *r = b[9].buf, *rd = b[10].buf;
+    double vF[3], wF[3], pd[3], wt[3], dd[3], ddot[3], tmp[3];
+    frame_motion(b[2].buf, b[3].buf, b[4].buf, vF, wF);
+    frame_motion(b[6].buf, b[7].buf, b[8].buf, pd, wt);
+    for (int i = 0; i < 3; i++) {
+        dd[i] = pt[i] - oF[i];
+        ddot[i] = pd[i] - vF[i];
+    }
+    cross(wF, dd, tmp);
+    for (int i = 0; i < 3; i++) tmp[i] = ddot[i] - tmp[i];
+    for (int i = 0; i < 3; i++) { /* R^T x: the columns of R (column-major) dotted with x */
+        r[i] = R[3 * i] * dd[0] + R[3 * i + 1] * dd[1] + R[3 * i + 2] * dd[2];
+        rd[i] = R[3 * i] * tmp[0] + R[3 * i + 1] * tmp[1] + R[3 * i + 2] * tmp[2];
+    }
+    if (jac) {
+        const double *JF = bj[0].buf, *Jt = bj[1].buf;
+        const double *JFd = jdot ? bj[3].buf : NULL, *Jtd = jdot ? bj[4].buf : NULL;
+        double *Jr = bj[2].buf, *Jrd = jdot ? bj[5].buf : NULL;
+        for (Py_ssize_t col = 0; col < nv; col++) {
+            const double *jf = JF + 6 * col, *jt = Jt + 6 * col;
+            double A[3], c1[3];
+            cross(dd, jf + 3, c1);
+            for (int i = 0; i < 3; i++) A[i] = jt[i] - jf[i] + c1[i];
+            for (int i = 0; i < 3; i++)
+                Jr[i * nv + col] = R[3 * i] * A[0] + R[3 * i + 1] * A[1] + R[3 * i + 2] * A[2];
+            if (jdot) {
+                const double *jfd = JFd + 6 * col, *jtd = Jtd + 6 * col;
+                double Ad[3], c2[3], c3[3], c4[3];
+                cross(ddot, jf + 3, c2);
+                cross(dd, jfd + 3, c3);
+                cross(wF, A, c4);
+                for (int i = 0; i < 3; i++) Ad[i] = jtd[i] - jfd[i] + c2[i] + c3[i] - c4[i];
+                for (int i = 0; i < 3; i++)
+                    Jrd[i * nv + col] =
+                        R[3 * i] * Ad[0] + R[3 * i + 1] * Ad[1] + R[3 * i + 2] * Ad[2];
+            }
+        }
+    }
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    for (int k = 0; k < 11; k++) PyBuffer_Release(&b[k]);
+    for (int k = 0; k < 6; k++) PyBuffer_Release(&bj[k]);
     return result;
 }

@@ -236,6 +236,13 @@ class View:
         R_f = frame.rotation
         return self.camera.rotation @ R_f.T, frame.translation + R_f @ self.camera.position
 
+    def __getstate__(self) -> dict:
+        """The view without its cache of views into Pinocchio data (views do not survive a
+        pickle: they would come back as copies)."""
+        state = self.__dict__.copy()
+        state["_views"] = {}
+        return state
+
     def _data_views(self, data: pin.Data) -> tuple[np.ndarray, ...] | None:
         """What the compiled view reads from ``data``, as views (found once per ``data``):
         each frame's placement and its parent joint's world rotation and spatial velocity

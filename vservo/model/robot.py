@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from vservo.experiments.shipped import shipped_folder
+from vservo.kernels import compiled as kernels
 
 __all__ = ["Robot", "RobotError", "TargetKinematics", "available_robots"]
 
@@ -278,6 +279,14 @@ class Robot:
         self.n = self.model.nv
         self.joint_names = list(self.model.names)[1:]
         self._scratch = self.model.createData()
+        self._views: dict[tuple[int, int], tuple[pin.Data, tuple[np.ndarray, ...] | None]] = {}
+
+    def __getstate__(self) -> dict:
+        """The robot without its cache of views into Pinocchio data (views do not survive a
+        pickle: they would come back as copies)."""
+        state = self.__dict__.copy()
+        state["_views"] = {}
+        return state
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -515,8 +524,85 @@ class Robot:
             )
         return model.getFrameId(name)
 
+    def _relative_views(self, data: pin.Data, frame_id: int) -> tuple[np.ndarray, ...] | None:
+        """What the compiled relative kinematics read from ``data``, as views found once per
+        ``(data, frame_id)``: the frame's placement, the target frame's origin and both frames'
+        parent joints (world rotation as its column-major memory, spatial velocity), after
+        the frames' fixed arms; None without the kernels or when these bindings return copies
+        (checked: after two passes each view must follow)."""
+        key = (id(data), frame_id)
+        entry = self._views.get(key)
+        if entry is not None and entry[0] is data:
+            return entry[1]
+        model, tid = self.model, self.target_frame_id
+        joint_F, joint_t = model.frames[frame_id].parentJoint, model.frames[tid].parentJoint
+
+        def fetch():
+            return (
+                data.oMf[frame_id].rotation.T, data.oMf[frame_id].translation,
+                data.oMi[joint_F].rotation.T, data.v[joint_F].vector,
+                data.oMf[tid].translation, data.oMi[joint_t].rotation.T, data.v[joint_t].vector,
+            )  # fmt: skip
+
+        views = None
+        if kernels is not None:
+            views = fetch()
+            q0 = pin.neutral(model)
+            for k, q in enumerate((q0, q0 + 0.5)):
+                pin.forwardKinematics(model, data, q, np.full(model.nv, 0.3 + k))
+                pin.updateFramePlacement(model, data, frame_id)
+                pin.updateFramePlacement(model, data, tid)
+                if not all(np.array_equal(a, b) for a, b in zip(views, fetch(), strict=True)):
+                    views = None
+                    break
+            if views is not None:
+                arm_F = np.array(model.frames[frame_id].placement.translation)
+                arm_t = np.array(model.frames[tid].placement.translation)
+                R_F, o_F, R_jF, m_F, p_t, R_jt, m_t = views
+                views = (R_F, o_F, R_jF, m_F, arm_F, p_t, R_jt, m_t, arm_t)
+        if len(self._views) > 64:  # data objects come and go
+            self._views.clear()
+        self._views[key] = (data, views)
+        return views
+
     def _relative_kinematics(self, q, v, data, frame_id, jacobian, jacobian_dot):
-        """:meth:`target_kinematics` relative to the frame ``frame_id`` (its docstring)."""
+        """:meth:`target_kinematics` relative to the frame ``frame_id`` (its docstring):
+        :meth:`_relative_kinematics_reference`'s equations through the compiled kernel
+        (``vservo/_mounts.c``) when the kernels are built, the same to rounding."""
+        views = self._relative_views(data, frame_id)
+        if views is None:
+            return self._relative_kinematics_reference(q, v, data, frame_id, jacobian, jacobian_dot)
+        model, tid = self.model, self.target_frame_id
+        if jacobian_dot:  # its forward pass leaves the placements and velocities too
+            pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        else:
+            pin.forwardKinematics(model, data, q, v)
+        if jacobian and not jacobian_dot:
+            pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, frame_id)
+        pin.updateFramePlacement(model, data, tid)
+        r, r_dot = np.empty(3), np.empty(3)
+        J_r = J_r_dot = None
+        if not (jacobian or jacobian_dot):
+            kernels.relative_kinematics(*views, r, r_dot)
+            return TargetKinematics(q, v, r, r_dot, None, None, data)
+        # J.T: C-ordered, its memory J's columns (the kernel reads column-major Jacobians)
+        f64, get_J = np.ascontiguousarray, pin.getFrameJacobian
+        J_F, J_t = f64(get_J(model, data, frame_id, _LWA).T), f64(get_J(model, data, tid, _LWA).T)
+        J_r = np.empty((3, model.nv))
+        if jacobian_dot:
+            get = pin.getFrameJacobianTimeVariation
+            J_r_dot = np.empty((3, model.nv))
+            Jd_F, Jd_t = f64(get(model, data, frame_id, _LWA).T), f64(get(model, data, tid, _LWA).T)
+            kernels.relative_kinematics(*views, r, r_dot, J_F, J_t, J_r, Jd_F, Jd_t, J_r_dot)
+        else:
+            kernels.relative_kinematics(*views, r, r_dot, J_F, J_t, J_r)
+        return TargetKinematics(q, v, r, r_dot, J_r, J_r_dot, data)
+
+    def _relative_kinematics_reference(self, q, v, data, frame_id, jacobian, jacobian_dot):
+        """:meth:`target_kinematics` relative to the frame ``frame_id`` in numpy, the
+        equations of its docstring: the specification the compiled kernel is tested
+        against."""
         model, tid = self.model, self.target_frame_id
         if jacobian_dot:  # its forward pass leaves the placements and velocities too
             pin.computeJointJacobiansTimeVariation(model, data, q, v)
