@@ -28,7 +28,13 @@ pytest.importorskip("vservo._kernels", reason="the compiled kernels are not buil
 
 @pytest.mark.parametrize(
     "config",
-    ["paper_3r.yaml", "paper_3r_vs.yaml", "ur5_camera_only.yaml", "panda_camera_only.yaml"],
+    [
+        "paper_3r.yaml",
+        "paper_3r_vs.yaml",
+        "ur5_camera_only.yaml",
+        "panda_camera_only.yaml",
+        "ur5_eye_in_hand_sphere.yaml",
+    ],
 )
 def test_the_compiled_rhs_is_the_python_evaluation(config):
     exp = load_experiment(config)
@@ -37,7 +43,19 @@ def test_the_compiled_rhs_is_the_python_evaluation(config):
         assert type(runner.kinematic).__name__ != "IndirectAdaptiveIBVS"
         return
     # the camera-only scenes take the regressor's J and J̇ from the plant's own pass
-    assert runner._compiled.shared_pass == config.endswith("camera_only.yaml")
+    assert runner._compiled.shared_pass == ("camera_only" in config or "eye_in_hand" in config)
+    # a camera on the hand: the target relative to its frame
+    assert (runner._compiled.frame_id is not None) == ("eye_in_hand" in config)
+    _check_against_python(exp, runner)
+
+
+def test_a_camera_on_the_hand_with_its_own_nominal_robot_uses_the_regressors_jacobians():
+    """Eye-in-hand with a stated nominal robot (a separate model): no shared pass."""
+    spec = ExperimentSpec.load("ur5_eye_in_hand_sphere.yaml")
+    robot = {k: v for k, v in spec.to_dict()["robot"].items() if k not in ("q0", "v0")}
+    exp = spec.set("nominal_robot", robot).build()
+    runner = exp.runner()
+    assert runner._compiled.frame_id is not None and not runner._compiled.shared_pass
     _check_against_python(exp, runner)
 
 
@@ -282,7 +300,14 @@ def _recorded_both_ways(exp, monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "config", ["paper_3r.yaml", "ur5_camera_only.yaml", "panda_camera_only.yaml", "camera angle"]
+    "config",
+    [
+        "paper_3r.yaml",
+        "ur5_camera_only.yaml",
+        "panda_camera_only.yaml",
+        "camera angle",
+        "ur5_eye_in_hand_sphere.yaml",
+    ],
 )
 def test_the_compiled_recorder_records_what_signals_records_bit_for_bit(config, monkeypatch):
     exp = _camera_angle_continuous() if config == "camera angle" else load_experiment(config)

@@ -565,7 +565,9 @@ static void frame_velocity_lwa(const double *R, const double *m, const double *a
  * column-major: Pinocchio's oMi[j].rotation memory), the joint's spatial velocity motion
  * (6: linear, angular, in the joint frame: Pinocchio's v[j]) and the target's arm in the joint
  * frame (3), as Pinocchio's LOCAL_WORLD_ALIGNED frame velocity, p_b_dot = R (v + w x arm)
- * with the same operations in the same order (frame_velocity_lwa); then
+ * with the same operations in the same order (frame_velocity_lwa), or, when rot, motion and
+ * arm are empty, p_b_dot as given (a camera on a robot frame: p_b and p_b_dot are then the
+ * target relative to that frame, computed by the caller); then
  * the law (7) features and area rate of the target at p_b (camera cam = [R row-major (9),
  * centre (3), fa_x, fa_y, O_x, O_y], beta), the SumOfSines reference at t (terms, offset as
  * in sum_of_sines), the kinematic regressor tensors (the paper 3R closed form when
@@ -598,7 +600,8 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     const double *Bp, *Bz, *Bpd, *Bzd;
     if (n < 3 || n > MAXN || m > MAXP || bx.len != (2 + m) * d || bq.len != n * d ||
         bv.len != n * d || bp.len != 3 * d || bpd.len != 3 * d || bcam.len != 16 * d ||
-        brot.len != 9 * d || bmot.len != 6 * d || barm.len != 3 * d ||
+        ((brot.len || bmot.len || barm.len) &&
+         (brot.len != 9 * d || bmot.len != 6 * d || barm.len != 3 * d)) ||
         bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != NPAR * d ||
         ((flags & CAMERA_ANGLE) && (p != 4 || q != 2)) ||
         bgam.len != m * m * d || bout.len != (5 * n + 17 + m) * d ||
@@ -611,7 +614,7 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     }
     const double *pb = bp.buf, *pbd = bpd.buf, *cam = bcam.buf;
     double *out = bout.buf;
-    frame_velocity_lwa(brot.buf, bmot.buf, barm.buf, bpd.buf);
+    if (brot.len) frame_velocity_lwa(brot.buf, bmot.buf, barm.buf, bpd.buf);
     /* law (7): features and the measured area rate (Camera.measure) */
     double dx = pb[0] - cam[9], dy = pb[1] - cam[10], dz = pb[2] - cam[11];
     double zc = cam[6] * dx + cam[7] * dy + cam[8] * dz;

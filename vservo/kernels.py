@@ -8,7 +8,8 @@ Each kernel has a Python reference beside it, the specification it is tested aga
 ``DirectMRACIBVS.compute_reference``, ``CalibratedIBVS.compute_reference``,
 ``Paper3R.tensors_reference``, ``Paper3RDynamics.regressor_reference``,
 ``SumOfSines.evaluate_reference``, ``FullInertial.regressor`` (Pinocchio's, for the tree kernel
-of Slotine-Li), ``View.kinematics_reference``, ``AdaptivePointIBVS._rates_reference``, and
+of Slotine-Li), ``View.kinematics_reference``, ``Robot._relative_kinematics_reference``,
+``AdaptivePointIBVS._rates_reference``, ``PointIBVS._law_reference``, and
 :mod:`vservo.simulation.compiled` against the runner's
 Python evaluation. Without the extension, or with the environment variable ``VSERVO_KERNELS=0``,
 every built-in runs its Python reference (slower, same results to rounding).

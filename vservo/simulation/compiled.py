@@ -1,19 +1,20 @@
 """The ideal cascade's right-hand side through the compiled kernels (the integrators' hot path).
 
 For a :class:`~vservo.simulation.runner.CascadeRunner` (no realism option) whose kinematic loop is
-the
-built-in :class:`~vservo.controllers.indirect_ibvs.IndirectAdaptiveIBVS` with its standard
-options, with the law (7) camera and a :class:`~vservo.model.reference.SumOfSines` reference, one
-evaluation ``ẋ = f(t, x)`` makes a few calls instead of some forty:
+the built-in :class:`~vservo.controllers.indirect_ibvs.IndirectAdaptiveIBVS` with its standard
+options, with the law (7) camera (fixed in the world, or on a robot frame with camera-only
+IBVS) and a :class:`~vservo.model.reference.SumOfSines` reference, one evaluation
+``ẋ = f(t, x)`` makes a few calls instead of some forty:
 
 1. Pinocchio: the plant's forward kinematics, which leave the target's position and its parent
    joint's motion in ``data`` (for camera-only IBVS on the plant itself, with its J and J̇ in
-   the same pass);
+   the same pass); for a camera on the arm, the target relative to the camera's frame with
+   its kernel (``Robot._relative_kinematics``);
 2. ``_kernels.cascade_kinematic``: the target's velocity (read from views of ``data``, as
-   Pinocchio's ``getFrameVelocity`` computes it, to the bit), the features and area rate, the
-   reference, the kinematic
-   regressor tensors (the paper 3R closed form in C; other parameterizations pass the tensors
-   their ``tensors`` computes) and the indirect loop with its closed-form u̇, written into ẋ;
+   Pinocchio's ``getFrameVelocity`` computes it, to the bit; given, for a camera on the arm),
+   the features and area rate, the reference, the kinematic regressor tensors (the paper 3R
+   closed form in C; other parameterizations pass the tensors their ``tensors`` computes) and
+   the indirect loop with its closed-form u̇, written into ẋ;
 3. the dynamic loop: the built-in Slotine-Li as its kernel step
    (:meth:`~vservo.controllers.slotine_li.SlotineLiAdaptive.kernel_step`: one kernel for the
    paper 3R, two Pinocchio regressor calls and one kernel otherwise), any other its
@@ -79,7 +80,12 @@ class CompiledRHS:
     :attr:`rhs` (the integrators' hot path) and :attr:`check` are bound at construction.
     """
 
-    def __init__(self, runner: Any, views: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    def __init__(
+        self,
+        runner: Any,
+        views: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        frame_id: int | None = None,
+    ) -> None:
         kin = runner.kinematic
         cam = runner.camera
         self.runner = runner
@@ -95,14 +101,19 @@ class CompiledRHS:
         self.paper_sign = kin.regressor_._sign if type(kin.regressor_) is Paper3R else 0.0
         self.none = np.zeros(0)  # a tensor argument the kernel does not read
         # CameraOnly's J and J̇ on the plant itself: one Pinocchio pass gives them with p and ṗ
-        # (the nominal robot is the plant, and the camera is fixed in the world)
+        # (the nominal robot is the plant)
         self.shared_pass = kin.camera_only_ and kin.regressor_.robot is runner.plant
         self.sk, self.sd = runner._sk, runner._sd
         self.model, self.data = runner.plant.model, runner._data
         self.fid = runner.plant.target_frame_id
-        self.position, rotation, motion = views
-        self.p_dot = np.empty(3)  # the target's velocity: written by the kernel
-        arm = np.array(self.model.frames[self.fid].placement.translation)
+        self.frame_id = frame_id  # the robot frame the camera rides, or None (the world)
+        self.p_dot = np.empty(3)  # the target's velocity
+        if frame_id is None:  # p a view of data, ṗ computed by the kernel from its views
+            self.position, rotation, motion = views
+            arm = np.array(self.model.frames[self.fid].placement.translation)
+        else:  # p and ṗ relative to the camera's frame, written before each kernel call
+            self.position = np.empty(3)
+            rotation = motion = arm = self.none
         self.size = runner.initial_state().size
         self.out = out = np.empty(5 * n + 17 + self.m)
         # views of the kernel's outputs the dynamic side reads: u, u̇, and σ, (v + u)/2,
@@ -152,13 +163,19 @@ class CompiledRHS:
             and type(kin) is IndirectAdaptiveIBVS
             and kin.kernel_ is not None
             and type(runner.camera) is Camera
-            and runner.camera.frame == WORLD_FRAME
+            and (runner.camera.frame == WORLD_FRAME or kin.camera_only_)
             and type(runner.reference) is SumOfSines
         )
         if not eligible:
             return None
         plant = runner.plant
-        views = _data_views(plant.model, runner._data, plant.target_frame_id, runner.q0)
+        if runner.camera.frame != WORLD_FRAME:  # a camera on the arm: r, ṙ in its frame
+            frame_id = runner.sensor.frame_id
+            if plant._relative_views(runner._data, frame_id) is not None:
+                return cls(runner, None, frame_id)
+            views = None
+        else:
+            views = _data_views(plant.model, runner._data, plant.target_frame_id, runner.q0)
         if views is None:  # a Pinocchio whose bindings copy: the Python path, same results
             warnings.warn(
                 f"pinocchio {pin.__version__} returns frame placements as copies: the compiled "
@@ -182,6 +199,8 @@ class CompiledRHS:
         fk, place, p_dot = pin.forwardKinematics, pin.updateFramePlacement, self.p_dot
         contiguous, empty = np.ascontiguousarray, np.empty
         kin = self.runner.kinematic
+        if self.frame_id is not None:
+            return self._bind_mounted()
         if self.shared_pass:  # one pass for J and J̇ on the plant, which leaves p in data
             jacobians = self.runner.plant.target_jacobians
 
@@ -219,6 +238,31 @@ class CompiledRHS:
             B = tensors(q, v)
             x_dot = empty(size)
             return x, x_dot, kernel(t, x[sk], q, v, position, x_dot, *B), p_dot
+
+        return kinematic
+
+    def _bind_mounted(self):
+        """:meth:`_bind_kinematic` for a camera on a robot frame (camera-only IBVS): the
+        plant's target relative to that frame (``Robot._relative_kinematics``, its kernel),
+        into :attr:`position` and :attr:`p_dot`, with its J and J̇ there when the nominal
+        robot is the plant, else the regressor's own."""
+        n, none, size, sk = self.n, self.none, self.size, self.sk
+        kernel, position, p_dot, data = self.kernel, self.position, self.p_dot, self.data
+        relative, cam_fid = self.runner.plant._relative_kinematics, self.frame_id
+        contiguous, empty = np.ascontiguousarray, np.empty
+        jacobians = self.runner.kinematic.regressor_.jacobians
+        shared = self.shared_pass
+
+        def kinematic(t, x):
+            x = contiguous(x, dtype=float)  # the kernels read raw float64 buffers
+            q, v = x[:n], x[n : 2 * n]
+            rel = relative(q, v, data, cam_fid, shared, shared)
+            position[:] = rel.p
+            p_dot[:] = rel.p_dot
+            J, J_dot = (rel.J, rel.J_dot) if shared else jacobians(q, v)
+            x_dot = empty(size)
+            result = kernel(t, x[sk], q, v, position, x_dot, contiguous(J), none, contiguous(J_dot))
+            return x, x_dot, result, p_dot
 
         return kinematic
 
@@ -274,9 +318,17 @@ class CompiledRHS:
         imaged), one kernel call after the target's placement; a state the kernel does not
         clearly pass goes to the Python check, which raises the stop with its reason."""
         x = np.ascontiguousarray(x, dtype=float)
-        pin.forwardKinematics(self.model, self.data, x[: self.n])
-        pin.updateFramePlacement(self.model, self.data, self.fid)
-        if not kernels.in_view(x, self.position, self.cam, self.bounds):
+        q = x[: self.n]
+        if self.frame_id is None:
+            pin.forwardKinematics(self.model, self.data, q)
+            pin.updateFramePlacement(self.model, self.data, self.fid)
+            position = self.position
+        else:  # the target in the camera's frame
+            zero = np.zeros(self.n)
+            position = self.runner.plant._relative_kinematics(
+                q, zero, self.data, self.frame_id, False, False
+            ).p
+        if not kernels.in_view(x, position, self.cam, self.bounds):
             self.runner._check(t, x)
 
     def evaluate(self, t: float, x: np.ndarray):
