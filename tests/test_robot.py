@@ -3,8 +3,10 @@ errors."""
 
 from __future__ import annotations
 
+import ast
 import os
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -493,10 +495,88 @@ def test_the_compiled_relative_kinematics_are_the_reference(target_frame, offset
                     continue
                 np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
     assert robot._views[(id(data), fid)][1] is not None
-    bare = Robot(robot.model, robot.target_frame, offset)  # no meshes: a small pickle
-    bare.target_kinematics(q, v, data, jacobian=True, frame_id=fid)
-    assert bare._views
-    again = pickle.loads(pickle.dumps(bare))
+    again = pickle.loads(pickle.dumps(robot))
     assert again._views == {}  # views into data do not survive a pickle
     kin = again.target_kinematics(q, v, again.new_data(), jacobian=True, frame_id=fid)
     np.testing.assert_allclose(kin.J, ref.J, rtol=0, atol=1e-12 * np.abs(ref.J).max())
+
+
+# ---------------------------------------------------------------- pickling
+def _geometry_summary(geometry: pin.GeometryModel) -> list[tuple]:
+    """Name, parent joint, placement and vertex count of every geometry object."""
+    return [
+        (
+            obj.name,
+            obj.parentJoint,
+            tuple(float(x) for x in np.round(obj.placement.homogeneous.ravel(), 12)),
+            int(getattr(obj.geometry, "num_vertices", -1)),
+        )
+        for obj in geometry.geometryObjects
+    ]
+
+
+def test_a_loaded_robot_pickles_without_its_meshes_and_reads_them_again(tmp_path):
+    """The UR5's meshes made a 187 MB pickle; a robot from Robot.load leaves them out and a
+    fresh process (no parse cache) reads the same geometry from the source when asked."""
+    import pickle
+    import subprocess
+    import sys
+
+    robot = Robot.load("panda", target_frame="panda_hand", locked_joints=PANDA_FINGERS)
+    blob = pickle.dumps(robot)
+    assert len(blob) < 1_000_000
+    (tmp_path / "robot.pkl").write_bytes(blob)
+    script = (
+        "import pickle, sys, numpy as np\n"
+        "sys.path.insert(0, sys.argv[2])\n"
+        "from test_robot import _geometry_summary\n"
+        "robot = pickle.load(open(sys.argv[1], 'rb'))\n"
+        "print(repr((_geometry_summary(robot.visual_model), "
+        "_geometry_summary(robot.collision_model), robot.n)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script, str(tmp_path / "robot.pkl"), str(Path(__file__).parent)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    visual, collision, n = ast.literal_eval(out.stdout)
+    assert n == robot.n == 7
+    assert visual == _geometry_summary(robot.visual_model)
+    assert collision == _geometry_summary(robot.collision_model)
+    assert len(visual) == robot.visual_model.ngeoms > 0
+
+
+def test_a_robot_whose_urdf_is_gone_unpickles_without_meshes(tmp_path):
+    """A URDF that moved after pickling: dynamics and kinematics are intact, the geometry is
+    None with a warning (visualization falls back to cylinders)."""
+    import pickle
+    import shutil
+
+    src = resources.files("vservo.robots") / "paper_3r.urdf"
+    urdf = tmp_path / "arm.urdf"
+    shutil.copy(str(src), urdf)
+    robot = Robot.load(str(urdf))
+    blob = pickle.dumps(robot)
+    urdf.unlink()
+    Robot._load_model_cached.cache_clear()
+    again = pickle.loads(blob)
+    q, v = random_state(robot)
+    np.testing.assert_array_equal(
+        again.target_kinematics(q, v, again.new_data()).p,
+        robot.target_kinematics(q, v, robot.new_data()).p,
+    )
+    with pytest.warns(RuntimeWarning, match="could not be read again"):
+        assert again.visual_model is None
+    assert again.collision_model is None
+
+
+def test_a_robot_built_from_geometry_models_keeps_them_in_its_pickle(robots):
+    import pickle
+
+    ur5 = robots["ur5"]
+    robot = Robot(ur5.model, ur5.target_frame, visual_model=ur5.visual_model)
+    again = pickle.loads(pickle.dumps(robot))
+    assert _geometry_summary(again.visual_model) == _geometry_summary(ur5.visual_model)
+    assert again.collision_model is None
