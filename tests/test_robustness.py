@@ -15,8 +15,9 @@ seeds 0-4) must give
 Such a test is what catches a config tuned to one machine's roundoff: the UR5 and Panda
 scenarios failed it when their priors were numbers in a basis chosen by the BLAS kernel, and
 the 150° damped-safeguard "rescue" failed it outright (see ``tests/test_safeguard.py``).
-The same holds for the two hardest points of the case-4 sweep (``SWEEP_POINTS``). The runs are
-spread over two processes (≈ 2 min on a 2-core machine).
+The same holds for the two hardest points of the case-4 sweep (``SWEEP_POINTS``) and for the
+two cells of the misalignment sweep nearest a verdict boundary (``MARGIN_POINTS``). The runs
+are spread over two processes (≈ 2 min on a 2-core machine).
 """
 
 from __future__ import annotations
@@ -57,12 +58,19 @@ SWEEP_POINTS = {
      "+ lag + prediction @ misalignment=-165"),
     ("sweep_misalignment_sampled.yaml", "continuous / camera angle @ misalignment=-180"),
 }  # fmt: skip
-CASES = _shipped_cases() + sorted(SWEEP_POINTS)
+# The cells of the shipped misalignment sweep nearest a verdict boundary: the indirect cascade
+# at -90 deg (RMS ‖e_xy‖ 0.963 px, converged: a 1e-6 perturbation moves it by up to 2e-3 px)
+# and at -75 deg (1.003 px, not converged against the 1 px goal; moved by up to 6e-5 px)
+MARGIN_POINTS = {
+    ("sweep_misalignment.yaml", "indirect / cascade @ misalignment=-90"),
+    ("sweep_misalignment.yaml", "indirect / cascade @ misalignment=-75"),
+}
+CASES = _shipped_cases() + sorted(SWEEP_POINTS | MARGIN_POINTS)
 
 
 def _build(case: tuple[str, str]):
     name, variant = case
-    if case in SWEEP_POINTS:  # "<variant> @ <parameter>=<value>": that task of the sweep
+    if case in SWEEP_POINTS | MARGIN_POINTS:  # "<variant> @ <parameter>=<value>": that task
         variant, point = variant.split(" @ ")
         parameter, value = point.split("=")
         sweep = load_sweep(name)
