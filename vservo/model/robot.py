@@ -616,6 +616,20 @@ class Robot:
         self._views[key] = (data, views)
         return views
 
+    def _frames_pass(self, q, v, data, frame_id, jacobian, jacobian_dot) -> None:
+        """Pinocchio's pass for :meth:`_relative_kinematics`: placements and velocities of
+        every joint, the joint Jacobians (and their rate) when asked, then the placements of
+        the frame ``frame_id`` and of the target."""
+        model = self.model
+        if jacobian_dot:  # its forward pass leaves the placements and velocities too
+            pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        else:
+            pin.forwardKinematics(model, data, q, v)
+        if jacobian and not jacobian_dot:
+            pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, frame_id)
+        pin.updateFramePlacement(model, data, self.target_frame_id)
+
     def _relative_kinematics(self, q, v, data, frame_id, jacobian, jacobian_dot):
         """:meth:`target_kinematics` relative to the frame ``frame_id`` (its docstring):
         :meth:`_relative_kinematics_reference`'s equations through the compiled kernel
@@ -624,14 +638,7 @@ class Robot:
         if views is None:
             return self._relative_kinematics_reference(q, v, data, frame_id, jacobian, jacobian_dot)
         model, tid = self.model, self.target_frame_id
-        if jacobian_dot:  # its forward pass leaves the placements and velocities too
-            pin.computeJointJacobiansTimeVariation(model, data, q, v)
-        else:
-            pin.forwardKinematics(model, data, q, v)
-        if jacobian and not jacobian_dot:
-            pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, frame_id)
-        pin.updateFramePlacement(model, data, tid)
+        self._frames_pass(q, v, data, frame_id, jacobian, jacobian_dot)
         r, r_dot = np.empty(3), np.empty(3)
         J_r = J_r_dot = None
         if not (jacobian or jacobian_dot):
@@ -655,14 +662,7 @@ class Robot:
         equations of its docstring: the specification the compiled kernel is tested
         against."""
         model, tid = self.model, self.target_frame_id
-        if jacobian_dot:  # its forward pass leaves the placements and velocities too
-            pin.computeJointJacobiansTimeVariation(model, data, q, v)
-        else:
-            pin.forwardKinematics(model, data, q, v)
-        if jacobian and not jacobian_dot:
-            pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, frame_id)
-        pin.updateFramePlacement(model, data, tid)
+        self._frames_pass(q, v, data, frame_id, jacobian, jacobian_dot)
         R = data.oMf[frame_id].rotation
         d = data.oMf[tid].translation - data.oMf[frame_id].translation
         vel = pin.getFrameVelocity(model, data, frame_id, _LWA)
