@@ -323,8 +323,8 @@ class Robot:
         """The robot without its cache of views into Pinocchio data (views do not survive a
         pickle: they would come back as copies) and, for a robot made by :meth:`load`, without
         its meshes: they are read again from the source when first asked for (the UR5's
-        pickle shrinks from 187 MB to 0.1 MB, the Panda's from 255 MB). A robot built from
-        geometry models passed in keeps them."""
+        pickle shrinks from 187 to 0.2 MB, the Panda's from 255 to 0.4 MB). A robot built
+        from geometry models passed in keeps them."""
         state = self.__dict__.copy()
         state["_views"] = {}
         if self._geometry_source is not None:
