@@ -22,8 +22,13 @@ from vservo.controllers.base import StopSimulation
 from vservo.experiments.config import load_yaml
 from vservo.experiments.experiment import experiment_from_dict
 from vservo.experiments.spec import ExperimentSpec
+from vservo.kernels import compiled
 
 pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
+# every test here compares the kernel path with the Python one: none without the kernels
+pytestmark = pytest.mark.skipif(
+    compiled is None, reason="the kernels are switched off (VSERVO_KERNELS=0)"
+)
 
 
 @pytest.mark.parametrize(

@@ -22,6 +22,7 @@ from vservo.controllers.base import (
 )
 from vservo.experiments.config import ConfigError, load_yaml
 from vservo.experiments.experiment import experiment_from_dict
+from vservo.kernels import compiled
 from vservo.simulation.digital import DigitalController
 from vservo.testing import check_controller
 
@@ -183,6 +184,7 @@ def test_a_lagged_kinematic_loop_runs_on_the_encoders_of_t_minus_L():
     np.testing.assert_allclose(cmds[0].u, ref0.u + lag * ref0.u_dot, rtol=1e-12)
 
 
+@pytest.mark.skipif(compiled is None, reason="the bound tick needs the compiled kernels")
 @pytest.mark.parametrize("config", ["paper_3r.yaml", "panda_camera_only.yaml", "camera angle"])
 @pytest.mark.parametrize(
     "options",
@@ -230,7 +232,8 @@ def test_the_bound_tick_is_the_loops_compute_bit_for_bit(config, options):
 def test_the_bound_tick_is_off_for_another_loop_or_option():
     exp = paper()
     runner = exp.runner()
-    assert "_evaluate" in vars(DigitalController(runner, runner.initial_state()[6:], 8, 1000.0))
+    bound = "_evaluate" in vars(DigitalController(runner, runner.initial_state()[6:], 8, 1000.0))
+    assert bound == (compiled is not None)  # the bound tick is the kernels'
     runner.dynamic.adaptation_bandwidth = 300.0  # outside the Slotine-Li kernel step
     runner.dynamic.configure(ControllerContext(exp.nominal))
     assert "_evaluate" not in vars(DigitalController(runner, runner.initial_state()[6:], 8, 1000.0))

@@ -15,10 +15,15 @@ import pytest
 
 from vservo.controllers import ControllerContext, IndirectAdaptiveIBVS, SingularJacobianError
 from vservo.controllers.base import KinematicInput
+from vservo.kernels import compiled
 from vservo.model.kinematic_regressors import CameraOnly, make_kinematic_regressor
 from vservo.model.robot import Robot
 
 kernels = pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
+# every test here compares the kernel path with the Python one: none without the kernels
+pytestmark = pytest.mark.skipif(
+    compiled is None, reason="the kernels are switched off (VSERVO_KERNELS=0)"
+)
 
 ROBOTS = {"paper_3r": ("paper_3r", {"type": "paper_3r"}), "ur5": ("ur5", "camera_only")}
 

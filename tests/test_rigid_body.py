@@ -18,6 +18,7 @@ import pytest
 
 from vservo.controllers import ControllerContext, SlotineLiAdaptive
 from vservo.controllers.base import DynamicInput
+from vservo.kernels import compiled
 from vservo.model.dynamic_regressors import (
     TREE_RECORD,
     BaseParameters,
@@ -27,6 +28,9 @@ from vservo.model.dynamic_regressors import (
 from vservo.model.robot import Robot
 
 kernels = pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
+needs_kernels = pytest.mark.skipif(
+    compiled is None, reason="the kernels are switched off (VSERVO_KERNELS=0)"
+)
 
 
 def _branching_tree() -> pin.Model:
@@ -141,6 +145,7 @@ def test_an_unknown_joint_leaves_the_tree_unpacked(joint):
     assert kinematic_tree(model) is None
 
 
+@needs_kernels
 def test_without_a_tree_slotine_li_keeps_pinocchios_regressor():
     """A helical joint (nq = nv = 1, so vservo takes it): the controller falls back to the two
     polarized Pinocchio regressors, with the same law."""
@@ -162,6 +167,7 @@ def test_without_a_tree_slotine_li_keeps_pinocchios_regressor():
     np.testing.assert_allclose(a_dot, -0.5 * (Y.T @ (v - u)), rtol=1e-12, atol=1e-12)
 
 
+@needs_kernels
 def test_slotine_li_takes_the_tree_kernel_with_a_diagonal_gain_as_its_diagonal(trees):
     robot = trees["ur5"]
     for gamma_d, diagonal in ((0.5, True), (np.eye(36) + 0.01, False)):

@@ -17,6 +17,7 @@ import pytest
 from vservo.controllers import ComputedTorque, StateBlock
 from vservo.experiments.config import ConfigError, load_yaml
 from vservo.experiments.experiment import experiment_from_dict, load_experiment
+from vservo.kernels import compiled
 from vservo.model.camera import Camera
 from vservo.simulation.runner import CascadeRunner
 from vservo.simulation.sampled import ControllerClock
@@ -75,7 +76,7 @@ def paper():
 def test_all_options_off_builds_the_ideal_runner_and_is_bit_identical(ideal_short):
     exp = experiment(0.4, sensing={"projection": "law7", "on_target_lost": "stop"}, actuation={})
     runner = exp.runner()
-    assert not runner.realistic and runner._compiled is not None
+    assert not runner.realistic and (runner._compiled is not None) == (compiled is not None)
     assert_bit_identical(ideal_short, exp.run())
 
 
