@@ -580,3 +580,13 @@ def test_a_robot_built_from_geometry_models_keeps_them_in_its_pickle(robots):
     again = pickle.loads(pickle.dumps(robot))
     assert _geometry_summary(again.visual_model) == _geometry_summary(ur5.visual_model)
     assert again.collision_model is None
+
+
+def test_a_shallow_copy_keeps_the_geometry_and_drops_the_views(robots):
+    import copy
+
+    ur5 = robots["ur5"]
+    ur5.target_kinematics(*random_state(ur5), ur5.new_data(), jacobian=True)
+    other = copy.copy(ur5)
+    assert other._geometry is ur5._geometry and other.visual_model is ur5.visual_model
+    assert other._views == {} and ur5._views

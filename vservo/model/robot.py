@@ -331,6 +331,14 @@ class Robot:
             state["_geometry"] = None
         return state
 
+    def __copy__(self) -> Robot:
+        """A shallow copy with the same geometry (only a pickle leaves it out) and no cache of
+        views (e.g. a plant with scaled masses, which gets a model of its own)."""
+        other = object.__new__(type(self))
+        other.__dict__.update(self.__dict__)
+        other._views = {}
+        return other
+
     # ------------------------------------------------------------------ loading
     @classmethod
     def load(
