@@ -24,10 +24,9 @@ from vservo.experiments.experiment import experiment_from_dict
 from vservo.experiments.spec import ExperimentSpec
 from vservo.kernels import compiled
 
-pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
 # every test here compares the kernel path with the Python one: none without the kernels
 pytestmark = pytest.mark.skipif(
-    compiled is None, reason="the kernels are switched off (VSERVO_KERNELS=0)"
+    compiled is None, reason="the compiled kernels are not built or are switched off"
 )
 
 
