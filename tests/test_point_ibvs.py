@@ -91,9 +91,15 @@ def test_a_wrong_constant_depth_still_converges_but_not_at_the_gain(ur5) -> None
     assert abs(decay_rate(result) + 1.5) > 0.01  # measured 0.022; with model depths 3e-6
 
 
-def test_u_dot_is_the_rate_of_u_along_the_true_motion_when_the_model_is_exact(ur5) -> None:
-    scene = eye_to_hand(ur5)
-    ctrl = PointIBVS(K_k=1.5)
+@pytest.mark.parametrize("make", [eye_in_hand, eye_to_hand], ids=["in_hand", "to_hand"])
+@pytest.mark.parametrize("interaction", ["current", "desired", "mean"])
+def test_u_dot_is_the_rate_of_u_along_the_true_motion_when_the_model_is_exact(
+    ur5, make, interaction
+) -> None:
+    """Whatever the law's interaction form, u̇ follows the true motion: the image velocity is
+    modelled with the current features (with ``desired`` it was L(s_d) T θ̇: 1.66 relative)."""
+    scene = make(ur5)
+    ctrl = PointIBVS(K_k=1.5, interaction=interaction)
     ctrl.configure(ControllerContext(ur5, scene=scene))
     rng = np.random.default_rng(6)
     data, h = ur5.new_data(), 1e-5

@@ -26,7 +26,10 @@ of ``J_s`` for N > 3 points) it converges only locally — the textbook behaviou
 tests/test_point_ibvs.py checks both.
 
 **u̇ without image velocity.** ``u`` depends on the measured ``s``, whose rate is not measured;
-the controller uses its own model ``ŝ̇ = Ĵ_s θ̇`` and differentiates ``u`` along
+the controller uses its own model of the image velocity, ``ŝ̇ = L(s, Ẑ) T(θ) θ̇`` — the
+interaction matrix at the *current* features whatever form the law uses (the image moves with
+the features it has, not with the reference's; ``Ĵ_s θ̇`` of the ``desired`` form was off by
+166 %), and differentiates ``u`` along
 ``(t, θ, s, s_d, ṡ_d)`` moving at ``(1, θ̇, ŝ̇, ṡ_d, s̈_d)`` by a forward difference (one
 extra evaluation of the law; relative error ≈ 1e-7). Exact when the model is (so
 ``u_dot_exact = False``).
@@ -151,7 +154,9 @@ class PointIBVS(KinematicController):
         return self.features_.interaction_matrix(P)
 
     def _law(self, t, q, s, s_d, s_d_dot) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(u, Ĵ_s, σ_max/σ_min)`` at one point of the known-rate path: :meth:`_law_reference`
+        """``(u, Ĵ_image, σ_max/σ_min)`` at one point of the known-rate path, ``Ĵ_image =
+        L(s, Ẑ) T`` the modelled image-velocity Jacobian (``Ĵ_s`` itself in the ``current``
+        form; :meth:`_image_jacobian` otherwise): :meth:`_law_reference`
         through the compiled kernel (``vservo/_point_ibvs.c``: its SVD a one-sided Jacobi one)
         when the kernels are built, the same to rounding. A state the kernel does not take (a
         depth not > 0, fewer features than joints, Ĵ_s singular within the tolerance) goes to
@@ -170,11 +175,20 @@ class PointIBVS(KinematicController):
         )  # fmt: skip
         if status or not s_min > self.singular_tol_ * s_max:
             return self._law_reference(t, q, s, s_d, s_d_dot)
-        return u, J, s_max / s_min
+        return u, self._image_jacobian(s, Z, kin.twist, J), s_max / s_min
+
+    def _image_jacobian(
+        self, s: np.ndarray, Z: np.ndarray, twist: np.ndarray, J_law: np.ndarray
+    ) -> np.ndarray:
+        """``L(s, Ẑ) T``: how the measured features move with θ̇ in the model (the law's own
+        ``Ĵ_s = J_law`` when it is built from the current features)."""
+        if self.interaction == "current":
+            return J_law
+        return self._interaction_at(s, Z) @ twist
 
     def _law_reference(self, t, q, s, s_d, s_d_dot) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(u, Ĵ_s, σ_max/σ_min)`` in numpy (LAPACK's SVD), the law of the module docs: the
-        specification the compiled kernel is tested against."""
+        """``(u, Ĵ_image, σ_max/σ_min)`` in numpy (LAPACK's SVD), the law of the module docs:
+        the specification the compiled kernel is tested against."""
         kin = self.view_.kinematics(q, self.zero_v_, self.data_, jacobian=True)
         Z = kin.P[:, 2] if self.depth_ is None else np.full(kin.P.shape[0], self.depth_)
         if self.interaction == "current":
@@ -192,14 +206,14 @@ class PointIBVS(KinematicController):
             )
         nu = s_d_dot - self.K_k_ @ (s - s_d)
         u = Vt.T @ ((U.T @ nu) / sv)
-        return u, J, float(sv[0] / sv[-1])
+        return u, self._image_jacobian(s, Z, kin.twist, J), float(sv[0] / sv[-1])
 
     def compute(
         self, t: float, x: np.ndarray, inp: PointInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         q, v = inp.q, inp.v
-        u, J, cond = self._law(t, q, inp.s, inp.s_d, inp.s_d_dot)
-        s_dot = J @ v  # the model's image velocity (ṡ is not measured)
+        u, J_image, cond = self._law(t, q, inp.s, inp.s_d, inp.s_d_dot)
+        s_dot = J_image @ v  # the model's image velocity (ṡ is not measured)
         h = _H
         s_d = inp.s_d + h * inp.s_d_dot + 0.5 * h * h * inp.s_d_ddot
         s_d_dot = inp.s_d_dot + h * inp.s_d_ddot
