@@ -32,7 +32,7 @@ import numpy as np
 from vservo.experiments.compare import load_comparison, run_variant
 from vservo.experiments.config import load_yaml
 from vservo.experiments.experiment import experiment_from_dict
-from vservo.experiments.provenance import provenance
+from vservo.provenance import provenance
 from vservo.simulation.integrators import make_integrator
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -570,7 +570,7 @@ def test_a_camera_on_the_hand_gets_clear_errors(change, message):
 def test_the_libyaml_loader_reads_every_shipped_config_as_the_reference_parser_does():
     """Configs parse with libyaml when PyYAML has it; the pure-Python parser is the reference."""
     from vservo.experiments import config
-    from vservo.experiments.shipped import shipped_folder
+    from vservo.shipped import shipped_folder
 
     texts = [e.read_text() for e in shipped_folder("configs").iterdir() if e.name.endswith(".yaml")]
     texts.append("a: 1e9\nb: [1.5e-3, -2E+4, .5e1]\nc: &x {d: 1}\ne: *x\n")

@@ -1,11 +1,11 @@
-"""vservo.experiments.provenance: what a summary records of the machine and the versions."""
+"""vservo.provenance: what a summary records of the machine and the versions."""
 
 from __future__ import annotations
 
 import platform
 from importlib import metadata
 
-from vservo.experiments.provenance import provenance
+from vservo.provenance import provenance
 
 
 def test_versions_and_cpu():
@@ -27,7 +27,7 @@ def test_openblas_coretype_is_recorded_when_set(monkeypatch):
 
 def test_every_recorded_version_is_what_importlib_metadata_reads():
     """The versions come from the dist-info folders' names (fast), not importlib.metadata."""
-    from vservo.experiments.provenance import _PACKAGES
+    from vservo.provenance import _PACKAGES
 
     for name in _PACKAGES:
         try:
@@ -38,7 +38,7 @@ def test_every_recorded_version_is_what_importlib_metadata_reads():
 
 
 def test_a_package_without_a_dist_info_folder_falls_back_to_importlib_metadata():
-    from vservo.experiments.provenance import _version
+    from vservo.provenance import _version
 
     assert _version("numpy", {}) == metadata.version("numpy")
     assert _version("no-such-package-here", {}) is None

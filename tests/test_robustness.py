@@ -31,9 +31,9 @@ from vservo.experiments.compare import build_variant, load_comparison
 from vservo.experiments.config import load_yaml
 from vservo.experiments.experiment import experiment_from_dict
 from vservo.experiments.robustness import perturbed, verdict
-from vservo.experiments.shipped import shipped_folder
 from vservo.experiments.sweep.spec import load_sweep
 from vservo.experiments.sweep.tasks import build_run
+from vservo.shipped import shipped_folder
 
 SEEDS = (0, 1, 2, 3, 4)
 

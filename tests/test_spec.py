@@ -10,7 +10,6 @@ import pytest
 
 from vservo import ExperimentSpec, experiment_from_dict
 from vservo.experiments.config import ConfigError, load_yaml
-from vservo.experiments.shipped import shipped_folder
 from vservo.experiments.spec import (
     ActuationSpec,
     LoopSpec,
@@ -20,6 +19,7 @@ from vservo.experiments.spec import (
     deep_merge,
     set_path,
 )
+from vservo.shipped import shipped_folder
 
 SHIPPED = sorted(
     p.name

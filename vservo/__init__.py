@@ -57,7 +57,6 @@ from vservo.experiments.cluster import dask_client
 from vservo.experiments.compare import Comparison, load_comparison, run_comparison
 from vservo.experiments.config import ConfigError
 from vservo.experiments.experiment import Experiment, experiment_from_dict, load_experiment
-from vservo.experiments.provenance import provenance
 from vservo.experiments.robustness import perturbed, verdict
 from vservo.experiments.spec import ExperimentSpec
 from vservo.experiments.sweep import Sweep, SweepEffect, load_sweep, run_sweep
@@ -88,6 +87,7 @@ from vservo.model.mounts import CameraMount, TargetMount, View, ViewKinematics
 from vservo.model.reference import ConstantFeatures, SumOfSines
 from vservo.model.robot import Robot, RobotError, TargetKinematics, available_robots
 from vservo.model.scene import PointMeasurement, PointScene
+from vservo.provenance import provenance
 from vservo.reports.overview import overview
 from vservo.simulation.digital import Command, DigitalController
 from vservo.simulation.integrators import RK4, EmbeddedRK, Integrator, make_integrator

@@ -39,6 +39,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from vservo.errors import ParameterError, SingularJacobianError, StopSimulation
 from vservo.model.robot import Robot
 
 __all__ = [
@@ -57,32 +58,6 @@ __all__ = [
     "VelocityReference",
     "rate_along_known_rates",
 ]
-
-
-class ParameterError(ValueError):
-    """A controller parameter is invalid.
-
-    ``param`` names it and ``loop`` (set by the runner) says which loop it belongs to, so
-    config errors can point at ``kinematic_loop.params.<param>``.
-    """
-
-    def __init__(self, param: str, message: str, loop: str = "") -> None:
-        super().__init__(f"{param}: {message}")
-        self.param = param
-        self.detail = message
-        self.loop = loop
-
-
-class StopSimulation(Exception):
-    """Raised inside a right-hand side to end a run cleanly; ``reason`` is reported."""
-
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
-        self.reason = reason
-
-
-class SingularJacobianError(StopSimulation):
-    """The estimated feature Jacobian Ĵ* lost rank: the kinematic control law is undefined."""
 
 
 @dataclass(frozen=True)

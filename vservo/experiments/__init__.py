@@ -5,7 +5,10 @@
 * :mod:`~vservo.experiments.compare`, :mod:`~vservo.experiments.sweep`,
   :mod:`~vservo.experiments.cluster` — comparisons, parameter sweeps, their Dask client;
 * :mod:`~vservo.experiments.robustness` — the 1e-6 perturbation check of a scenario;
-* :mod:`~vservo.experiments.output`, :mod:`~vservo.experiments.provenance`,
-  :mod:`~vservo.experiments.shipped`, :mod:`~vservo.experiments.starter` — result folders,
-  what made a result, the shipped configs and robots, a starter config for any arm.
+* :mod:`~vservo.experiments.output`, :mod:`~vservo.experiments.starter` — result folders and a
+  starter config for any arm.
+
+What made a result (:mod:`vservo.provenance`) and where the shipped configs and robots live
+(:mod:`vservo.shipped`) are bottom-layer modules beside :mod:`vservo.errors`: the model and the
+simulation use them too.
 """

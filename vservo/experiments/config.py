@@ -25,7 +25,6 @@ import numpy as np
 import yaml
 
 from vservo.experiments.section import ConfigError, Section, shorten
-from vservo.experiments.shipped import shipped_folder
 from vservo.experiments.spec import ActuationSpec, RobotSpec, SensingSpec
 from vservo.model.camera import (
     Camera,
@@ -40,6 +39,7 @@ from vservo.model.reference import ConstantFeatures, SumOfSines
 from vservo.model.robot import Robot, RobotError
 from vservo.model.scene import PointScene
 from vservo.plugins import PluginError
+from vservo.shipped import shipped_folder
 from vservo.simulation.sensing import (
     AREA_RATES,
     ON_TARGET_LOST,

@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from vservo.experiments.shipped import shipped_folder
 from vservo.kernels import compiled as kernels
+from vservo.shipped import shipped_folder
 
 __all__ = ["Robot", "RobotError", "TargetKinematics", "available_robots"]
 

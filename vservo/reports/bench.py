@@ -23,13 +23,13 @@ import pinocchio as pin
 
 from vservo.controllers import IndirectAdaptiveIBVS, SlotineLiAdaptive
 from vservo.experiments.experiment import load_experiment
-from vservo.experiments.provenance import provenance
 from vservo.kernels import compiled as kernels
 from vservo.model.camera import Camera, SphereTarget, look_at_rotation
 from vservo.model.dynamic_regressors import BaseParameters
 from vservo.model.kinematic_regressors import CameraOnly
 from vservo.model.reference import SumOfSines
 from vservo.model.robot import Robot
+from vservo.provenance import provenance
 from vservo.simulation.integrators import make_integrator
 from vservo.simulation.runner import CascadeRunner
 

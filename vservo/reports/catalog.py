@@ -23,12 +23,12 @@ import yaml
 
 from vservo.controllers import registry
 from vservo.controllers.base import Controller
-from vservo.experiments.shipped import shipped_folder
 from vservo.experiments.sweep.effects import EFFECTS
 from vservo.model.dynamic_regressors import DYNAMIC_REGRESSORS
 from vservo.model.features import FEATURE_MODELS
 from vservo.model.kinematic_regressors import KINEMATIC_REGRESSORS
 from vservo.model.robot import available_robots
+from vservo.shipped import shipped_folder
 
 __all__ = ["SECTIONS", "catalog", "controller_info", "format_catalog"]
 

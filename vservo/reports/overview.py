@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from vservo.controllers.base import StopSimulation
+from vservo.errors import StopSimulation
 from vservo.experiments.experiment import Experiment
 from vservo.model.camera import WORLD_FRAME
 

@@ -58,9 +58,10 @@ from typing import Any
 
 import numpy as np
 
-from vservo.controllers.base import StopSimulation, VelocityReference
+from vservo.controllers.base import VelocityReference
 from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
 from vservo.controllers.slotine_li import SlotineLiAdaptive
+from vservo.errors import StopSimulation
 from vservo.kernels import all_finite
 from vservo.kernels import compiled as kernels
 from vservo.model.reference import SumOfSines

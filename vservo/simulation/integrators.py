@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vservo.controllers.base import StopSimulation
+from vservo.errors import StopSimulation
 from vservo.kernels import compiled as kernels
 from vservo.plugins import Registry
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from vservo.controllers.base import StopSimulation
+from vservo.errors import StopSimulation
 
 __all__ = ["Progress", "Recorder", "RunStop", "record_times"]
 

@@ -48,12 +48,12 @@ from vservo.controllers.base import (
     ParameterError,
     StopSimulation,
 )
-from vservo.experiments.provenance import provenance
 from vservo.kernels import all_finite
 from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.reference import SumOfSines
 from vservo.model.robot import Robot
 from vservo.model.scene import PointScene
+from vservo.provenance import provenance
 from vservo.simulation.compiled import CompiledRHS
 from vservo.simulation.integrators import IntegrationStats, Integrator
 from vservo.simulation.metrics import DEFAULT_WINDOW, summarize

@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from vservo.controllers.base import StopSimulation
+from vservo.errors import StopSimulation
 from vservo.kernels import all_finite
 from vservo.simulation.digital import DigitalController
 from vservo.simulation.integrators import IntegrationStats

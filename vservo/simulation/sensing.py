@@ -61,7 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from vservo.controllers.base import StopSimulation
+from vservo.errors import StopSimulation
 from vservo.model.camera import Camera, CameraError
 
 __all__ = [

@@ -20,4 +20,4 @@ def shipped_folder(name: str) -> Traversable:
     try:
         return resources.files(f"vservo.{name}")
     except ModuleNotFoundError:
-        return Path(__file__).resolve().parents[2] / name
+        return Path(__file__).resolve().parents[1] / name
