@@ -65,26 +65,34 @@ def test_a_camera_on_the_hand_with_its_own_nominal_robot_uses_the_regressors_jac
 
 @pytest.mark.parametrize(
     "params",
-    [{}, {"adaptation_bandwidth": 300.0}, "subclass"],
-    ids=["built-in", "bandwidth option", "subclass"],
+    [{}, {"adaptation_bandwidth": 300.0}, "subclass", "own law"],
+    ids=["built-in", "bandwidth option", "subclass", "subclass with its own law"],
 )
-def test_only_the_built_in_slotine_li_skips_its_compute(params):
-    """The hot path calls SlotineLiAdaptive.kernel_step directly, so an option outside it or a
-    subclass (which may override compute) goes through compute, with the same ẋ."""
+def test_slotine_li_skips_its_compute_only_where_its_kernel_is_its_law(params):
+    """The hot path calls the loop's kernel_step, which the loop offers only where the kernel
+    is its law: not with an option outside it, nor for a subclass that overrides compute (a
+    subclass that does not keeps the kernel). Every case gives the Python evaluation's ẋ."""
     from vservo.controllers import SlotineLiAdaptive
 
     class Mine(SlotineLiAdaptive):
         pass
 
+    class OwnLaw(SlotineLiAdaptive):
+        def compute(self, t, x, inp):
+            tau, x_dot, diagnostics = super().compute(t, x, inp)
+            return tau, x_dot, diagnostics
+
     exp = load_experiment("panda_camera_only.yaml")
     dyn = exp.dynamic
-    if params == "subclass":
-        exp.dynamic = Mine(dyn.a_d0, dyn.regressor, dyn.K_D, dyn.gamma_d)
+    if params in ("subclass", "own law"):
+        cls = Mine if params == "subclass" else OwnLaw
+        exp.dynamic = cls(dyn.a_d0, dyn.regressor, dyn.K_D, dyn.gamma_d)
     else:
         for key, value in params.items():
             setattr(dyn, key, value)
     runner = exp.runner()
-    assert (runner._compiled.dynamic_step is None) == (params != {})
+    kernel_expected = params in ({}, "subclass")
+    assert (runner._compiled.dynamic_step is not None) == kernel_expected
     _check_against_python(exp, runner)
 
 

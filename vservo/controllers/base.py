@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import inspect
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
 
@@ -386,11 +387,44 @@ class KinematicController(Controller):
         """
         return None
 
+    def kernel_step(self, reference: Any) -> Callable | None:
+        """The loop's compiled twin for a digital controller's tick, or None (the default: the
+        tick calls :meth:`compute`).
+
+        A loop that has one returns ``step(t, x, q, v, p, a_dot) -> (u, u̇, ẋ, diagnostics)``
+        with its buffers and its ``reference`` bound once: the same numbers as :meth:`compute`
+        on the same inputs, to the bit, with ``x`` float64 and C-contiguous. It decides itself
+        whether it applies (its kernel is built, its options are ones the kernel has, its law
+        is not overridden by a subclass), so the simulator never asks which class it is.
+        """
+        return None
+
+    def offers_cascade_kernel(self) -> bool:
+        """Whether the compiled continuous cascade (:mod:`vservo.simulation.compiled`) may run
+        this loop through the sphere cascade kernel of ``vservo/_kernels.c``; False here."""
+        return False
+
 
 class DynamicController(Controller):
     """Dynamic loop: ``(θ, θ̇, u, u̇)`` → joint torques ``τ`` [N·m]."""
 
     loop = "dynamic"
+
+    def kernel_step(
+        self,
+        u: np.ndarray,
+        u_dot: np.ndarray,
+        sigma: np.ndarray,
+        half_sum: np.ndarray,
+        half_difference: np.ndarray,
+        tau: np.ndarray,
+        fill: bool = True,
+    ) -> Callable | None:
+        """The loop's compiled twin, ``step(q, v, x, ẋ)`` writing ``tau`` and ``ẋ`` from the
+        bound buffers ``u``, ``u̇`` (and, when ``fill`` is False, ``σ = v − u`` and
+        ``(v ± u)/2``, which the caller then writes before each call), or None (the default:
+        the simulator calls :meth:`compute`). The loop decides whether it applies."""
+        return None
 
     @abstractmethod
     def compute(

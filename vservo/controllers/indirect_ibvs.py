@@ -66,6 +66,7 @@ Both safeguards can be combined as a list.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -91,6 +92,7 @@ from vservo.model.kinematic_regressors import (
     Paper3R,
     make_kinematic_regressor,
 )
+from vservo.model.reference import SumOfSines
 
 __all__ = ["AZ_LAWS", "NULLSPACE_TASKS", "SAFEGUARDS", "STRUCTURES", "IndirectAdaptiveIBVS"]
 
@@ -471,6 +473,67 @@ class IndirectAdaptiveIBVS(KinematicController):
         if self.structure_ is not None:
             diagnostics["camera_angle"] = np.degrees(angle)
         return VelocityReference(out[:n], out[n : 2 * n]), out[2 * n : 2 * n + 2 + m], diagnostics
+
+    def _own_law(self) -> bool:
+        """The kernel is this class's law: built, and neither :meth:`compute` nor
+        :meth:`compute_reference` overridden by a subclass."""
+        cls = type(self)
+        return (
+            self.kernel_ is not None
+            and cls.compute is IndirectAdaptiveIBVS.compute
+            and cls.compute_reference is IndirectAdaptiveIBVS.compute_reference
+        )
+
+    def offers_cascade_kernel(self) -> bool:
+        """The compiled continuous cascade may run this loop: its kernel holds the options."""
+        return self._own_law()
+
+    def kernel_step(self, reference: Any) -> Callable | None:
+        """:meth:`compute` through the kernel on buffers bound once, for a digital controller's
+        tick (:meth:`KinematicController.kernel_step`): ``step(t, x, q, v, p, a_dot) -> (u,
+        u̇, ẋ, diagnostics)``, ``u``, ``u̇`` and ``ẋ`` views of one output buffer rewritten at
+        each call, the diagnostics fresh. None for a reference other than :class:`SumOfSines`
+        or when :meth:`_own_law` does not hold."""
+        if not self._own_law() or type(reference) is not SumOfSines:
+            return None
+        n, n_perp, m = self.n_, self.regressor_.n_perp, self.layout_.size - 2
+        out = np.empty(2 * n + 4 + m)  # u, u̇, ẋ, e_o (compute)
+        u, u_dot, x_dot, e_o = out[:n], out[n : 2 * n], out[2 * n : 2 * n + 2 + m], out[-2:]
+        if self.camera_only_:
+            jacobians = self.regressor_.jacobians
+
+            def tensors(q, v):
+                J, J_dot = jacobians(q, v)
+                return J, _NONE, J_dot, _NONE
+
+        else:
+            tensors = self.regressor_.tensors
+        kernel, f64, singular_stop = self.kernel_, np.ascontiguousarray, self._singular
+        par, gamma, flags, n_z = self.kernel_par_, self.gamma_, self.kernel_flags_, m - n_perp
+        camera_angle = self.structure_ is not None
+
+        def step(t, x, q, v, p, a_dot):
+            s_d, s_d_dot, s_d_ddot = reference(t)
+            B_perp, B_z, B_perp_dot, B_z_dot = tensors(q, v)
+            singular, ratio, proj_perp, proj_z, angle = kernel(
+                x, f64(B_perp, dtype=float), f64(B_z, dtype=float),
+                f64(B_perp_dot, dtype=float), f64(B_z_dot, dtype=float), f64(p[:2], dtype=float),
+                float(p[2]), a_dot, s_d, s_d_dot, s_d_ddot, f64(v, dtype=float), par, gamma,
+                out, n, n_perp, n_z, flags,
+            )  # fmt: skip
+            if singular:
+                singular_stop(t, ratio)
+            diagnostics = {
+                "e_o": e_o.copy(),
+                "jacobian_ratio": ratio,
+                "projection_perp": proj_perp,
+                "projection_z": proj_z,
+            }
+            if camera_angle:
+                diagnostics["camera_angle"] = np.degrees(angle)
+            return u, u_dot, x_dot, diagnostics
+
+        return step
 
     def _singular(self, t: float, ratio: float):
         raise SingularJacobianError(

@@ -145,7 +145,7 @@ class SlotineLiAdaptive(DynamicController):
                 sigma, halves = np.empty(q.size), (_NONE, _NONE)
             else:
                 sigma, halves = v - u, (0.5 * (v + u), 0.5 * (v - u))
-            step = self.kernel_step(u, f64(inp.u_dot, dtype=float), sigma, *halves, tau)
+            step = self._kernel_step(u, f64(inp.u_dot, dtype=float), sigma, *halves, tau)
             step(q, v, f64(x, dtype=float), a_d_dot)
             return tau, a_d_dot, {"sigma": sigma}
         sigma = inp.v - inp.u
@@ -177,6 +177,40 @@ class SlotineLiAdaptive(DynamicController):
         return tau, a_d_dot, diagnostics
 
     def kernel_step(
+        self,
+        u: np.ndarray,
+        u_dot: np.ndarray,
+        sigma: np.ndarray,
+        half_sum: np.ndarray,
+        half_difference: np.ndarray,
+        tau: np.ndarray,
+        fill: bool = True,
+    ) -> Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None] | None:
+        """(21)-(22) through the kernels as ``step(q, v, â_d, â̇_d)`` (:meth:`_kernel_step`),
+        or None when they do not apply: no kernel for this regressor or option, or a subclass
+        that overrides :meth:`compute` (its law is then not the kernel's).
+
+        ``fill``: the step writes ``σ = v − u`` and ``(v ± u)/2`` itself where its kernel does
+        not (the digital tick); False: the caller writes them before each call (the compiled
+        cascade, whose kinematic kernel does).
+        """
+        if not self.kernel_ready_ or type(self).compute is not SlotineLiAdaptive.compute:
+            return None
+        step = self._kernel_step(u, u_dot, sigma, half_sum, half_difference, tau)
+        if not fill or self.paper3r_kernel_ or self.tree_ is not None:  # σ written by them
+            return step
+        subtract, add, multiply = np.subtract, np.add, np.multiply
+
+        def filled(q: np.ndarray, v: np.ndarray, a_d: np.ndarray, a_d_dot: np.ndarray) -> None:
+            subtract(v, u, out=sigma)
+            add(v, u, out=half_sum)
+            multiply(half_sum, 0.5, out=half_sum)
+            multiply(sigma, 0.5, out=half_difference)
+            step(q, v, a_d, a_d_dot)
+
+        return filled
+
+    def _kernel_step(
         self,
         u: np.ndarray,
         u_dot: np.ndarray,

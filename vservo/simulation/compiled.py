@@ -42,8 +42,6 @@ import numpy as np
 import pinocchio as pin
 
 from vservo.controllers.base import DynamicInput, VelocityReference
-from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
-from vservo.controllers.slotine_li import SlotineLiAdaptive
 from vservo.kernels import compiled as kernels
 from vservo.model.camera import WORLD_FRAME, Camera
 from vservo.model.kinematic_regressors import Paper3R
@@ -123,10 +121,12 @@ class CompiledRHS:
         self.sigma = out[at : at + n]
         self.tau = np.empty(n)
         dyn = runner.dynamic
-        self.dynamic_step = None  # the built-in Slotine-Li's kernels, bound to the views
-        if type(dyn) is SlotineLiAdaptive and dyn.kernel_ready_:
-            halves = (out[at + n : at + 2 * n], out[at + 2 * n :])
-            self.dynamic_step = dyn.kernel_step(self.u, self.u_dot, self.sigma, *halves, self.tau)
+        # the dynamic loop's compiled twin, bound to the views the kinematic kernel writes
+        # (σ and (v ± u)/2 included), or None: then its compute runs
+        halves = (out[at + n : at + 2 * n], out[at + 2 * n :])
+        self.dynamic_step = dyn.kernel_step(
+            self.u, self.u_dot, self.sigma, *halves, self.tau, fill=False
+        )
         self.kernel = functools.partial(
             kernels.cascade_kinematic,
             self.cam,
@@ -153,15 +153,12 @@ class CompiledRHS:
     @classmethod
     def for_runner(cls, runner: Any) -> CompiledRHS | None:
         """The compiled right-hand side of ``runner``, or None when it does not apply."""
-        from vservo.simulation.runner import CascadeRunner
-
         kin = runner.kinematic
         eligible = (
             kernels is not None
-            and type(runner) is CascadeRunner
+            and runner.own_evaluation
             and not runner.realistic
-            and type(kin) is IndirectAdaptiveIBVS
-            and kin.kernel_ is not None
+            and kin.offers_cascade_kernel()
             and type(runner.camera) is Camera
             and (runner.camera.frame == WORLD_FRAME or kin.camera_only_)
             and type(runner.reference) is SumOfSines

@@ -59,12 +59,8 @@ from typing import Any
 import numpy as np
 
 from vservo.controllers.base import VelocityReference
-from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
-from vservo.controllers.slotine_li import SlotineLiAdaptive
 from vservo.errors import StopSimulation
 from vservo.kernels import all_finite
-from vservo.kernels import compiled as kernels
-from vservo.model.reference import SumOfSines
 
 __all__ = ["INTEGRATIONS", "Command", "DigitalController"]
 
@@ -309,82 +305,40 @@ class DigitalController:
         return out
 
     def _bind_evaluate(self) -> Callable | None:
-        """:meth:`_evaluate` for the built-in indirect IBVS + Slotine-Li cascade through their
-        kernels, bound once (the 1 kHz tick's hot path: no ``KinematicInput``, no
-        ``compute`` dispatch, buffers allocated once), or None when another loop, option or
-        reference is in the cascade (then the loops' ``compute`` runs). The same equations and
-        kernels as the loops' ``compute``: the same bits (tests/test_digital.py)."""
+        """:meth:`_evaluate` composed of the loops' compiled twins, bound once (the 1 kHz
+        tick's hot path: no ``KinematicInput``, no ``compute`` dispatch, buffers allocated
+        once), or None when a loop offers none (:meth:`KinematicController.kernel_step`,
+        :meth:`DynamicController.kernel_step`) or a discrete-time loop is in the cascade (then
+        the loops' ``compute`` runs). Each twin is its loop's ``compute`` to the bit
+        (tests/test_digital.py)."""
         cascade = self._cascade
-        kin, dyn, reference = cascade.kinematic, cascade.dynamic, cascade.reference
-        eligible = (
-            kernels is not None
-            and type(kin) is IndirectAdaptiveIBVS
-            and kin.kernel_ is not None
-            and type(dyn) is SlotineLiAdaptive
-            and dyn.kernel_ready_
-            and type(reference) is SumOfSines
-            and self._discrete is None
-            and cascade.sensor.kind == "sphere"
-        )
-        if not eligible:
+        kin, dyn = cascade.kinematic, cascade.dynamic
+        if self._discrete is not None:
             return None
-        n, nk, lag = kin.n_, self._nk, self.lag
-        n_perp = kin.regressor_.n_perp
-        m = nk - 2
-        out = np.empty(2 * n + 4 + m)  # u, u̇, ẋ_k, e_o (IndirectAdaptiveIBVS.compute)
-        u, u_dot = out[:n], out[n : 2 * n]
-        u_dyn = np.empty(n) if lag else u  # u + L u̇, what the dynamic loop tracks
+        kinematic = kin.kernel_step(cascade.reference)
+        if kinematic is None:
+            return None
+        n, nk, lag = cascade.plant.n, self._nk, self.lag
+        u_dyn = np.empty(n)  # u + L u̇, what the dynamic loop tracks
+        u_dot = np.empty(n)
         sigma, half_sum, half_difference, tau = np.empty((4, n))
-        dyn_step = dyn.kernel_step(u_dyn, u_dot, sigma, half_sum, half_difference, tau)
-        sigma_written = dyn.paper3r_kernel_ or dyn.tree_ is not None  # by the kernel
-        none = np.zeros(0)
-        kernel = kin.kernel_
-        if kin.camera_only_:
-            jacobians = kin.regressor_.jacobians
-
-            def tensors(q, v):
-                J, J_dot = jacobians(q, v)
-                return J, none, J_dot, none
-
-        else:
-            tensors = kin.regressor_.tensors
-        f64 = np.ascontiguousarray
-        par, gamma, flags, n_z = kin.kernel_par_, kin.gamma_, kin.kernel_flags_, m - n_perp
-        camera_angle = kin.structure_ is not None  # a diagnostic of the camera-angle structure
+        dynamic = dyn.kernel_step(u_dyn, u_dot, sigma, half_sum, half_difference, tau)
+        if dynamic is None:
+            return None
+        f64, copyto, multiply, add = np.ascontiguousarray, np.copyto, np.multiply, np.add
 
         def evaluate(t, x, q, v, q_k, v_k, p, a_dot):
-            s_k = t - lag
-            s_d, s_d_dot, s_d_ddot = reference(s_k)
-            B_perp, B_z, B_perp_dot, B_z_dot = tensors(q_k, v_k)
             x = f64(x, dtype=float)
-            singular, ratio, proj_perp, proj_z, angle = kernel(
-                x[:nk], f64(B_perp, dtype=float), f64(B_z, dtype=float),
-                f64(B_perp_dot, dtype=float), f64(B_z_dot, dtype=float), f64(p[:2], dtype=float),
-                float(p[2]), a_dot, s_d, s_d_dot, s_d_ddot, f64(v_k, dtype=float), par, gamma,
-                out, n, n_perp, n_z, flags,
-            )  # fmt: skip
-            if singular:
-                kin._singular(s_k, ratio)
+            u, u_dot_k, xk_dot, kdiag = kinematic(t - lag, x[:nk], q_k, v_k, p, a_dot)
+            copyto(u_dot, u_dot_k)
             if lag:
-                np.multiply(u_dot, lag, out=u_dyn)
-                np.add(u_dyn, u, out=u_dyn)
-            q, v = f64(q, dtype=float), f64(v, dtype=float)
-            if not sigma_written:  # the polarized kernel step reads σ and (v ± u)/2
-                np.subtract(v, u_dyn, out=sigma)
-                np.add(v, u_dyn, out=half_sum)
-                np.multiply(half_sum, 0.5, out=half_sum)
-                np.multiply(sigma, 0.5, out=half_difference)
+                multiply(u_dot, lag, out=u_dyn)
+                add(u_dyn, u, out=u_dyn)
+            else:
+                copyto(u_dyn, u)
             x_dot = np.empty(x.size)
-            x_dot[:nk] = out[2 * n : 2 * n + 2 + m]
-            dyn_step(q, v, x[nk:], x_dot[nk:])
-            kdiag = {
-                "e_o": out[2 * n + 2 + m :].copy(),
-                "jacobian_ratio": ratio,
-                "projection_perp": proj_perp,
-                "projection_z": proj_z,
-            }
-            if camera_angle:
-                kdiag["camera_angle"] = np.degrees(angle)
+            x_dot[:nk] = xk_dot
+            dynamic(f64(q, dtype=float), f64(v, dtype=float), x[nk:], x_dot[nk:])
             ref = VelocityReference(u_dyn.copy(), u_dot.copy())
             return ref, tau.copy(), x_dot, kdiag, {"sigma": sigma.copy()}
 

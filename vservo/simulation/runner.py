@@ -65,6 +65,10 @@ from vservo.simulation.sensors import RESERVED, RESERVED_POINTS, PointSensor, Sp
 
 __all__ = ["RESERVED", "RESERVED_POINTS", "CascadeRunner"]
 
+_EVALUATION = ("rhs", "signals", "_evaluate", "_evaluate_full", "_loops", "kinematic_step",
+               "dynamic_step", "_plant_accel", "_check")
+"""The methods the compiled right-hand side stands in for (:attr:`CascadeRunner.own_evaluation`)."""
+
 
 class CascadeRunner:
     """Wire and run a kinematic loop and a dynamic loop around a plant (module docstring).
@@ -221,6 +225,14 @@ class CascadeRunner:
         """Whether any sensing, actuation or sampled-data option is on (the summary then
         reports them under ``realism``)."""
         return self.sampled or self.sensing.active or self.actuation.active
+
+    @property
+    def own_evaluation(self) -> bool:
+        """Whether the cascade is evaluated by :class:`CascadeRunner`'s own methods: a subclass
+        that overrides one of them keeps the Python evaluation (the compiled right-hand side
+        would bypass it)."""
+        cls = type(self)
+        return all(getattr(cls, name) is getattr(CascadeRunner, name) for name in _EVALUATION)
 
     def _check_diagnostic_names(self) -> None:
         """Record which loop owns each of its signals (:attr:`signal_sources`: its state
