@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +81,17 @@ class Experiment:
     """The controller rate and digital-controller options (None: continuous control)."""
     scene: PointScene | None = None
     """The image-point scene (then ``camera`` and ``target`` are None), or None: the sphere."""
+    _ready: list[tuple[tuple, CascadeRunner]] = field(
+        default_factory=list, init=False, repr=False, compare=False
+    )
+    """The runner :meth:`prepare` configured, with the inputs it was built from, at most one
+    (:meth:`configured_runner` pops it: a shallow copy of the experiment shares the list, so
+    the runner still serves one run). Not pickled."""
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_ready"] = []
+        return state
 
     @property
     def source(self) -> str:
@@ -116,13 +127,58 @@ class Experiment:
             clock=self.clock,
         )
 
+    def _inputs(self) -> tuple:
+        """What :meth:`runner` builds from: the objects themselves (compared by identity),
+        the initial state's values and both loops' parameters (a gain edited in place)."""
+        objects = (
+            self.plant, self.camera, self.target, self.reference, self.kinematic, self.dynamic,
+            self.q0, self.v0, self.nominal, self.scene, self.sensing, self.actuation, self.clock,
+        )  # fmt: skip
+        values = (
+            np.asarray(self.q0).tobytes(),
+            np.asarray(self.v0).tobytes(),
+            _params_key(self.kinematic.get_params()),
+            _params_key(self.dynamic.get_params()),
+        )
+        return objects, values
+
+    def prepare(self) -> CascadeRunner:
+        """Configure a runner now (parameter errors surface here, before any run) and keep
+        it for the next :meth:`configured_runner`."""
+        runner = self.runner()
+        self._ready[:] = [(self._inputs(), runner)]
+        return runner
+
+    def configured_runner(self) -> CascadeRunner:
+        """The runner :meth:`prepare` configured, if nothing it was built from changed since
+        (then the loops are configured once per run), else a fresh :meth:`runner`. A runner
+        serves one run, so it is handed out once."""
+        if self._ready:
+            (objects, values), runner = self._ready.pop()
+            now_objects, now_values = self._inputs()
+            same = all(a is b for a, b in zip(objects, now_objects, strict=True))
+            if same and values == now_values:
+                return runner
+        return self.runner()
+
     def run(self, progress: Callable[[float, float], None] | None = None) -> Result:
         """Run the experiment; the result's summary records the name and the config."""
-        result = self.runner().run(
+        result = self.configured_runner().run(
             self.duration, self.integrator, self.record_dt, progress, self.window
         )
         result.summary.update(name=self.name, config_source=self.source, config=self.config)
         return result
+
+
+def _params_key(value: Any) -> Any:
+    """A comparable snapshot of controller parameters: arrays by dtype, shape and bytes."""
+    if isinstance(value, np.ndarray):
+        return (value.dtype.str, value.shape, value.tobytes())
+    if isinstance(value, dict):
+        return tuple((k, _params_key(v)) for k, v in sorted(value.items(), key=lambda kv: kv[0]))
+    if isinstance(value, (list, tuple)):
+        return (type(value).__name__, *(_params_key(v) for v in value))
+    return repr(value)
 
 
 def _controller(
@@ -337,8 +393,8 @@ def build_experiment(spec: ExperimentSpec) -> Experiment:
         clock=clock,
         scene=scene,
     )
-    try:  # configure once now, so parameter errors surface before any run
-        runner = exp.runner()
+    try:  # configure once now, so parameter errors surface before any run (which reuses it)
+        runner = exp.prepare()
     except ParameterError as exc:
         loop_sec = ksec if exc.loop == "kinematic" else dsec
         raise ConfigError(f"{loop_sec.where('params.' + exc.param)}: {exc.detail}") from None

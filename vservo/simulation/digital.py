@@ -169,7 +169,7 @@ class DigitalController:
     ) -> DigitalController:
         """The controller of an experiment, configured as its run would be (its nominal robot,
         priors, gains, saturation); ``rate`` defaults to ``simulation.controller_rate``."""
-        runner = exp.runner()
+        runner = exp.configured_runner()
         rate = rate or runner.clock.rate
         if rate is None:
             raise ValueError("give the control rate [Hz] (the experiment has no controller_rate)")
