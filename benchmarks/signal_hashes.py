@@ -93,11 +93,14 @@ def main(argv: list[str] | None = None) -> int:
         args.out.write_text(json.dumps(table, indent=1) + "\n")
     if args.compare:
         old = json.loads(args.compare.read_text())
-        differ = [k for k in table if k in old and old[k] != table[k]]
-        missing = sorted(set(old) - set(table))
+        both = [k for k in table if k in old]
+        differ = [k for k in both if old[k] != table[k]]
         for k in differ:
             print(f"DIFFERS: {k}")
-        print(f"{len(table) - len(differ)} of {len(table)} identical; missing here: {missing}")
+        print(
+            f"{len(both) - len(differ)} of {len(both)} identical; new here: "
+            f"{sorted(set(table) - set(old))}; missing here: {sorted(set(old) - set(table))}"
+        )
         return 1 if differ else 0
     return 0
 

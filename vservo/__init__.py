@@ -33,6 +33,7 @@ from vservo.controllers import (
     DirectMRACIBVS,
     DynamicController,
     DynamicInput,
+    FeatureIBVS,
     IndirectAdaptiveIBVS,
     KinematicController,
     KinematicInput,
@@ -83,6 +84,7 @@ from vservo.model.kinematic_regressors import (
     Paper3R,
     make_kinematic_regressor,
 )
+from vservo.model.moments import ImageMoments
 from vservo.model.mounts import CameraMount, TargetMount, View, ViewKinematics
 from vservo.model.reference import ConstantFeatures, SumOfSines
 from vservo.model.robot import Robot, RobotError, TargetKinematics, available_robots
@@ -128,8 +130,10 @@ __all__ = [
     "EmbeddedRK",
     "Experiment",
     "ExperimentSpec",
+    "FeatureIBVS",
     "FeatureModel",
     "FullInertial",
+    "ImageMoments",
     "ImagePoints",
     "IndirectAdaptiveIBVS",
     "Integrator",

@@ -20,6 +20,7 @@ from vservo.controllers.base import (
 from vservo.controllers.calibrated_ibvs import CalibratedIBVS
 from vservo.controllers.computed_torque import ComputedTorque
 from vservo.controllers.direct_mrac_ibvs import DirectMRACIBVS
+from vservo.controllers.feature_ibvs import FeatureIBVS
 from vservo.controllers.indirect_ibvs import IndirectAdaptiveIBVS
 from vservo.controllers.pd_gravity import PDGravity
 from vservo.controllers.point_ibvs import PointIBVS
@@ -38,6 +39,7 @@ __all__ = [
     "DirectMRACIBVS",
     "DynamicController",
     "DynamicInput",
+    "FeatureIBVS",
     "IndirectAdaptiveIBVS",
     "KinematicController",
     "KinematicInput",

@@ -341,13 +341,22 @@ class KinematicController(Controller):
     loop = "kinematic"
     features: ClassVar[str] = "sphere"
     """What the loop consumes: ``"sphere"`` (:class:`KinematicInput`, the centroid and area of
-    a sphere) or ``"points"`` (:class:`PointInput`, image points); the runner refuses a loop
-    whose features the experiment's target does not give."""
+    a sphere), ``"points"`` (:class:`PointInput`, image points), a plugin feature model's kind,
+    or ``"any"`` point-target model (:meth:`consumes`); the runner refuses a loop whose
+    features the experiment's target does not give."""
     u_dot_exact: ClassVar[bool] = True
     """``u̇`` is the exact rate of ``u`` along the known rates (checked by check_controller)."""
     camera_mounts: ClassVar[bool] = False
     """A sphere loop that handles a camera on a robot frame (``ControllerContext.camera_frame``);
     the runner refuses the others with such a camera."""
+
+    @classmethod
+    def consumes(cls, kind: str) -> bool:
+        """Whether the loop servoes on features of ``kind`` (a feature model's
+        :attr:`~vservo.model.features.FeatureModel.kind`): its own :attr:`features`, or any
+        kind for a loop that declares ``features = "any"`` (it reads the model's interaction
+        matrix, :class:`~vservo.controllers.feature_ibvs.FeatureIBVS`)."""
+        return cls.features in (kind, "any")
 
     @abstractmethod
     def compute(

@@ -31,36 +31,28 @@ interaction matrix at the *current* features whatever form the law uses (the ima
 the features it has, not with the reference's; ``Ĵ_s θ̇`` of the ``desired`` form was off by
 166 %), and differentiates ``u`` along
 ``(t, θ, s, s_d, ṡ_d)`` moving at ``(1, θ̇, ŝ̇, ṡ_d, s̈_d)`` by a forward difference (one
-extra evaluation of the law; relative error ≈ 1e-7). Exact when the model is (so
-``u_dot_exact = False``).
+extra evaluation of the law; relative error ≈ 1e-7): the compute of
+:class:`~vservo.controllers.feature_ibvs.FeatureIBVS`, which this loop specializes with its
+interaction forms and depth options. Exact when the model is (so ``u_dot_exact = False``).
 """
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
-from vservo.controllers.base import (
-    ControllerContext,
-    KinematicController,
-    ParameterError,
-    PointInput,
-    SingularJacobianError,
-    StateBlock,
-    VelocityReference,
-)
+from vservo.controllers.base import ControllerContext, ParameterError, SingularJacobianError
+from vservo.controllers.feature_ibvs import FeatureIBVS
 from vservo.controllers.gains import as_spd_matrix
 from vservo.kernels import compiled as kernels
 
 __all__ = ["INTERACTIONS", "PointIBVS"]
 
 INTERACTIONS = ("current", "desired", "mean")
-_H = 1e-7  # step [s] of the u̇ forward difference (error ≈ h|ü| + ε|u|/h: 1e-7 relative)
 
 
-class PointIBVS(KinematicController):
-    """Classical point IBVS, eye-in-hand or eye-to-hand (module docs).
+class PointIBVS(FeatureIBVS):
+    """Classical point IBVS, eye-in-hand or eye-to-hand (module docs): :class:`FeatureIBVS`'s
+    compute on its own law.
 
     Parameters
     ----------
@@ -142,9 +134,6 @@ class PointIBVS(KinematicController):
         if self.depth_ is not None:
             self.depths_ = np.full(len(truth.points), self.depth_)
 
-    def state_blocks(self) -> list[StateBlock]:
-        return []
-
     def _interaction_at(self, s: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """``L(s, Ẑ)``: the points back-projected at depths ``Ẑ`` through the believed
         intrinsics, ``P̂_i = Ẑ_i [(u_i − O_x)/fα_x, (v_i − O_y)/fα_y, 1]``."""
@@ -207,16 +196,3 @@ class PointIBVS(KinematicController):
         nu = s_d_dot - self.K_k_ @ (s - s_d)
         u = Vt.T @ ((U.T @ nu) / sv)
         return u, self._image_jacobian(s, Z, kin.twist, J), float(sv[0] / sv[-1])
-
-    def compute(
-        self, t: float, x: np.ndarray, inp: PointInput
-    ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
-        q, v = inp.q, inp.v
-        u, J_image, cond = self._law(t, q, inp.s, inp.s_d, inp.s_d_dot)
-        s_dot = J_image @ v  # the model's image velocity (ṡ is not measured)
-        h = _H
-        s_d = inp.s_d + h * inp.s_d_dot + 0.5 * h * h * inp.s_d_ddot
-        s_d_dot = inp.s_d_dot + h * inp.s_d_ddot
-        u_ahead = self._law(t + h, q + h * v, inp.s + h * s_dot, s_d, s_d_dot)[0]
-        u_dot = (u_ahead - u) / h
-        return VelocityReference(u, u_dot), np.zeros(0), {"jacobian_cond": cond}

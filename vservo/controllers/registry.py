@@ -31,6 +31,7 @@ from vservo.controllers.base import (
 )
 from vservo.controllers.calibrated_ibvs import CalibratedIBVS
 from vservo.controllers.direct_mrac_ibvs import DirectMRACIBVS
+from vservo.controllers.feature_ibvs import FeatureIBVS
 from vservo.controllers.point_ibvs import PointIBVS
 from vservo.controllers.variable_structure_ibvs import VariableStructureIBVS
 from vservo.plugins import PluginError, Registry
@@ -113,4 +114,5 @@ register("calibrated_ibvs", CalibratedIBVS)
 register("direct_mrac_ibvs", DirectMRACIBVS)
 register("variable_structure_ibvs", VariableStructureIBVS)
 register("point_ibvs", PointIBVS)
+register("feature_ibvs", FeatureIBVS)
 register("adaptive_point_ibvs", AdaptivePointIBVS)

@@ -317,7 +317,7 @@ def _realism(
 def _check_features(sec: Section, cls: type, kind: str) -> None:
     """The kinematic loop consumes the kind of features the target gives (the sphere's,
     image points, or a plugin feature model's)."""
-    if cls.features == kind:
+    if cls.consumes(kind):
         return
     if kind == "points":
         need = "an image-point target needs a point loop, e.g. point_ibvs"

@@ -272,6 +272,11 @@ class FeatureModel(ABC):
         return None
 
     # ------------------------------------------------------------------ the model
+    def error(self, s: np.ndarray, s_d: np.ndarray) -> np.ndarray:
+        """The feature error ``e`` (m,) a loop drives to zero: ``s − s_d`` here; a model whose
+        features wrap (an angle) overrides it."""
+        return s - s_d
+
     @abstractmethod
     def measure(self, P: ArrayLike) -> np.ndarray:
         """Features ``s`` (m,) of the camera-frame points ``P`` (N, 3) [m], in :attr:`units`."""
@@ -477,8 +482,9 @@ class ImagePoints(FeatureModel):
         return L.reshape(-1, 6)
 
 
-def _planar_points(points: ArrayLike) -> np.ndarray:
-    """Validated (N, 3) target points of :class:`ImagePoints` (see its docstring)."""
+def _planar_points(points: ArrayLike, minimum: int = 4) -> np.ndarray:
+    """Validated (N, 3) target points of :class:`ImagePoints` (see its docstring), at least
+    ``minimum`` of them."""
     try:
         array = np.array(points, dtype=float)
     except (TypeError, ValueError):
@@ -490,9 +496,10 @@ def _planar_points(points: ArrayLike) -> np.ndarray:
             f"image points: points must have shape (N, 3), got shape {array.shape}", key="points"
         )
     n = len(array)
-    if n < 4:
+    if n < minimum:
         raise CameraError(
-            f"image points: need N >= 4 points (fewer leave the pose ambiguous), got {n}",
+            f"image points: need N >= {minimum} points (fewer leave the pose ambiguous), "
+            f"got {n}",
             key="points",
         )
     if not np.all(np.isfinite(array)):

@@ -133,7 +133,7 @@ class CascadeRunner:
             )
         self.scene = scene
         wanted = "sphere" if scene is None else scene.features.kind
-        if kinematic.features != wanted:
+        if not kinematic.consumes(wanted):
             raise ValueError(
                 f"kinematic loop {type(kinematic).__name__} consumes {kinematic.features} "
                 f"features but the target gives {wanted}"

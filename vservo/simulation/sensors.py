@@ -256,10 +256,10 @@ class PointSensor:
         """The loop's input from features ``s`` and the reference ``(s_d, ṡ_d, s̈_d)``."""
         return PointInput(q, v, s, *reference)
 
-    @staticmethod
-    def signals(kin, s: np.ndarray, s_d: np.ndarray) -> dict[str, Any]:
-        """The recorded features ``s``, the desired ``s_d`` and the error ``e_s`` [px]."""
-        return {"s": s, "s_d": s_d, "e_s": s - s_d}
+    def signals(self, kin, s: np.ndarray, s_d: np.ndarray) -> dict[str, Any]:
+        """The recorded features ``s``, the desired ``s_d`` and the model's error ``e_s``
+        (:meth:`~vservo.model.features.FeatureModel.error`; ``s − s_d`` [px] for points)."""
+        return {"s": s, "s_d": s_d, "e_s": self.scene.features.error(s, s_d)}
 
     def true_signals(self, q, v, s_d) -> tuple[dict[str, Any], bool]:
         """:meth:`signals` where the points may not all be imaged (then NaN), and whether
