@@ -307,7 +307,8 @@ def test_cli_replay_writes_html(paper_result, tmp_path, capsys):
 
 def test_the_sphere_sampler_refuses_an_image_point_run_and_make_replay_chooses():
     from vservo.viz.points import PointReplay
-    from vservo.viz.scene import VizError, make_replay
+    from vservo.viz.replay import make_replay
+    from vservo.viz.scene import VizError
 
     exp = load_experiment("ur5_eye_to_hand_points.yaml")
     exp.duration = 0.05

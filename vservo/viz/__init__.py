@@ -16,7 +16,8 @@ live simulation loop.
 from vservo.viz.html import export_html, replay_html
 from vservo.viz.live import LiveServer, play_live
 from vservo.viz.points import PointReplay
-from vservo.viz.scene import DEFAULT_FPS, Frames, Scene, VizError, make_replay, sample_frames
+from vservo.viz.replay import make_replay
+from vservo.viz.scene import DEFAULT_FPS, Frames, Scene, VizError, sample_frames
 
 __all__ = [
     "DEFAULT_FPS",

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from vservo.simulation.results import Result
-from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat, make_replay
+from vservo.viz.replay import make_replay
+from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat
 
 __all__ = ["RecordingWindow", "export_html", "replay_html"]
 

@@ -24,7 +24,8 @@ import time
 from typing import TextIO
 
 from vservo.simulation.results import Result
-from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat, make_replay
+from vservo.viz.replay import make_replay
+from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat
 
 __all__ = ["LiveServer", "play_live"]
 

@@ -50,7 +50,6 @@ __all__ = [
     "import_meshcat",
     "link_geometry",
     "load_robot",
-    "make_replay",
     "replay_animation",
     "sample_frames",
     "set_view_camera",
@@ -593,13 +592,3 @@ class Scene:
     def animation(self, vis) -> Any:
         """A ``meshcat.animation.Animation`` of every frame at :attr:`fps`."""
         return replay_animation(self, vis)
-
-
-def make_replay(result: Result, fps: float = DEFAULT_FPS, **scene_args):
-    """The replay of ``result``: a :class:`Scene` (sphere) or a
-    :class:`~vservo.viz.points.PointReplay` (image points)."""
-    if "e_s" in result:
-        from vservo.viz.points import PointReplay
-
-        return PointReplay(result, fps=fps, **scene_args)
-    return Scene(result, fps=fps, **scene_args)
