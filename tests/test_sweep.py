@@ -239,3 +239,20 @@ def test_ctrl_c_stops_a_sequential_sweep_and_resume_redoes_the_interrupted_run(
     resumed = run_sweep(load_sweep(cfg), out, workers=0, plot=False)
     assert resumed.skipped + resumed.ran == 8
     assert sorted(read_index(index_path)) == [f"{i:06d}" for i in range(8)]
+
+
+@pytest.mark.parametrize(("variants", "code"), [(["broken"], 1), (["broken", "fine"], 0)])
+def test_a_sweep_whose_every_run_failed_exits_1(tmp_path: Path, variants, code, capsys) -> None:
+    from vservo.cli import main
+
+    data = sweep_data()
+    all_variants = {"broken": {"kinematic_loop": {"params": {"K_k": -1.0}}}, "fine": {}}
+    data["variants"] = {v: all_variants[v] for v in variants}
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(data))
+    argv = ["sweep", str(path), "--workers", "0", "--out", str(tmp_path / "o"), "--no-plot"]
+    assert main(argv) == code
+    captured = capsys.readouterr()
+    n_points = load_sweep(data, "<t>").n_points()
+    assert f"broken: {n_points} runs, success 0 %, {n_points} failed" in captured.out
+    assert ("every run failed" in captured.err) == (code == 1)

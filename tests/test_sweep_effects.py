@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pinocchio as pin
 import pytest
 from sweep_helpers import sweep_data
 
@@ -27,9 +30,10 @@ def test_effects_change_the_run() -> None:
     runner = exp.runner()
     a_perp = runner.true_parameters()["a_perp"]
     assert np.degrees(np.arctan2(a_perp[2], a_perp[0])) == pytest.approx(120.0)
-    # the prior is the true camera rotated by 30 deg about its optical axis: phi_hat = 90 deg
-    prior = exp.config["kinematic_loop"]["params"]["a_perp0"]
-    assert np.degrees(np.arctan2(prior[2], prior[0])) == pytest.approx(90.0)
+    # the prior is the true camera turned by +30 deg about its optical axis, as prior: rotate
+    # turns it (R̂ = R_z(30°)ᵀ R): phi_hat = phi + 30 deg
+    prior = exp.kinematic.a_perp0
+    assert np.degrees(np.arctan2(prior[2], prior[0])) == pytest.approx(150.0)
     # the plant is twice as heavy, the controllers' nominal model is not
     assert exp.plant.model.inertias[2].mass == pytest.approx(2 * exp.nominal.model.inertias[2].mass)
 
@@ -56,4 +60,67 @@ def test_a_plugin_effect_named_module_class_changes_the_run() -> None:
 )
 def test_plugin_effect_errors_name_the_parameter(param, match) -> None:
     with pytest.raises(ConfigError, match=rf"parameters\.p.*{match}"):
+        load_sweep(sweep_data(parameters={"p": param}), "<t>")
+
+
+# the paper scenario with a parameterization that takes any camera rotation
+CAMERA_ONLY = {
+    "kinematic_loop": {
+        "params": {
+            "parameterization": "camera_only",
+            "gamma_perp": 0.5,
+            "gamma_z": 3e-6,
+            "bounds_perp": None,
+            "bounds_z": None,
+        }
+    }
+}
+
+
+def _rotated_prior(value: float, **options) -> object:
+    data = sweep_data(parameters={"r": {"values": [value], "effect": "prior_rotation", **options}})
+    data["variants"] = {"camera_only": CAMERA_ONLY}
+    sw = load_sweep(data, "<t>")
+    return build_run({"variants": sw.variants, "parameters": sw.parameters}, next(sw.tasks()))
+
+
+@pytest.mark.parametrize("frame", ["camera", "world"])
+def test_prior_rotation_takes_the_starters_vector_axis_with_the_prior_sections_sign(frame) -> None:
+    axis = np.array([0.3, 1.0, 0.2])  # the starter's prior axis
+    exp = _rotated_prior(30.0, axis=axis.tolist(), frame=frame)
+    assert exp.config["kinematic_loop"]["prior"] == {
+        "rotate": {"axis": axis.tolist(), "angle": 30.0, "frame": frame}
+    }
+    assert "a_perp0" not in exp.config["kinematic_loop"]["params"]
+    assert "basis" not in exp.config["kinematic_loop"]  # the replaced raw vectors' basis
+    # by hand: Q turns the camera about its own axes (R̂ = Qᵀ R) or the world's (R̂ = R Qᵀ)
+    Q = pin.AngleAxis(np.radians(30.0), axis / np.linalg.norm(axis)).matrix()
+    R = exp.camera.rotation
+    believed = dataclasses.replace(exp.camera, rotation=Q.T @ R if frame == "camera" else R @ Q.T)
+    runner = exp.runner()
+    a_perp, a_z = runner.kinematic.regressor_.true_parameters(believed, runner.beta, exp.nominal)
+    np.testing.assert_allclose(exp.kinematic.a_perp0, a_perp, rtol=1e-12)
+    np.testing.assert_allclose(exp.kinematic.a_z0, a_z, rtol=1e-12)
+    # not the true camera's
+    assert not np.allclose(exp.kinematic.a_perp0, runner.true_parameters()["a_perp"])
+
+
+def test_prior_rotation_about_a_named_axis_equals_the_vector_form() -> None:
+    named = _rotated_prior(20.0, axis="y")
+    vector = _rotated_prior(20.0, axis=[0.0, 1.0, 0.0])
+    np.testing.assert_allclose(named.kinematic.a_perp0, vector.kinematic.a_perp0, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"axis": "q"}, r"parameters\.p\.axis: expected x, y, z or a vector"),
+        ({"axis": [0.0, 0.0, 0.0]}, r"parameters\.p\.axis: must not be zero"),
+        ({"axis": [1.0, 2.0]}, r"parameters\.p\.axis: expected 3 numbers"),
+        ({"frame": "body"}, r"parameters\.p\.frame: 'body' is not one of: camera, world"),
+    ],
+)
+def test_prior_rotation_options_are_refused_when_the_sweep_is_loaded(options, match) -> None:
+    param = {"values": [10.0, 20.0], "effect": "prior_rotation", **options}
+    with pytest.raises(ConfigError, match=match):
         load_sweep(sweep_data(parameters={"p": param}), "<t>")

@@ -302,6 +302,20 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             f"{report.failed} failed, {report.wall_time:.1f} s; results in {out}/\n"
         )
         print_summary(report.summary, sys.stdout)
+    return _sweep_exit_code(report.summary)
+
+
+def _sweep_exit_code(summary: dict) -> int:
+    """1 when every finished run of the sweep failed (nothing was simulated), else 0; a sweep
+    with some failed runs still succeeded (the summary counts them per variant)."""
+    finished = summary["finished"]
+    failed = sum(v["failed"] for v in summary["variants"].values())
+    if finished and failed == finished:
+        sys.stderr.write(
+            f"vservo sweep: every run failed ({failed} of {finished}); see the stop reasons in "
+            "summary.md\n"
+        )
+        return 1
     return 0
 
 

@@ -38,9 +38,11 @@ Built-in effects (``effect:``; the value's unit is in the name's description):
     angle φ; sets the true ``camera.rotation = R_x(π) R_z(φ)`` and ``θ1(0) = θ1_base − (φ −
     φ_base)`` so the image at t = 0 is unchanged. The prior stays.
 ``prior_rotation`` [deg]
-    The prior ``a_perp0``, ``a_z0`` become the kinematic regressor's ``true_parameters`` of a
-    camera rotated by the value about its own ``axis:`` (x, y or z; default z, the optical
-    axis) — a misaligned prior for any arm and parameterization.
+    The kinematic loop's prior becomes ``prior: {rotate: {axis, angle: value, frame}}``
+    (:mod:`vservo.experiments.priors`, its sign convention): the true camera turned by the
+    value about ``axis:`` (x, y, z or a vector ``[x, y, z]``; default z, the optical axis) of
+    ``frame:`` (``camera``, the default, or ``world``) — a misaligned prior for any arm and
+    parameterization. Its options are checked when the sweep is loaded.
 ``prior_focal_error`` [fraction]
     ``a_perp0 ← (1 + value) a_perp0`` (a wrong fα in the prior).
 ``prior_beta_error`` [fraction]

@@ -14,7 +14,6 @@ and ``add:`` are :meth:`ExperimentSpec.set`, :meth:`~ExperimentSpec.scale` and
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -48,6 +47,13 @@ class SweepEffect:
     def after_build(self, exp: Experiment, value: Any, options: dict[str, Any]) -> None:
         """Change the built experiment of a run at ``value``, in place (default: nothing)."""
 
+    def check_options(self, sec: Section) -> None:
+        """Check a sweep parameter's ``options`` when the sweep is loaded, before any run.
+
+        ``sec`` holds the options (the keys of :attr:`options` the parameter gives) at the
+        parameter's path; raise with ``sec.error(key, message)``. Default: nothing to check.
+        """
+
 
 EFFECTS: Registry[SweepEffect] = Registry(
     "sweep effect", SweepEffect, "vservo.sweep_effects", error=ConfigError
@@ -58,12 +64,6 @@ EFFECTS: Registry[SweepEffect] = Registry(
 
 def _kin_params(spec: ExperimentSpec) -> dict[str, Any]:
     return dict(spec.kinematic_loop.params or {})
-
-
-def _rotation_deg(axis: str, deg: float) -> np.ndarray:
-    from vservo.model.camera import rotation_from_sequence
-
-    return rotation_from_sequence([(axis, float(deg))], degrees=True)
 
 
 @EFFECTS.register("paper_camera_angle")
@@ -100,34 +100,50 @@ class PaperCameraAngle(SweepEffect):
 
 @EFFECTS.register("prior_rotation")
 class PriorRotation(SweepEffect):
-    """The prior of the true camera rotated by the value [deg] about its own ``axis``.
+    """The prior of the true camera rotated by the value [deg] about ``axis``.
 
-    ``a_perp0``, ``a_z0`` become the kinematic regressor's true parameters of that camera
-    (``axis`` x, y or z; default z, the optical axis)."""
+    The run's ``kinematic_loop.prior`` becomes ``{rotate: {axis, angle: value, frame}}``
+    (:mod:`vservo.experiments.priors`, the same sign convention: ``R̂ = Qᵀ R`` about the
+    camera's own axes, ``R̂ = R Qᵀ`` with ``frame: world``), replacing the loop's raw
+    ``a_perp0``/``a_z0`` (and their ``basis``) and any other prior. ``axis`` is ``x``, ``y``,
+    ``z`` (default, the optical axis) or a vector ``[x, y, z]``; ``frame`` is ``camera``
+    (default) or ``world``."""
 
     unit = "deg"
-    options = ("axis",)
+    options = ("axis", "frame")
+    FRAMES: ClassVar[tuple[str, ...]] = ("camera", "world")
+    AXES: ClassVar[dict[str, list[float]]] = {
+        "x": [1.0, 0.0, 0.0],
+        "y": [0.0, 1.0, 0.0],
+        "z": [0.0, 0.0, 1.0],
+    }
+
+    def check_options(self, sec: Section) -> None:
+        axis = sec.get("axis", "z")
+        if isinstance(axis, str):
+            if axis not in self.AXES:
+                raise sec.error("axis", f"expected x, y, z or a vector [x, y, z], got {axis!r}")
+        elif not np.linalg.norm(sec.vector("axis", 3)) > 0.0:
+            raise sec.error("axis", "must not be zero")
+        sec.choice("frame", self.FRAMES, default="camera")
 
     def apply(self, spec: ExperimentSpec, value: Any, options: dict[str, Any]) -> ExperimentSpec:
         axis = options.get("axis", "z")
-        if axis not in ("x", "y", "z"):
-            raise ConfigError(f"prior_rotation: axis must be x, y or z, got {axis!r}")
-        exp = spec.build()
-        runner = exp.runner()
-        reg = getattr(runner.kinematic, "regressor_", None)
-        if reg is None:
-            raise ConfigError(
-                f"prior_rotation: the kinematic loop {type(runner.kinematic).__name__} has no "
-                "kinematic regressor (a_perp0/a_z0 prior)"
-            )
-        R = _rotation_deg(axis, value) @ exp.camera.rotation
-        cam = dataclasses.replace(exp.camera, rotation=R)
-        a_perp, a_z = reg.true_parameters(cam, runner.beta, exp.nominal)
+        if isinstance(axis, str):
+            axis = self.AXES[axis]
+        params = {
+            k: v for k, v in _kin_params(spec).items() if k not in ("a_perp0", "a_z0")
+        }
+        rotate = {
+            "axis": [float(c) for c in axis],
+            "angle": float(value),
+            "frame": options.get("frame", "camera"),
+        }
         return spec.set(
             {
-                "kinematic_loop.params.a_perp0": np.asarray(a_perp, float).tolist(),
-                "kinematic_loop.params.a_z0": np.asarray(a_z, float).tolist(),
-                "kinematic_loop.prior": None,  # replaced by the rotated true camera
+                "kinematic_loop.params": params or None,
+                "kinematic_loop.prior": {"rotate": rotate},
+                "kinematic_loop.basis": None,  # the basis of the raw vectors replaced
             }
         )
 

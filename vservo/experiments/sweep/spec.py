@@ -22,6 +22,7 @@ import numpy as np
 
 from vservo.experiments.compare import _top, merge_variants, resolve_base
 from vservo.experiments.config import ConfigError
+from vservo.experiments.section import Section
 from vservo.experiments.spec import ExperimentSpec, check_path
 from vservo.experiments.sweep.effects import EFFECTS
 from vservo.simulation.results import _jsonable
@@ -115,6 +116,7 @@ def _parameter(name: str, raw: Any, label: str) -> Parameter:
     unit = raw.get("unit")
     if effect is not None:
         unit = raw.get("unit", effect.unit)
+        effect().check_options(Section(options, f"parameters.{name}", label))  # before any run
     elif target == "effect":
         raise ConfigError(f"{where}.effect: expected an effect name, got {arg!r}")
     else:
