@@ -131,9 +131,7 @@ class PriorRotation(SweepEffect):
         axis = options.get("axis", "z")
         if isinstance(axis, str):
             axis = self.AXES[axis]
-        params = {
-            k: v for k, v in _kin_params(spec).items() if k not in ("a_perp0", "a_z0")
-        }
+        params = {k: v for k, v in _kin_params(spec).items() if k not in ("a_perp0", "a_z0")}
         rotate = {
             "axis": [float(c) for c in axis],
             "angle": float(value),
