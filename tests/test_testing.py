@@ -218,6 +218,29 @@ def test_non_yaml_params_are_rejected():
         check_controller(ctrl)
 
 
+class ScaledIndirect(IndirectAdaptiveIBVS):
+    """A plugin subclass: one parameter of its own, the rest forwarded with ``**kwargs``."""
+
+    def __init__(self, scale=1.0, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.scale = scale
+
+    def compute(self, t, x, inp):
+        (u, u_dot), x_dot, diag = super().compute(t, x, inp)
+        return VelocityReference(self.scale * u, self.scale * u_dot), x_dot, diag
+
+
+def test_a_subclass_that_forwards_kwargs_passes():
+    assert check_controller(ScaledIndirect, params={**PAPER_KIN, "scale": 0.5}) == ALL_CHECKS
+    assert check_controller(ScaledIndirect(**PAPER_KIN, scale=0.5)) == ALL_CHECKS
+
+
+def test_a_forwarded_required_parameter_is_named_when_missing():
+    params = {k: v for k, v in PAPER_KIN.items() if k != "a_z0"}
+    with pytest.raises(AssertionError, match=r"needs parameters \['a_z0'\]"):
+        check_controller(ScaledIndirect, params=params)
+
+
 def test_missing_required_params_is_a_clear_error():
     with pytest.raises(AssertionError, match=r"needs parameters \['a_perp0', 'a_z0'\]"):
         check_controller(IndirectAdaptiveIBVS)

@@ -253,14 +253,10 @@ def _instantiate(controller_or_class, params) -> Controller:
         if not issubclass(cls, Controller):
             raise _fail("loop", f"{cls!r} is not a vservo Controller subclass")
         params = dict(params or {})
-        sig = inspect.signature(cls.__init__)
         missing = [
             name
-            for name, p in sig.parameters.items()
-            if name != "self"
-            and p.default is inspect.Parameter.empty
-            and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
-            and name not in params
+            for name, p in cls.init_parameters().items()
+            if p.default is inspect.Parameter.empty and name not in params
         ]
         if missing:
             raise _fail(

@@ -245,17 +245,38 @@ class Controller(ABC):
 
     # ----------------------------------------------------------- parameters
     @classmethod
+    def init_parameters(cls) -> dict[str, inspect.Parameter]:
+        """The constructor's named parameters, with those it forwards through ``**kwargs``.
+
+        A subclass that adds parameters and passes the rest on,
+        ``def __init__(self, a_perp0, a_z0, u_max=1.0, **kwargs)`` calling
+        ``super().__init__(a_perp0, a_z0, **kwargs)``, has its own parameters followed by
+        those of the next ``__init__`` up the MRO (and so on while each takes ``**kwargs``).
+        """
+        found: dict[str, inspect.Parameter] = {}
+        for klass in cls.__mro__:
+            init = klass.__dict__.get("__init__")
+            if init is None or klass is object:
+                continue
+            forwards = False
+            for name, p in list(inspect.signature(init).parameters.items())[1:]:  # no self
+                if p.kind is p.VAR_KEYWORD:
+                    forwards = True
+                elif p.kind is not p.VAR_POSITIONAL:
+                    found.setdefault(name, p)
+            if not forwards:
+                break
+        return found
+
+    @classmethod
     def param_names(cls) -> list[str]:
-        """Constructor parameter names (the keys accepted under ``params:`` in YAML)."""
-        sig = inspect.signature(cls.__init__)
-        return [
-            name
-            for name, p in sig.parameters.items()
-            if name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
-        ]
+        """Constructor parameter names (the keys accepted under ``params:`` in YAML), those
+        forwarded through ``**kwargs`` included (:meth:`init_parameters`)."""
+        return list(cls.init_parameters())
 
     def get_params(self) -> dict[str, Any]:
-        """The constructor parameters as stored (``__init__`` stores each one unchanged)."""
+        """The constructor parameters as stored (``__init__`` stores each one unchanged; a
+        parameter forwarded through ``**kwargs`` is stored by the class that takes it)."""
         return {name: getattr(self, name) for name in self.param_names()}
 
     def set_params(self, **params: Any) -> Controller:

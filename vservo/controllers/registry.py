@@ -83,7 +83,6 @@ def make_controller(loop: str, name: str, params: dict[str, Any] | None = None) 
     """Instantiate the controller ``name`` with ``params`` bound to its constructor."""
     cls = resolve(loop, name)
     params = dict(params or {})
-    sig = inspect.signature(cls.__init__)
     valid = cls.param_names()
     for key in params:
         if key not in valid:
@@ -94,8 +93,8 @@ def make_controller(loop: str, name: str, params: dict[str, Any] | None = None) 
             )
     missing = [
         n
-        for n, p in sig.parameters.items()
-        if n in valid and p.default is inspect.Parameter.empty and n not in params
+        for n, p in cls.init_parameters().items()
+        if p.default is inspect.Parameter.empty and n not in params
     ]
     if missing:
         raise ParameterError(missing[0], f"required by {cls.__name__} (no default)")

@@ -62,7 +62,7 @@ LOOP_VECTORS = {
 def _default(cls: type[Controller], name: str) -> Any:
     import inspect
 
-    parameter = inspect.signature(cls.__init__).parameters[name]
+    parameter = cls.init_parameters()[name]  # forwarded through **kwargs, too
     return None if parameter.default is inspect.Parameter.empty else parameter.default
 
 
