@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 import pytest
 
@@ -9,14 +11,15 @@ from vservo.controllers import (
     DynamicController,
     IndirectAdaptiveIBVS,
     KinematicController,
+    PointIBVS,
     SlotineLiAdaptive,
     StateBlock,
     VelocityReference,
 )
-from vservo.controllers.base import rate_along_known_rates
+from vservo.controllers.base import PointInput, rate_along_known_rates
 from vservo.controllers.gains import as_spd_matrix
 from vservo.model.robot import Robot
-from vservo.testing import check_controller
+from vservo.testing import check_controller, documented_options
 
 PAPER_KIN = dict(
     parameterization={"type": "paper_3r", "placement": "above"},
@@ -42,6 +45,9 @@ DYNAMIC_CHECKS = [
     "true_state",
 ]
 ALL_CHECKS = [*DYNAMIC_CHECKS[:8], "u_dot", *DYNAMIC_CHECKS[8:]]  # kinematic loops
+# the indirect loop's documented option values whose u̇ is exact (area_rate: model follows the
+# modelled area rate, not the measured one, so it is not: check_controller flags it)
+INDIRECT_OPTIONS = {"projection": ["gamma"], "az_law": ["printed"]}
 
 
 class GoodKinematic(KinematicController):
@@ -169,13 +175,14 @@ class TimeDependentState(GoodDynamic):
 
 
 def test_builtins_pass():
-    assert check_controller(IndirectAdaptiveIBVS, params=PAPER_KIN) == ALL_CHECKS
+    passed = check_controller(IndirectAdaptiveIBVS, params=PAPER_KIN, options=INDIRECT_OPTIONS)
+    assert passed == [*ALL_CHECKS, "options"]
     assert check_controller(SlotineLiAdaptive, params=PAPER_DYN) == DYNAMIC_CHECKS
 
 
 def test_instances_and_user_classes_pass_and_are_not_modified():
     ctrl = IndirectAdaptiveIBVS(**PAPER_KIN)
-    assert check_controller(ctrl) == ALL_CHECKS
+    assert check_controller(ctrl, options=INDIRECT_OPTIONS) == [*ALL_CHECKS, "options"]
     assert not hasattr(ctrl, "regressor_")  # the checker works on a clone
     assert check_controller(GoodKinematic, params={"k": 2.0}) == ALL_CHECKS
     assert check_controller(GoodDynamic(K_D=[1.0, 2.0, 3.0])) == DYNAMIC_CHECKS
@@ -184,7 +191,7 @@ def test_instances_and_user_classes_pass_and_are_not_modified():
 def test_other_robot():
     ur5 = Robot.load("ur5", target_frame="tool0", target_offset=[0.0, 0.0, 0.05])
     ctrl = IndirectAdaptiveIBVS(a_perp0=[58.0, 0, 0, 0, -58.0, 0], a_z0=[0, 0, -0.1])
-    assert check_controller(ctrl, robot=ur5) == ALL_CHECKS
+    assert check_controller(ctrl, robot=ur5, options={}) == ALL_CHECKS
 
 
 @pytest.mark.parametrize(
@@ -231,8 +238,9 @@ class ScaledIndirect(IndirectAdaptiveIBVS):
 
 
 def test_a_subclass_that_forwards_kwargs_passes():
-    assert check_controller(ScaledIndirect, params={**PAPER_KIN, "scale": 0.5}) == ALL_CHECKS
-    assert check_controller(ScaledIndirect(**PAPER_KIN, scale=0.5)) == ALL_CHECKS
+    passed = check_controller(ScaledIndirect, params={**PAPER_KIN, "scale": 0.5}, options={})
+    assert passed == ALL_CHECKS
+    assert check_controller(ScaledIndirect(**PAPER_KIN, scale=0.5), options={}) == ALL_CHECKS
 
 
 def test_a_forwarded_required_parameter_is_named_when_missing():
@@ -286,3 +294,125 @@ def test_a_loop_that_declares_an_approximate_u_dot_skips_that_check():
     belief = dict(focal=[581.816, 581.816], rotation=[["x", 180.0]], beta=0.1,
                   position=[0.0, 0.0, 1.0])  # fmt: skip
     assert "u_dot" not in check_controller(CalibratedIBVS, params=belief)
+
+
+class Saturated(IndirectAdaptiveIBVS):
+    """``u`` clipped to ``±u_max`` [rad/s]; ``u̇`` is 0 where a component is clipped and
+    ``rate`` × the loop's inside (1: right)."""
+
+    rate = 1.0
+
+    def __init__(self, u_max=1.0, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.u_max = u_max
+
+    def compute(self, t, x, inp):
+        (u, u_dot), x_dot, diag = super().compute(t, x, inp)
+        inside = np.abs(u) < self.u_max
+        u_sat = np.clip(u, -self.u_max, self.u_max)
+        return VelocityReference(u_sat, np.where(inside, self.rate * u_dot, 0.0)), x_dot, diag
+
+
+class HalfRateSaturated(Saturated):
+    rate = 0.5
+
+
+def test_a_saturation_active_at_every_sample_does_not_hide_a_wrong_u_dot():
+    # at the random states |u| ≈ 3 rad/s: a 0.5 rad/s saturation holds every component
+    with pytest.raises(
+        AssertionError, match=r"check_controller\[u_dot\]: HalfRateSaturated: u\[0, 1, 2\] does "
+        "not change along the known rates at any of the 6 samples"
+    ):  # fmt: skip
+        check_controller(HalfRateSaturated, params={**PAPER_KIN, "u_max": 0.5}, options={})
+
+
+def test_near_the_experiments_operating_point_a_saturated_u_dot_is_checked():
+    from vservo.experiments.experiment import load_experiment
+
+    exp = load_experiment("paper_3r.yaml")
+    params = {**exp.kinematic.get_params(), "u_max": 2.5}  # |u| <= 2.4 rad/s there, 3 at random
+    passed = check_controller(Saturated, params=params, experiment=exp, options=INDIRECT_OPTIONS)
+    assert passed == [*ALL_CHECKS, "options"]
+    with pytest.raises(AssertionError, match=r"check_controller\[u_dot\]: HalfRateSaturated\.com"):
+        check_controller(HalfRateSaturated, params=params, experiment="paper_3r.yaml", options={})
+
+
+class RatedPointIBVS(PointIBVS):
+    """Point IBVS whose u̇ is doubled for one documented option value.
+
+    Parameters
+    ----------
+    rate_error : {"none", "doubled"}
+        A u̇ model right (``none``) or wrong.
+    """
+
+    def __init__(self, rate_error="none", **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.rate_error = rate_error
+
+    def compute(self, t, x, inp):
+        (u, u_dot), x_dot, diag = super().compute(t, x, inp)
+        factor = 2.0 if self.rate_error == "doubled" else 1.0
+        return VelocityReference(u, factor * u_dot), x_dot, diag
+
+
+def test_documented_option_values_are_read_from_the_numpy_docstrings():
+    assert documented_options(RatedPointIBVS) == {
+        "rate_error": ["none", "doubled"],
+        "interaction": ["current", "desired", "mean"],  # from PointIBVS
+    }
+    assert documented_options(GoodKinematic) == {}
+
+
+def test_every_documented_option_value_is_checked():
+    sweep = {"rate_error": ["none", "doubled"]}
+    with pytest.raises(
+        AssertionError, match=r"check_controller\[u_dot_model\]: RatedPointIBVS.*"
+        r"\[with rate_error='doubled'\]$"
+    ):  # fmt: skip
+        check_controller(RatedPointIBVS, options=sweep)
+    passed = check_controller(RatedPointIBVS, options={"rate_error": ["none"]})
+    assert passed == [*ALL_CHECKS[:8], "u_dot_model", *ALL_CHECKS[9:]]  # an approximate u̇
+    # an exact-u̇ loop: a wrong u̇ at a documented value only
+    with pytest.raises(AssertionError, match=r"check_controller\[u_dot\].*\[with mode='sloppy'\]"):
+        check_controller(Moded, params={"k": 1.0})
+    assert check_controller(Moded, params={"k": 1.0}, options={"mode": ["exact"]}) == ALL_CHECKS
+
+
+class Moded(GoodKinematic):
+    """GoodKinematic with an option.
+
+    Parameters
+    ----------
+    mode : {"exact", "sloppy"}
+        ``sloppy`` returns 0.9 × the right u̇.
+    """
+
+    def __init__(self, k=1.0, tau=0.1, mode="exact") -> None:
+        super().__init__(k, tau)
+        self.mode = mode
+
+    def compute(self, t, x, inp):
+        (u, u_dot), x_dot, diag = super().compute(t, x, inp)
+        return VelocityReference(u, u_dot * (0.9 if self.mode == "sloppy" else 1.0)), x_dot, diag
+
+
+def test_a_loop_of_a_plugin_feature_kind_gets_inputs_of_its_kind():
+    from feature_plugins import JacobianIBVS, NormalizedPoints
+
+    class Recording(JacobianIBVS):
+        seen: ClassVar[list] = []
+
+        def compute(self, t, x, inp):
+            self.seen.append(inp)
+            return super().compute(t, x, inp)
+
+    passed = check_controller(Recording, features=NormalizedPoints)
+    assert passed[:8] == ALL_CHECKS[:8] and passed[-2:] == ["yaml_roundtrip", "true_state"]
+    assert all(isinstance(inp, PointInput) and inp.s.size == 8 for inp in Recording.seen)
+    assert max(np.abs(inp.s).max() for inp in Recording.seen) < 1.0  # normalized, not pixels
+    with pytest.raises(
+        AssertionError, match=r"check_controller\[configure\]: JacobianIBVS consumes "
+        "'normalized_points' features, which no registered feature model gives: pass features="
+    ):  # fmt: skip
+        check_controller(JacobianIBVS)
