@@ -115,3 +115,32 @@ def test_rejected_by_the_console_script(name: str, tmp_path: Path):
         assert "could not determine a constructor" in line
     if name == "camera_looking_away.yaml":
         assert "target behind the camera" in line
+
+
+@pytest.mark.parametrize(
+    ("change", "key", "says"),
+    [
+        (
+            {"camera": {"rotation": {"look_at": "targte"}}},
+            "camera.rotation.look_at",
+            "expected [x, y, z] or 'target', got 'targte'. Did you mean 'target'?",
+        ),
+        (
+            {"dynamic_loop": {"type": "pd_gravity"}},  # its basis and params left over
+            "dynamic_loop.basis",
+            "PDGravity has no regressor with a_d0, so this basis (left over from another "
+            "controller?) does not apply: delete dynamic_loop.basis",
+        ),
+    ],
+)
+def test_the_message_says_the_fix_once(change, key, says, tmp_path: Path, capsys) -> None:
+    import yaml
+
+    data = yaml.safe_load((CORPUS.parents[2] / "configs" / "paper_3r.yaml").read_text())
+    for section, values in change.items():
+        data[section].update(values)
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    line = check_message(path, capsys.readouterr().err, str(path))
+    assert line == f"vservo: error: {path}: {key}: {says}"  # the file named once

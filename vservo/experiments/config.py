@@ -305,10 +305,15 @@ def parse_camera(sec: Section, target_position: np.ndarray | None = None) -> Cam
             rsec = Section.of(pose, rot, "rotation", sec.file)
             rsec.check_keys(("look_at",), ("up",))
             up = rsec.vector("up", 3, [0.0, 0.0, 1.0])
-            if rsec.get("look_at") == "target":
+            aim = rsec.get("look_at")
+            if aim == "target":
                 if target_position is None:
                     raise rsec.error("look_at", "'target' needs the robot's initial configuration")
                 point = np.asarray(target_position, float)
+            elif isinstance(aim, str):
+                close = difflib.get_close_matches(aim, ["target"])
+                hint = " Did you mean 'target'?" if close else ""
+                raise rsec.error("look_at", f"expected [x, y, z] or 'target', got {aim!r}.{hint}")
             else:
                 point = rsec.vector("look_at", 3)
             R = look_at_rotation(position, point, up)
@@ -325,6 +330,8 @@ def parse_camera(sec: Section, target_position: np.ndarray | None = None) -> Cam
                     "expected [[axis, degrees], ...], a 3x3 matrix or {look_at: [x, y, z]}, "
                     f"got {rot!r}"
                 )
+    except ConfigError:
+        raise  # names its key already
     except (TypeError, ValueError) as exc:
         raise pose.error("rotation", str(exc)) from None
     try:

@@ -34,7 +34,7 @@ from vservo.experiments.config import (
     parse_target,
     target_type,
 )
-from vservo.experiments.priors import resolve_loop_vectors
+from vservo.experiments.priors import LOOP_VECTORS, resolve_loop_vectors
 from vservo.experiments.spec import ExperimentSpec, SimulationSpec
 from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.reference import ConstantFeatures, SumOfSines
@@ -146,6 +146,13 @@ def _controller(
         cls = resolve(loop, name)
         if loop == "kinematic":
             _check_features(sec, cls, kind)
+        param_key, vectors = LOOP_VECTORS[loop]
+        if "basis" in sec.data and not {param_key, *vectors} <= set(cls.param_names()):
+            raise sec.error(
+                "basis",
+                f"{cls.__name__} has no {param_key} with {', '.join(vectors)}, so this basis "
+                f"(left over from another controller?) does not apply: delete {key}.basis",
+            )
         params = resolve_loop_vectors(sec, loop, cls, params, nominal, camera, target)
         return make_controller(loop, name, params), sec
     except ParameterError as exc:
