@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> vservo.Result:
     s = result.summary
     print(f"{exp.name}: {type(exp.dynamic).__name__}, {s['t_end']:g} s simulated")
     print(f"  RMS |e_xy| over the last {s['window']:g} s: {s['rms_exy_window']:.3f} px")
-    print(f"  RMS |e_a|  over the last {s['window']:g} s: {s['rms_ea_window']:.3f} px")
+    print(f"  RMS |e_a|  over the last {s['window']:g} s: {s['rms_ea_window']:.3f} px²")
     print(f"  final |sigma_integral|: {np.linalg.norm(result['sigma_integral'][-1]):.4f} rad")
     print(f"  stopped early: {s['stop_reason'] or 'no'}")
     return result

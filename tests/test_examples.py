@@ -36,8 +36,8 @@ def test_custom_controller_example_checks_registers_and_runs():
     assert "custom_controller: IntegralPDGravity, 6 s simulated" in out
     assert "stopped early: no" in out
     exy = float(re.search(r"RMS \|e_xy\| over the last 2 s: ([\d.]+) px", out).group(1))
-    ea = float(re.search(r"RMS \|e_a\|  over the last 2 s: ([\d.]+) px", out).group(1))
-    assert exy <= 1.5 and ea <= 0.6  # t ∈ [4, 6] s: ≈ 0.75 px and 0.32 px
+    ea = float(re.search(r"RMS \|e_a\|  over the last 2 s: ([\d.]+) px²$", out, re.M).group(1))
+    assert exy <= 1.5 and ea <= 0.6  # t ∈ [4, 6] s: ≈ 0.75 px and 0.32 px²
 
 
 def test_custom_controller_runs_from_the_cli_by_module_reference(tmp_path):

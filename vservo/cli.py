@@ -496,7 +496,12 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", nargs="?", help="experiment YAML (default: paper_3r)")
     parser.add_argument("--out", help="result folder (default: runs/<name>-<timestamp>)")
     parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    parser.add_argument("--plot", action="store_true", help="write the paper's Figs. 1-4 as PNG")
+    parser.add_argument(
+        "--plot",
+        action="store_true",
+        help="write the paper's Figs. 1-4 as PNG, and Fig. 5 (Ĵ* health) when the "
+        "kinematic loop reports it",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress and no summary")
     parser.add_argument(
         "--integrator",

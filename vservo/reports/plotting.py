@@ -4,10 +4,10 @@
 * Fig. 2 — centroid, area and observer errors, and their norms on a log scale (the sub-pixel
   steady state next to the tens-of-pixel transient).
 * Fig. 3 — kinematic estimates â⊥ and â_z (true values dashed, same colour), and their norms
-  with the projection bounds of the config.
+  with the projection bounds of the config (when it has them).
 * Fig. 4 — torques, one panel per joint (URDF effort limit dotted where it is in range), and
-  the dynamic estimates: each entry for up to 8 parameters, else the relative parameter
-  error ‖â_d − a_d‖ / ‖a_d‖.
+  the dynamic estimates: each entry over its true value for up to 8 parameters, else the
+  relative parameter error ‖â_d − a_d‖ / ‖a_d‖ (as estimated when the truth is unknown).
 * Fig. 5 — Ĵ* health (Hadamard ratio, log scale) and when each projection was active
   (written when the kinematic loop reports them).
 
@@ -133,10 +133,11 @@ def plot_paper_figures(result: Result, folder: str | Path) -> list[Path]:
             if truth is not None:
                 row[1].axhline(float(np.linalg.norm(truth)), color="k", ls="--", lw=0.8,
                                label="‖true‖")  # fmt: skip
-            for bound in _bounds(result, name) or ():
+            bounds = _bounds(result, name) or ()
+            for bound in bounds:
                 row[1].axhline(bound, color="r", ls=":", lw=1.0)
-            row[1].set(xlabel="t [s]", ylabel=f"norm [{units[name]}]",
-                       title="norm and projection bounds (red dotted)")  # fmt: skip
+            title = "norm and projection bounds (red dotted)" if bounds else "norm"
+            row[1].set(xlabel="t [s]", ylabel=f"norm [{units[name]}]", title=title)
             row[1].legend(fontsize=7)
             row[1].grid(alpha=0.3)
         paths.append(_save(fig, folder / "fig3_kinematic_estimates.png"))
@@ -171,33 +172,52 @@ def _torque_figure(result: Result, folder: Path) -> Path:
     rows = math.ceil(n / cols) + ("a_d" in result)
     fig = plt.figure(figsize=(8 if cols == 1 else 11, 1.9 * rows + 1))
     limits = result.summary.get("effort_limits")
+    drawn = False
     for i in range(n):
         ax = fig.add_subplot(rows, cols, i + 1)
         ax.plot(t, tau[:, i], lw=0.9)
         peak = float(np.max(np.abs(tau[:, i]))) if len(t) else 0.0
         if limits and 0 < limits[i] <= 2 * peak:
+            drawn = True
             for sign in (1, -1):
                 ax.axhline(sign * limits[i], color="r", ls=":", lw=0.9)
         ax.set(ylabel=rf"$\tau_{{{i + 1}}}$ [N m]")
         ax.grid(alpha=0.3)
-    fig.axes[0].set_title("Control torques per joint (red dotted: URDF effort limit)")
+    legend = " (red dotted: URDF effort limit)" if drawn else ""
+    fig.axes[0].set_title(f"Control torques per joint{legend}")
     if "a_d" in result:
-        ax = fig.add_subplot(rows, 1, rows)
-        truth = result.summary.get("true_parameters", {}).get("a_d")
-        if result["a_d"].shape[1] <= 8 or truth is None:
-            _estimates(ax, result, "a_d", r"$\hat a_d$", "SI")
-            ax.set_title("Dynamic estimates (dashed: true, same colour)")
-        else:
-            truth = np.asarray(truth)
-            error = np.linalg.norm(result["a_d"] - truth, axis=1) / np.linalg.norm(truth)
-            ax.plot(t, error)
-            ax.set(
-                xlabel="t [s]",
-                ylabel=r"$\|\hat a_d - a_d\| / \|a_d\|$",
-                title=f"Dynamic estimates: relative error of all {len(truth)} parameters",
-            )
-            ax.grid(alpha=0.3)
+        _dynamic_estimates(fig.add_subplot(rows, 1, rows), result)
     return _save(fig, folder / "fig4_torques.png")
+
+
+def _dynamic_estimates(ax, result: Result) -> None:
+    """The â_d panel of Fig. 4. Its entries differ by orders of magnitude (a mass moment next
+    to an inertia), so on one linear axis most look flat: with the true values known, up to 8
+    entries are drawn over their true values (1 = true), more (or a true value of 0) as the
+    relative parameter error ‖â_d − a_d‖ / ‖a_d‖; without them, as estimated."""
+    t, values = result.t, result["a_d"]
+    truth = result.summary.get("true_parameters", {}).get("a_d")
+    if truth is None:
+        _estimates(ax, result, "a_d", r"$\hat a_d$", "SI")
+        ax.set_title("Dynamic estimates")
+        return
+    truth = np.asarray(truth, float)
+    scale = np.linalg.norm(truth)
+    if values.shape[1] <= 8 and np.all(np.abs(truth) > 1e-9 * scale):
+        for i in range(values.shape[1]):
+            ax.plot(t, values[:, i] / truth[i], label=rf"$\hat a_{{d{i + 1}}}$")
+        ax.axhline(1.0, color="k", ls="--", lw=0.8)
+        ax.set(xlabel="t [s]", ylabel=r"$\hat a_{d,i} / a_{d,i}$",
+               title="Dynamic estimates over their true values (dashed: 1, true)")  # fmt: skip
+        ax.legend(fontsize=7, ncol=4)
+    else:
+        ax.plot(t, np.linalg.norm(values - truth, axis=1) / scale)
+        ax.set(
+            xlabel="t [s]",
+            ylabel=r"$\|\hat a_d - a_d\| / \|a_d\|$",
+            title=f"Dynamic estimates: relative error of all {len(truth)} parameters",
+        )
+    ax.grid(alpha=0.3)
 
 
 def plot_point_figures(result: Result, folder: Path) -> list[Path]:
