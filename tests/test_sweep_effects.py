@@ -118,9 +118,13 @@ def test_prior_rotation_about_a_named_axis_equals_the_vector_form() -> None:
         ({"axis": [0.0, 0.0, 0.0]}, r"parameters\.p\.axis: must not be zero"),
         ({"axis": [1.0, 2.0]}, r"parameters\.p\.axis: expected 3 numbers"),
         ({"frame": "body"}, r"parameters\.p\.frame: 'body' is not one of: camera, world"),
+        (
+            {"effect": "paper_camera_angle", "prior_angle": "120"},
+            r"parameters\.p\.prior_angle: expected a number, got '120'",
+        ),
     ],
 )
-def test_prior_rotation_options_are_refused_when_the_sweep_is_loaded(options, match) -> None:
+def test_effect_options_are_refused_when_the_sweep_is_loaded(options, match) -> None:
     param = {"values": [10.0, 20.0], "effect": "prior_rotation", **options}
     with pytest.raises(ConfigError, match=match):
         load_sweep(sweep_data(parameters={"p": param}), "<t>")

@@ -237,7 +237,19 @@ class ScaledIndirect(IndirectAdaptiveIBVS):
         return VelocityReference(self.scale * u, self.scale * u_dot), x_dot, diag
 
 
+class IssueSignature(IndirectAdaptiveIBVS):
+    """The signature of the report: the prior named, one parameter added, the rest forwarded."""
+
+    def __init__(self, a_perp0, a_z0, u_max=1.0, **kwargs) -> None:
+        super().__init__(a_perp0, a_z0, **kwargs)
+        self.u_max = u_max
+
+
 def test_a_subclass_that_forwards_kwargs_passes():
+    # was check_controller[configure]: a_perp0: expected 6 numbers, got shape (4,) (the clone
+    # lost parameterization)
+    passed = check_controller(IssueSignature, params={**PAPER_KIN, "u_max": 2.0}, options={})
+    assert passed == ALL_CHECKS
     passed = check_controller(ScaledIndirect, params={**PAPER_KIN, "scale": 0.5}, options={})
     assert passed == ALL_CHECKS
     assert check_controller(ScaledIndirect(**PAPER_KIN, scale=0.5), options={}) == ALL_CHECKS

@@ -76,6 +76,10 @@ class PaperCameraAngle(SweepEffect):
     unit = "deg"
     options = ("prior_angle",)
 
+    def check_options(self, sec: Section) -> None:
+        if "prior_angle" in sec.data:
+            sec.number("prior_angle")
+
     def apply(self, spec: ExperimentSpec, value: Any, options: dict[str, Any]) -> ExperimentSpec:
         from vservo.experiments.config import parse_camera
 
