@@ -13,7 +13,8 @@
 
 With no CONFIG, ``run`` runs the shipped paper scenario. Exit status: 0 when the run reached
 its final time, 1 when it stopped early (the partial result is saved), 2 for bad input
-(a one-line message naming the file and key; never a traceback).
+(a one-line message naming the file and key; never a traceback). ``compare`` exits 1 when a
+variant failed, ``sweep`` when every run failed.
 """
 
 from __future__ import annotations
