@@ -128,3 +128,13 @@ def test_effect_options_are_refused_when_the_sweep_is_loaded(options, match) -> 
     param = {"values": [10.0, 20.0], "effect": "prior_rotation", **options}
     with pytest.raises(ConfigError, match=match):
         load_sweep(sweep_data(parameters={"p": param}), "<t>")
+
+
+def test_prior_rotation_on_a_loop_without_a_prior_names_the_effect() -> None:
+    data = sweep_data(parameters={"r": {"values": [10.0], "effect": "prior_rotation"}})
+    data["variants"] = {"mrac": {"kinematic_loop": {"type": "direct_mrac_ibvs"}}}
+    sw = load_sweep(data, "<t>")
+    with pytest.raises(
+        ConfigError, match=r"^prior_rotation: the kinematic loop DirectMRACIBVS has no"
+    ):
+        build_run({"variants": sw.variants, "parameters": sw.parameters}, next(sw.tasks()))

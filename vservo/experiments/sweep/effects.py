@@ -132,6 +132,18 @@ class PriorRotation(SweepEffect):
         sec.choice("frame", self.FRAMES, default="camera")
 
     def apply(self, spec: ExperimentSpec, value: Any, options: dict[str, Any]) -> ExperimentSpec:
+        from vservo.controllers.registry import resolve
+        from vservo.experiments.priors import LOOP_VECTORS
+
+        if spec.kinematic_loop.type is not None:
+            cls = resolve("kinematic", spec.kinematic_loop.type)
+            param_key, vectors = LOOP_VECTORS["kinematic"]
+            if not {param_key, *vectors} <= set(cls.param_names()):
+                raise ConfigError(
+                    f"prior_rotation: the kinematic loop {cls.__name__} has no {param_key} with "
+                    f"{', '.join(vectors)} to rotate (apply the parameter to the other variants "
+                    "with variants: [...])"
+                )
         axis = options.get("axis", "z")
         if isinstance(axis, str):
             axis = self.AXES[axis]
