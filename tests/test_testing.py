@@ -428,3 +428,13 @@ def test_a_loop_of_a_plugin_feature_kind_gets_inputs_of_its_kind():
         "'normalized_points' features, which no registered feature model gives: pass features="
     ):  # fmt: skip
         check_controller(JacobianIBVS)
+
+
+def test_an_experiment_gives_the_robot_and_the_inputs_of_both_loops():
+    passed = check_controller(SlotineLiAdaptive, params=PAPER_DYN, experiment="paper_3r.yaml")
+    assert passed == DYNAMIC_CHECKS
+    with pytest.raises(TypeError, match="robot or experiment, not both"):
+        check_controller(GoodDynamic, robot=Robot.load("paper_3r"), experiment="paper_3r.yaml")
+    with pytest.raises(AssertionError, match=r"check_controller\[configure\]: PointIBVS consumes "
+                       "'points' features; the experiment 'paper_3r' gives 'sphere'"):  # fmt: skip
+        check_controller(PointIBVS, experiment="paper_3r.yaml")

@@ -71,9 +71,10 @@ down (``R = R_x(π)``, the paper's placement) and a reference a few pixels away 
 derivatives. A loop on a point target (``features = "points"``, or a plugin kind) sees the four
 corners of a 10 cm square on the target frame through the same camera and a feature model of
 its kind (``ImagePoints``; for a plugin kind a registered model of it, or ``features=``), and
-is configured with that scene. With ``experiment=`` the inputs are near that experiment's
-operating point instead: its initial joints, controller state and reference over the first
-tenth of the run, its camera or scene under ideal sensing, its nominal robot.
+is configured with that scene. With ``experiment=`` the inputs are about that experiment's
+operating point instead, at the same scales: its initial joints and controller state, its
+reference over the first ``scale`` of the run, its camera or scene under ideal sensing, its
+nominal robot (the smallest scale is the operating point itself, to 1 %).
 """
 
 from __future__ import annotations
@@ -304,8 +305,8 @@ class _Harness:
 
 
 class _OperatingPoint:
-    """Inputs near an experiment's operating point: its initial state, its reference over the
-    first tenth of the run, its features as its ideal sensor measures them (module docs)."""
+    """Inputs about an experiment's operating point: its initial state and reference, its
+    features as its ideal sensor measures them (module docs)."""
 
     def __init__(self, experiment: Any, seed: int) -> None:
         from vservo.experiments.experiment import Experiment, load_experiment
@@ -340,10 +341,12 @@ class _OperatingPoint:
         return (s,) if self.kind != "sphere" else (s[:2], float(s[2]), float(a_dot))
 
     def inputs(self, ctrl: Controller, scale: float) -> tuple[float, Any]:
+        """As :meth:`_Harness.inputs`, about the initial state: the joints ``q0 + 0.05 scale
+        N(0, 1)``, ``v0 + 0.3 scale N(0, 1)``, the reference at ``t ∈ [0, scale T]``."""
         rng, exp = self.rng, self.exp
-        t = float(rng.uniform(0.0, 0.1 * exp.duration))
-        q = exp.q0 + 0.01 * scale * rng.standard_normal(self.n)
-        v = exp.v0 + 0.1 * scale * rng.standard_normal(self.n)
+        t = float(rng.uniform(0.0, scale * exp.duration))
+        q = exp.q0 + 0.05 * scale * rng.standard_normal(self.n)
+        v = exp.v0 + 0.3 * scale * rng.standard_normal(self.n)
         s, a_dot, _ = self.runner.sensor.measure(q, v)
         kin_in = self.runner.sensor.kinematic_input(q, v, s, a_dot, exp.reference(t))
         if _kind(ctrl) is not None:
@@ -354,7 +357,7 @@ class _OperatingPoint:
 
     def state(self, ctrl: Controller, scale: float) -> np.ndarray:
         x0 = ctrl.initial_state()
-        return x0 + 1e-3 * scale * np.maximum(np.abs(x0), 1e-3) * self.rng.standard_normal(x0.size)
+        return x0 + 0.01 * scale * np.maximum(np.abs(x0), 1e-3) * self.rng.standard_normal(x0.size)
 
     def true_state(self, ctrl: Controller) -> dict[str, np.ndarray]:
         view = self.exp.camera if self.exp.scene is None else self.exp.scene
