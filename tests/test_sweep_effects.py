@@ -138,3 +138,10 @@ def test_prior_rotation_on_a_loop_without_a_prior_names_the_effect() -> None:
         ConfigError, match=r"^prior_rotation: the kinematic loop DirectMRACIBVS has no"
     ):
         build_run({"variants": sw.variants, "parameters": sw.parameters}, next(sw.tasks()))
+
+
+def test_spec_apply_checks_the_options_too() -> None:
+    from vservo.experiments.spec import ExperimentSpec
+
+    with pytest.raises(ConfigError, match=r"prior_rotation\.axis: expected x, y, z or a vector"):
+        ExperimentSpec.load().apply("prior_rotation", 10.0, axis="q")

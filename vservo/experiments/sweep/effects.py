@@ -135,6 +135,7 @@ class PriorRotation(SweepEffect):
         from vservo.controllers.registry import resolve
         from vservo.experiments.priors import LOOP_VECTORS
 
+        self.check_options(Section(options, "prior_rotation", spec.source))  # spec.apply too
         if spec.kinematic_loop.type is not None:
             cls = resolve("kinematic", spec.kinematic_loop.type)
             param_key, vectors = LOOP_VECTORS["kinematic"]
