@@ -13,7 +13,8 @@
 
 With no CONFIG, ``run`` runs the shipped paper scenario. Exit status: 0 when the run reached
 its final time, 1 when it stopped early (the partial result is saved), 2 for bad input
-(a one-line message naming the file and key; never a traceback).
+(a one-line message naming the file and key; never a traceback). ``compare`` exits 1 when a
+variant failed, ``sweep`` when every run failed.
 """
 
 from __future__ import annotations
@@ -302,6 +303,20 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             f"{report.failed} failed, {report.wall_time:.1f} s; results in {out}/\n"
         )
         print_summary(report.summary, sys.stdout)
+    return _sweep_exit_code(report.summary)
+
+
+def _sweep_exit_code(summary: dict) -> int:
+    """1 when every finished run of the sweep failed (nothing was simulated), else 0; a sweep
+    with some failed runs still succeeded (the summary counts them per variant)."""
+    finished = summary["finished"]
+    failed = sum(v["failed"] for v in summary["variants"].values())
+    if finished and failed == finished:
+        sys.stderr.write(
+            f"vservo sweep: every run failed ({failed} of {finished}); see the stop reasons in "
+            "summary.md\n"
+        )
+        return 1
     return 0
 
 
@@ -482,7 +497,12 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("config", nargs="?", help="experiment YAML (default: paper_3r)")
     parser.add_argument("--out", help="result folder (default: runs/<name>-<timestamp>)")
     parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    parser.add_argument("--plot", action="store_true", help="write the paper's Figs. 1-4 as PNG")
+    parser.add_argument(
+        "--plot",
+        action="store_true",
+        help="write the paper's Figs. 1-4 as PNG, and Fig. 5 (Ĵ* health) when the "
+        "kinematic loop reports it",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress and no summary")
     parser.add_argument(
         "--integrator",
