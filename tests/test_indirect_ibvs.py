@@ -448,12 +448,12 @@ def test_check_controller_with_options(ur5, paper_robot):
         p_xyo0=[210.0, 0.0],
         safeguard=[DAMPED, {"type": "hadamard", "min_ratio": 0.05}],
     )
-    exact = {"projection": ["gamma"], "az_law": ["printed"]}  # area_rate: model is not exact
-    check_controller(IndirectAdaptiveIBVS, paper_robot, params, options=exact)
+    passed = check_controller(IndirectAdaptiveIBVS, paper_robot, params)
+    assert "options" in passed  # every documented value, area_rate: model among them
     ctrl = IndirectAdaptiveIBVS(
         [58.0, 0, 0, 0, -58.0, 0], [0, 0, -0.1], nullspace=NULLSPACE, safeguard=DAMPED
     )
-    check_controller(ctrl, ur5, options=exact)
+    check_controller(ctrl, ur5)
 
 
 def test_model_area_rate_replaces_the_measured_one(paper_robot):

@@ -17,6 +17,7 @@ from vservo.experiments.spec import ExperimentSpec
 from vservo.model.camera import CameraError
 from vservo.model.features import FEATURE_MODELS, rigid_motion_map
 from vservo.model.moments import ImageMoments, _central, _raw_moments
+from vservo.testing import check_controller
 
 FOCAL, CENTRE = [600.0, 640.0], [320.0, 240.0]
 PENTAGON = [[-0.06, -0.03, 0], [0.07, -0.035, 0], [0.05, 0.04, 0], [-0.055, 0.03, 0], [-0.07, 0, 0]]
@@ -172,3 +173,16 @@ def test_a_sphere_target_is_refused_by_the_generic_loop() -> None:
     spec = ExperimentSpec.load("paper_3r.yaml").set("kinematic_loop", {"type": "feature_ibvs"})
     with pytest.raises(ValueError, match="needs a point target"):
         spec.build()
+
+
+@pytest.mark.parametrize("model", ["points", "moments"])
+def test_the_generic_loop_passes_check_controller(model) -> None:
+    """On image points (the harness's default model for a loop of any kind) and on a
+    rectangle's moments given as features=."""
+    if model == "points":
+        passed = check_controller(FeatureIBVS, params={"K_k": 1.5})
+    else:
+        corners = [[-0.06, -0.03, 0.0], [0.06, -0.03, 0.0], [0.06, 0.03, 0.0], [-0.06, 0.03, 0.0]]
+        rectangle = ImageMoments(corners, [600.0, 600.0], [0.0, 0.0])
+        passed = check_controller(FeatureIBVS, params={"K_k": 1.5}, features=rectangle)
+    assert "u_dot_model" in passed and "yaml_roundtrip" in passed

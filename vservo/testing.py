@@ -223,7 +223,7 @@ class _Harness:
     def _feature_model(self, kind: str, name: str) -> FeatureModel:
         model = self.feature_model
         if model is None:
-            found = [c for c in FEATURE_MODELS.available().values() if c.kind == kind]
+            found = [c for c in FEATURE_MODELS.available().values() if kind in (c.kind, "any")]
             if not found:
                 raise _fail(
                     "configure",
@@ -234,7 +234,7 @@ class _Harness:
             model = found[0]
         if inspect.isclass(model):
             model = model(square_corners(0.1), self.camera.focal, self.camera.principal_point)
-        if model.kind != kind:
+        if kind not in (model.kind, "any"):  # KinematicController.consumes
             raise _fail(
                 "configure", f"{name} consumes {kind!r} features; features= gives {model.kind!r}"
             )

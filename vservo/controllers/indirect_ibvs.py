@@ -474,6 +474,13 @@ class IndirectAdaptiveIBVS(KinematicController):
             diagnostics["camera_angle"] = np.degrees(angle)
         return VelocityReference(out[:n], out[n : 2 * n]), out[2 * n : 2 * n + 2 + m], diagnostics
 
+    @property
+    def u_dot_exact(self) -> bool:  # type: ignore[override]
+        """u̇ is the exact rate of u along the known rates, except with ``area_rate: model``:
+        then it follows the modelled area rate −2 a^{3/2} ĵ_z θ̇, not the measured one (exact
+        along the true motion when the model is)."""
+        return self.area_rate != "model"
+
     def _own_law(self) -> bool:
         """The kernel is this class's law: built, and neither :meth:`compute` nor
         :meth:`compute_reference` overridden by a subclass."""
