@@ -13,9 +13,9 @@ from numpy.typing import ArrayLike
 
 from vservo.controllers.base import (
     ControllerContext,
+    FeatureInput,
     KinematicController,
     ParameterError,
-    PointInput,
     StateBlock,
     VelocityReference,
 )
@@ -79,7 +79,7 @@ class JacobianIBVS(KinematicController):
         return []
 
     def compute(
-        self, t: float, x: np.ndarray, inp: PointInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         J = self.scene_.measure(inp.q, self.zero_, self.data_, jacobian=True).jacobian
         J_pinv = np.linalg.pinv(J)

@@ -10,7 +10,7 @@ import copy
 
 import numpy as np
 
-from vservo.controllers import ControllerContext, KinematicInput
+from vservo.controllers import ControllerContext, FeatureInput
 from vservo.experiments.config import load_yaml
 from vservo.experiments.experiment import experiment_from_dict
 from vservo.model.camera import Camera, rotation_from_sequence
@@ -46,9 +46,9 @@ def measure(robot, camera, q, v):
     return kin, p_v, a_dot
 
 
-def inputs(robot, camera, reference, t, q, v) -> KinematicInput:
+def inputs(robot, camera, reference, t, q, v) -> FeatureInput:
     _, p_v, a_dot = measure(robot, camera, q, v)
-    return KinematicInput(q, v, p_v[:2], p_v[2], a_dot, *reference(t))
+    return FeatureInput.sphere(q, v, p_v[:2], p_v[2], a_dot, *reference(t))
 
 
 def configured(cls, robot, initial_features=None, **params):
@@ -69,7 +69,7 @@ def u_dot_by_directional_difference(ctrl, reference, t, x, inp, p_xy_dot=(0.0, 0
     us = []
     for sign in (1.0, -1.0):
         ts = t + sign * h
-        inp_s = KinematicInput(
+        inp_s = FeatureInput.sphere(
             inp.q + sign * h * inp.v,
             inp.v,
             inp.p_xy + sign * h * p_xy_dot,

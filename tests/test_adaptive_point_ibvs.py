@@ -10,7 +10,7 @@ import pytest
 from test_scene import Q_STAR, eye_in_hand, eye_to_hand
 
 from vservo.controllers.adaptive_point_ibvs import AdaptivePointIBVS
-from vservo.controllers.base import ControllerContext, ParameterError, PointInput
+from vservo.controllers.base import ControllerContext, FeatureInput, ParameterError
 from vservo.experiments.config import load_yaml
 from vservo.experiments.experiment import experiment_from_dict, load_experiment
 from vservo.model.robot import Robot
@@ -72,7 +72,7 @@ def test_lyapunov_identity_holds_at_random_states(ur5, kind, K_p) -> None:
         m_hat = truth * (1.0 + 0.2 * rng.normal(size=11))
         s_d = scene.features_at(Q_STAR)
         s = scene.measure(q, v, data).s
-        ref, m_dot, diag = ctrl.compute(0.0, m_hat, PointInput(q, v, s, s_d, 0 * s, 0 * s))
+        ref, m_dot, diag = ctrl.compute(0.0, m_hat, FeatureInput(q, v, s, s_d, 0 * s, 0 * s))
         fd = (
             lyapunov(ctrl, scene, q + h * v, m_hat + h * m_dot, s_d, truth)
             - lyapunov(ctrl, scene, q - h * v, m_hat - h * m_dot, s_d, truth)

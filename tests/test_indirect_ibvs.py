@@ -7,8 +7,8 @@ import pytest
 
 from vservo.controllers import (
     ControllerContext,
+    FeatureInput,
     IndirectAdaptiveIBVS,
-    KinematicInput,
     ParameterError,
     SingularJacobianError,
 )
@@ -74,9 +74,9 @@ def measure(robot, camera, q, v):
     return kin, p_v, a_dot
 
 
-def inputs(robot, camera, reference, t, q, v) -> KinematicInput:
+def inputs(robot, camera, reference, t, q, v) -> FeatureInput:
     _, p_v, a_dot = measure(robot, camera, q, v)
-    return KinematicInput(q, v, p_v[:2], p_v[2], a_dot, *reference(t))
+    return FeatureInput.sphere(q, v, p_v[:2], p_v[2], a_dot, *reference(t))
 
 
 def u_dot_by_directional_difference(ctrl, robot, camera, reference, t, x, q, v, h=1e-6):
@@ -88,7 +88,7 @@ def u_dot_by_directional_difference(ctrl, robot, camera, reference, t, x, q, v, 
         ts, qs, xs = t + sign * h, q + sign * h * v, x + sign * h * x_dot
         p_d = reference(ts)
         # u depends on the area, not on the centroid: move a along its measured rate.
-        inp = KinematicInput(qs, v, p_v[:2], p_v[2] + sign * h * a_dot, a_dot, *p_d)
+        inp = FeatureInput.sphere(qs, v, p_v[:2], p_v[2] + sign * h * a_dot, a_dot, *p_d)
         us.append(ctrl.compute(ts, xs, inp)[0].u)
     return (us[0] - us[1]) / (2 * h)
 
@@ -467,8 +467,10 @@ def test_model_area_rate_replaces_the_measured_one(paper_robot):
     measured = make_paper_controller(paper_robot)
     B_z = model.regressor_.tensors(q, v)[1]
     a_dot_model = -2.0 * inp.a**1.5 * float((x[6:] @ B_z) @ v)
-    ref_model, xd_model, _ = model.compute(0.4, x, inp._replace(a_dot=123.0))
-    ref_meas, xd_meas, _ = measured.compute(0.4, x, inp._replace(a_dot=a_dot_model))
+    rates = (np.array([np.nan, np.nan, r]) for r in (123.0, a_dot_model))
+    wrong, modelled = (inp._replace(s_rate=r) for r in rates)
+    ref_model, xd_model, _ = model.compute(0.4, x, wrong)
+    ref_meas, xd_meas, _ = measured.compute(0.4, x, modelled)
     np.testing.assert_allclose(ref_model.u_dot, ref_meas.u_dot, rtol=1e-12)
     np.testing.assert_array_equal(ref_model.u, ref_meas.u)
     np.testing.assert_array_equal(xd_model, xd_meas)

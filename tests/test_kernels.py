@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from vservo.controllers import ControllerContext, IndirectAdaptiveIBVS, SingularJacobianError
-from vservo.controllers.base import KinematicInput
+from vservo.controllers.base import FeatureInput
 from vservo.kernels import compiled
 from vservo.model.kinematic_regressors import CameraOnly, make_kinematic_regressor
 from vservo.model.robot import Robot
@@ -65,7 +65,7 @@ def _inputs(ctrl, robot, rng):
             rng.uniform(0.01, 0.06, ctrl.regressor_.n_z),
         ]
     )
-    inp = KinematicInput(
+    inp = FeatureInput.sphere(
         rng.uniform(-1.5, 1.5, n),
         rng.normal(0.0, 0.5, n),
         rng.uniform(-100, 250, 2),
@@ -272,7 +272,7 @@ def test_strided_and_integer_inputs_reach_the_kernels_as_float64():
     x, inp = _inputs(ctrl, robot, np.random.default_rng(5))
     strided = np.repeat(x, 2)[::2]  # the same numbers, not contiguous
     assert not strided.flags["C_CONTIGUOUS"]
-    ints = inp._replace(q=np.array([0, -1, 2]), p_d=np.array([200, -50, 100]))
+    ints = inp._replace(q=np.array([0, -1, 2]), s_d=np.array([200, -50, 100]))
     for args in ((strided, inp), (x, ints)):
         fast, fast_dot, _ = ctrl.compute(0.5, *args)
         ref, ref_dot, _ = ctrl.compute_reference(0.5, *args)

@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from vservo.controllers.base import PointInput
+from vservo.controllers.base import FeatureInput
 from vservo.controllers.feature_ibvs import FeatureIBVS
 from vservo.experiments.experiment import load_experiment
 from vservo.experiments.spec import ExperimentSpec
@@ -162,7 +162,7 @@ def test_u_dot_is_the_rate_of_u_along_the_true_motion(shipped) -> None:
         def u_at(e, q=q, v=v, s_d=s_d, s_d_dot=s_d_dot, s_d_ddot=s_d_ddot):
             s = scene.measure(q + e * v, v, data).s
             sd = s_d + e * s_d_dot + 0.5 * e * e * s_d_ddot
-            inp = PointInput(q + e * v, v, s, sd, s_d_dot + e * s_d_ddot, s_d_ddot)
+            inp = FeatureInput(q + e * v, v, s, sd, s_d_dot + e * s_d_ddot, s_d_ddot)
             return loop.compute(0.3 + e, np.zeros(0), inp)[0]
 
         expected = (u_at(h).u - u_at(-h).u) / (2 * h)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_scene import Q_STAR, eye_in_hand, eye_to_hand
 
-from vservo.controllers.base import ControllerContext, ParameterError, PointInput
+from vservo.controllers.base import ControllerContext, FeatureInput, ParameterError
 from vservo.controllers.point_ibvs import PointIBVS
 from vservo.controllers.velocity_servo import VelocityServo
 from vservo.experiments.config import ConfigError
@@ -108,7 +108,7 @@ def test_u_dot_is_the_rate_of_u_along_the_true_motion_when_the_model_is_exact(
         """u at time 0.3 + e along the true motion (the true ṡ, the reference's rates)."""
         s = scene.measure(q + e * v, v, data).s
         sd = s_d + e * s_d_dot + 0.5 * e * e * s_d_ddot
-        inp = PointInput(q + e * v, v, s, sd, s_d_dot + e * s_d_ddot, s_d_ddot)
+        inp = FeatureInput(q + e * v, v, s, sd, s_d_dot + e * s_d_ddot, s_d_ddot)
         return ctrl.compute(0.3 + e, np.zeros(0), inp)[0]
 
     for _ in range(3):

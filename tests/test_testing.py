@@ -16,7 +16,7 @@ from vservo.controllers import (
     StateBlock,
     VelocityReference,
 )
-from vservo.controllers.base import PointInput, rate_along_known_rates
+from vservo.controllers.base import FeatureInput, rate_along_known_rates
 from vservo.controllers.gains import as_spd_matrix
 from vservo.model.robot import Robot
 from vservo.testing import check_controller, documented_options
@@ -421,7 +421,7 @@ def test_a_loop_of_a_plugin_feature_kind_gets_inputs_of_its_kind():
 
     passed = check_controller(Recording, features=NormalizedPoints)
     assert passed[:8] == ALL_CHECKS[:8] and passed[-2:] == ["yaml_roundtrip", "true_state"]
-    assert all(isinstance(inp, PointInput) and inp.s.size == 8 for inp in Recording.seen)
+    assert all(isinstance(inp, FeatureInput) and inp.s.size == 8 for inp in Recording.seen)
     assert max(np.abs(inp.s).max() for inp in Recording.seen) < 1.0  # normalized, not pixels
     with pytest.raises(
         AssertionError, match=r"check_controller\[configure\]: JacobianIBVS consumes "

@@ -95,10 +95,9 @@ from vservo.controllers.base import (
     ControllerContext,
     DynamicController,
     DynamicInput,
+    FeatureInput,
     KinematicController,
-    KinematicInput,
     ParameterError,
-    PointInput,
     StateBlock,
     rate_along_known_rates,
 )
@@ -181,7 +180,14 @@ def _frozen(inp):
 
 
 def _snapshot(inp):
-    return [np.array(v, copy=True) for v in inp]
+    return [None if v is None else np.array(v, copy=True) for v in inp]
+
+
+def _same_input(a, b) -> bool:
+    """One input field unchanged (NaN where a rate is not measured equals NaN)."""
+    if a is None or b is None:
+        return a is b
+    return np.array_equal(a, b, equal_nan=True)
 
 
 class _Harness:
@@ -285,13 +291,13 @@ class _Harness:
             m = s.size
             s_d = s + 5.0 * scale * rng.standard_normal(m)
             rates = 10.0 * scale * rng.standard_normal((2, m))
-            return t, PointInput(q, v, s, s_d, rates[0], rates[1])
+            return t, FeatureInput(q, v, s, s_d, rates[0], rates[1])
         p_xy, a, a_dot = measured
         p_v = np.array([*p_xy, a])
         p_d = p_v + scale * np.array([5.0, 5.0, 1.0]) * rng.standard_normal(3)
         p_d_dot = scale * np.array([10.0, 10.0, 0.5]) * rng.standard_normal(3)
         p_d_ddot = scale * np.array([10.0, 10.0, 0.5]) * rng.standard_normal(3)
-        return t, KinematicInput(q, v, p_xy, a, a_dot, p_d, p_d_dot, p_d_ddot)
+        return t, FeatureInput.sphere(q, v, p_xy, a, a_dot, p_d, p_d_dot, p_d_ddot)
 
     def state(self, ctrl: Controller, scale: float) -> np.ndarray:
         x0 = ctrl.initial_state()
@@ -576,23 +582,18 @@ def _rate_along_true_motion(
         e = sign * h
         q = inp.q + e * inp.v
         measured = measure(q, inp.v)
-        if isinstance(inp, PointInput):
-            shifted = inp._replace(
-                q=q,
-                s=measured[0],
-                s_d=inp.s_d + e * inp.s_d_dot + 0.5 * e * e * inp.s_d_ddot,
-                s_d_dot=inp.s_d_dot + e * inp.s_d_ddot,
-            )
-        else:
+        if len(measured) == 1:  # image points (no rate measured)
+            s, s_rate = measured[0], inp.s_rate
+        else:  # the sphere: its area rate moves with the motion too
             p_xy, a, a_dot = measured
-            shifted = inp._replace(
-                q=q,
-                p_xy=p_xy,
-                a=a,
-                a_dot=a_dot,
-                p_d=inp.p_d + e * inp.p_d_dot + 0.5 * e * e * inp.p_d_ddot,
-                p_d_dot=inp.p_d_dot + e * inp.p_d_ddot,
-            )
+            s, s_rate = np.array((*p_xy, a)), np.array((np.nan, np.nan, a_dot))
+        shifted = inp._replace(
+            q=q,
+            s=s,
+            s_d=inp.s_d + e * inp.s_d_dot + 0.5 * e * e * inp.s_d_ddot,
+            s_d_dot=inp.s_d_dot + e * inp.s_d_ddot,
+            s_rate=s_rate,
+        )
         us.append(np.asarray(u_of(t + e, x + e * x_dot, shifted), float))
     return (us[0] - us[1]) / (2.0 * h)
 
@@ -787,7 +788,7 @@ def _check_configured(
         out = _compute(ctrl, "finite", t, xr, inpr)
         _check_outputs(ctrl, out, x, source.n)
         if not np.array_equal(xr, x_before) or not all(
-            np.array_equal(a, b) for a, b in zip(_snapshot(inpr), inp_before, strict=True)
+            _same_input(a, b) for a, b in zip(_snapshot(inpr), inp_before, strict=True)
         ):
             raise _fail("purity", f"{cls.__name__}.compute() modified its inputs")
         outputs.append(out)

@@ -58,9 +58,9 @@ import numpy as np
 
 from vservo.controllers.base import (
     ControllerContext,
+    FeatureInput,
     KinematicController,
     ParameterError,
-    PointInput,
     StateBlock,
     StopSimulation,
     VelocityReference,
@@ -301,7 +301,7 @@ class AdaptivePointIBVS(KinematicController):
         return u, M_dot, y_dot, g
 
     def compute(
-        self, t: float, x: np.ndarray, inp: PointInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         q, v = inp.q, inp.v
         M = self._full(x)

@@ -48,10 +48,9 @@ __all__ = [
     "ControllerContext",
     "DynamicController",
     "DynamicInput",
+    "FeatureInput",
     "KinematicController",
-    "KinematicInput",
     "ParameterError",
-    "PointInput",
     "SingularJacobianError",
     "StateBlock",
     "StateLayout",
@@ -159,31 +158,20 @@ class ControllerContext:
         return self.robot.n
 
 
-class KinematicInput(NamedTuple):
-    """Inputs of a kinematic loop at time ``t``.
+class FeatureInput(NamedTuple):
+    """Inputs of a kinematic loop at time ``t``, whatever its features.
 
-    ``p_xy`` [px] and ``a`` [px²] are the measured centroid and area, ``a_dot`` [px²/s] the
-    measured area rate (Remark 4); ``p_d``, ``p_d_dot``, ``p_d_ddot`` the reference features
-    and their first two derivatives; ``q`` [rad] and ``v`` [rad/s] the measured joints.
-    No image velocity ``ṗ_xy`` is ever given.
-    """
+    ``s`` (m,) are the measured features in their model's units (the sphere's ``[x_c, y_c,
+    a_c]`` [px, px, px²], image points' ``[u_0, v_0, u_1, ...]`` [px], a plugin model's);
+    ``s_d``, ``s_d_dot``, ``s_d_ddot`` the reference features and their first two
+    derivatives; ``q`` [rad] and ``v`` [rad/s] the measured joints; ``s_rate`` (m,) the rates
+    of the features the sensor measures, NaN for the others, or None when it measures none
+    (the sphere's area rate ``ȧ_c``, Remark 4; nothing for image points). No image velocity
+    ``ṡ`` is ever given.
 
-    q: np.ndarray
-    v: np.ndarray
-    p_xy: np.ndarray
-    a: float
-    a_dot: float
-    p_d: np.ndarray
-    p_d_dot: np.ndarray
-    p_d_ddot: np.ndarray
-
-
-class PointInput(NamedTuple):
-    """Inputs of an image-point kinematic loop (``features = "points"``) at time ``t``.
-
-    ``s`` [px] are the measured features ``[u_0, v_0, u_1, ...]``; ``s_d``, ``s_d_dot``,
-    ``s_d_ddot`` the reference features and their first two derivatives; ``q`` [rad] and
-    ``v`` [rad/s] the measured joints. No image velocity ``ṡ`` is ever given.
+    A sphere loop may read its features by their names: :attr:`p_xy` ``= s[:2]``, :attr:`a`
+    ``= s[2]``, :attr:`a_dot` ``= s_rate[2]`` and :attr:`p_d`, :attr:`p_d_dot`,
+    :attr:`p_d_ddot` for the reference; :meth:`sphere` builds its input from them.
     """
 
     q: np.ndarray
@@ -192,6 +180,51 @@ class PointInput(NamedTuple):
     s_d: np.ndarray
     s_d_dot: np.ndarray
     s_d_ddot: np.ndarray
+    s_rate: np.ndarray | None = None
+
+    @classmethod
+    def sphere(cls, q, v, p_xy, a, a_dot, p_d, p_d_dot, p_d_ddot) -> FeatureInput:
+        """The input of a sphere loop from the centroid ``p_xy`` [px], area ``a`` [px²], area
+        rate ``a_dot`` [px²/s] and the reference ``p_d``, ``ṗ_d``, ``p̈_d``."""
+        s = np.array((p_xy[0], p_xy[1], a), dtype=float)
+        return cls(q, v, s, p_d, p_d_dot, p_d_ddot, np.array((np.nan, np.nan, a_dot), float))
+
+    @property
+    def p_xy(self) -> np.ndarray:
+        """The sphere's measured centroid ``[x_c, y_c]`` [px] (a view of ``s``)."""
+        return self.s[:2]
+
+    @property
+    def a(self) -> float:
+        """The sphere's measured area ``a_c`` [px²]."""
+        return float(self.s[2])
+
+    @property
+    def a_dot(self) -> float:
+        """The sphere's measured area rate ``ȧ_c`` [px²/s]."""
+        return float(self.s_rate[2])
+
+    @property
+    def p_d(self) -> np.ndarray:
+        """The sphere's reference features ``[x_d, y_d, a_d]`` (``s_d``)."""
+        return self.s_d
+
+    @property
+    def p_d_dot(self) -> np.ndarray:
+        """``ṗ_d`` (``ṡ_d``)."""
+        return self.s_d_dot
+
+    @property
+    def p_d_ddot(self) -> np.ndarray:
+        """``p̈_d`` (``s̈_d``)."""
+        return self.s_d_ddot
+
+    def known_rates(self) -> np.ndarray | None:
+        """``s_rate`` with 0 where no rate is measured (the measured features held there), or
+        None when none is."""
+        if self.s_rate is None:
+            return None
+        return np.where(np.isnan(self.s_rate), 0.0, self.s_rate)
 
 
 class VelocityReference(NamedTuple):
@@ -304,16 +337,16 @@ class Controller(ABC):
 
 
 def rate_along_known_rates(
-    u_of: Any, t: float, x: np.ndarray, inp: KinematicInput, x_dot: np.ndarray, h: float = 1e-6
+    u_of: Any, t: float, x: np.ndarray, inp: FeatureInput, x_dot: np.ndarray, h: float = 1e-6
 ) -> np.ndarray:
     """``u̇`` by a central difference of ``u`` along the rates known without image velocity.
 
-    ``[u(s + h ṡ) − u(s − h ṡ)] / 2h`` with ``s = (t, q, x, a, p_d, ṗ_d)`` moving along
-    ``ṡ = (1, θ̇, ẋ, ȧ_c, ṗ_d, p̈_d)``; the measured centroid is held (its rate is the image
-    velocity, which a kinematic loop never gets). For a :class:`PointInput`, ``s = (t, q, x,
-    s_d, ṡ_d)`` along ``(1, θ̇, ẋ, ṡ_d, s̈_d)``, the measured points held. Exact to O(h²)
-    for a ``u`` that depends on the centroid only through the controller's own state (an
-    observer, a filter).
+    ``[u(s + h ṡ) − u(s − h ṡ)] / 2h`` with ``s = (t, q, x, s, s_d, ṡ_d)`` moving along
+    ``ṡ = (1, θ̇, ẋ, ṡ_known, ṡ_d, s̈_d)``, ``ṡ_known`` the feature rates the sensor measures
+    (:meth:`FeatureInput.known_rates`: the sphere's ȧ_c) and 0 for the others: the measured
+    centroid or points are held (their rate is the image velocity, which a kinematic loop never
+    gets). Exact to O(h²) for a ``u`` that depends on those features only through the
+    controller's own state (an observer, a filter).
 
     Parameters
     ----------
@@ -328,21 +361,15 @@ def rate_along_known_rates(
         Step [s] of the difference.
     """
     us = []
+    known = inp.known_rates()
     for sign in (1.0, -1.0):
         e = sign * h
-        if isinstance(inp, PointInput):  # image points: s is held (its rate is not measured)
-            shifted = inp._replace(
-                q=inp.q + e * inp.v,
-                s_d=inp.s_d + e * inp.s_d_dot + 0.5 * e * e * inp.s_d_ddot,
-                s_d_dot=inp.s_d_dot + e * inp.s_d_ddot,
-            )
-        else:
-            shifted = inp._replace(
-                q=inp.q + e * inp.v,
-                a=inp.a + e * inp.a_dot,
-                p_d=inp.p_d + e * inp.p_d_dot + 0.5 * e * e * inp.p_d_ddot,
-                p_d_dot=inp.p_d_dot + e * inp.p_d_ddot,
-            )
+        shifted = inp._replace(
+            q=inp.q + e * inp.v,
+            s=inp.s if known is None else inp.s + e * known,
+            s_d=inp.s_d + e * inp.s_d_dot + 0.5 * e * e * inp.s_d_ddot,
+            s_d_dot=inp.s_d_dot + e * inp.s_d_ddot,
+        )
         us.append(np.asarray(u_of(t + e, x + e * x_dot, shifted), float))
     return (us[0] - us[1]) / (2.0 * h)
 
@@ -361,8 +388,8 @@ class KinematicController(Controller):
 
     loop = "kinematic"
     features: ClassVar[str] = "sphere"
-    """What the loop consumes: ``"sphere"`` (:class:`KinematicInput`, the centroid and area of
-    a sphere), ``"points"`` (:class:`PointInput`, image points), a plugin feature model's kind,
+    """What the loop consumes (its :class:`FeatureInput`'s ``s``): ``"sphere"`` (the centroid
+    and area of a sphere), ``"points"`` (image points), a plugin feature model's kind,
     or ``"any"`` point-target model (:meth:`consumes`); the runner refuses a loop whose
     features the experiment's target does not give."""
     u_dot_exact: ClassVar[bool] = True
@@ -381,7 +408,7 @@ class KinematicController(Controller):
 
     @abstractmethod
     def compute(
-        self, t: float, x: np.ndarray, inp: KinematicInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         """Evaluate the loop.
 
@@ -391,7 +418,7 @@ class KinematicController(Controller):
             Time [s].
         x : np.ndarray
             This controller's state (blocks concatenated as declared). Do not modify.
-        inp : KinematicInput
+        inp : FeatureInput
             Measurements and reference.
 
         Returns
@@ -405,7 +432,7 @@ class KinematicController(Controller):
             Named signals worth recording (arrays or floats); recorded at output times.
         """
 
-    def feature_jacobian(self, t: float, x: np.ndarray, inp: KinematicInput) -> np.ndarray | None:
+    def feature_jacobian(self, t: float, x: np.ndarray, inp: FeatureInput) -> np.ndarray | None:
         """The loop's estimate ``Ĵ*(θ, p)`` (3×n) of the feature Jacobian ``ṗ = J* θ̇``
         [px/rad, px/rad, px²/rad] at the measured features, or None (the default: no model).
 

@@ -45,8 +45,8 @@ import numpy as np
 
 from vservo.controllers.base import (
     ControllerContext,
+    FeatureInput,
     KinematicController,
-    KinematicInput,
     ParameterError,
     StateBlock,
     VelocityReference,
@@ -167,7 +167,7 @@ class CalibratedIBVS(KinematicController):
         return []
 
     def compute(
-        self, t: float, x: np.ndarray, inp: KinematicInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         """The loop at ``(t, x, inp)``: the compiled kernel when it is built (the same
         equations as :meth:`compute_reference`, held to it to 1e-9), else the reference."""
@@ -193,7 +193,7 @@ class CalibratedIBVS(KinematicController):
         return VelocityReference(out[:n], out[n:]), np.zeros(0), {"jacobian_ratio": ratio}
 
     def compute_reference(
-        self, t: float, x: np.ndarray, inp: KinematicInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         """The loop's equations (module docs) in numpy: the kernel's specification."""
         kin = self.robot_.target_kinematics(

@@ -50,8 +50,8 @@ import numpy as np
 
 from vservo.controllers.base import (
     ControllerContext,
+    FeatureInput,
     KinematicController,
-    KinematicInput,
     ParameterError,
     StateBlock,
     StateLayout,
@@ -204,7 +204,7 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
         return mrac_true_parameters(K0, beta)
 
     def compute(
-        self, t: float, x: np.ndarray, inp: KinematicInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         """The loop at ``(t, x, inp)``: the compiled kernel when it is built (the same
         equations as :meth:`compute_reference`, held to it to 1e-9), else the reference."""
@@ -232,7 +232,7 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
         return VelocityReference(out[:n], out[n : 2 * n]), out[2 * n : 2 * n + 12], diagnostics
 
     def compute_reference(
-        self, t: float, x: np.ndarray, inp: KinematicInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         """The loop's equations (module docs) in numpy, as written there: the kernel's
         specification (and the loop when the kernels are not built)."""

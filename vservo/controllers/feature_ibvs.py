@@ -31,9 +31,9 @@ import numpy as np
 
 from vservo.controllers.base import (
     ControllerContext,
+    FeatureInput,
     KinematicController,
     ParameterError,
-    PointInput,
     SingularJacobianError,
     StateBlock,
     VelocityReference,
@@ -113,7 +113,7 @@ class FeatureIBVS(KinematicController):
         return u, J, float(sv[0] / sv[-1])
 
     def compute(
-        self, t: float, x: np.ndarray, inp: PointInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         q, v = inp.q, inp.v
         u, J_image, cond = self._law(t, q, inp.s, inp.s_d, inp.s_d_dot)

@@ -73,8 +73,8 @@ import numpy as np
 
 from vservo.controllers.base import (
     ControllerContext,
+    FeatureInput,
     KinematicController,
-    KinematicInput,
     ParameterError,
     SingularJacobianError,
     StateBlock,
@@ -427,7 +427,7 @@ class IndirectAdaptiveIBVS(KinematicController):
 
     # ----------------------------------------------------------------- compute
     def compute(
-        self, t: float, x: np.ndarray, inp: KinematicInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         """The loop at ``(t, x, inp)``: the compiled kernel when it is built and the options
         are the standard ones, else :meth:`compute_reference` (the same equations)."""
@@ -549,7 +549,7 @@ class IndirectAdaptiveIBVS(KinematicController):
         )
 
     def compute_reference(
-        self, t: float, x: np.ndarray, inp: KinematicInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         """The paper's equations (module docstring) in plain numpy, every option included:
         the specification the compiled kernel is checked against (tests/test_kernels.py)."""
@@ -640,7 +640,7 @@ class IndirectAdaptiveIBVS(KinematicController):
             diagnostics["camera_angle"] = np.degrees(camera_angle)
         return VelocityReference(u, u_dot), x_dot, diagnostics
 
-    def feature_jacobian(self, t: float, x: np.ndarray, inp: KinematicInput) -> np.ndarray:
+    def feature_jacobian(self, t: float, x: np.ndarray, inp: FeatureInput) -> np.ndarray:
         """``Ĵ*(θ, p) = [a^½ (Ĵ⊥ − (p_xy − O_c) ĵ_z) ; −2 a^{3/2} ĵ_z]`` (eq. 8 with the
         estimates, at the measured centroid; (31) uses the observer's) [px/rad, px²/rad]."""
         B_perp, B_z, _, _ = self.regressor_.tensors(inp.q, inp.v)

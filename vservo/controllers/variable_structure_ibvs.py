@@ -37,8 +37,8 @@ import numpy as np
 
 from vservo.controllers.base import (
     ControllerContext,
+    FeatureInput,
     KinematicController,
-    KinematicInput,
     ParameterError,
     StateBlock,
     VelocityReference,
@@ -129,7 +129,7 @@ class VariableStructureIBVS(PlanarCameraMixin, KinematicController):
         return [StateBlock("p_f", self.p_f_init_)]
 
     def compute(
-        self, t: float, x: np.ndarray, inp: KinematicInput
+        self, t: float, x: np.ndarray, inp: FeatureInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
         fx, fy = x.tolist()
         px, py = inp.p_xy.tolist()

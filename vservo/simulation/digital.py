@@ -306,7 +306,7 @@ class DigitalController:
 
     def _bind_evaluate(self) -> Callable | None:
         """:meth:`_evaluate` composed of the loops' compiled twins, bound once (the 1 kHz
-        tick's hot path: no ``KinematicInput``, no ``compute`` dispatch, buffers allocated
+        tick's hot path: no ``FeatureInput``, no ``compute`` dispatch, buffers allocated
         once), or None when a loop offers none (:meth:`KinematicController.kernel_step`,
         :meth:`DynamicController.kernel_step`) or a discrete-time loop is in the cascade (then
         the loops' ``compute`` runs). Each twin is its loop's ``compute`` to the bit

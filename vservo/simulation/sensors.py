@@ -32,7 +32,7 @@ from typing import Any, ClassVar
 import numpy as np
 import pinocchio as pin
 
-from vservo.controllers.base import ControllerContext, KinematicInput, PointInput
+from vservo.controllers.base import ControllerContext, FeatureInput
 from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.robot import Robot
 from vservo.model.scene import PointScene
@@ -132,9 +132,10 @@ class SphereSensor:
         )
 
     @staticmethod
-    def kinematic_input(q, v, s, a_dot, reference) -> KinematicInput:
-        """The loop's input from features ``s`` and the reference ``(s_d, ṡ_d, s̈_d)``."""
-        return KinematicInput(q, v, s[:2], float(s[2]), a_dot, *reference)
+    def kinematic_input(q, v, s, a_dot, reference) -> FeatureInput:
+        """The loop's input from features ``s``, the measured area rate ``a_dot`` [px²/s] and
+        the reference ``(s_d, ṡ_d, s̈_d)``."""
+        return FeatureInput(q, v, s, *reference, np.array((np.nan, np.nan, a_dot)))
 
     @staticmethod
     def signals(kin, s: np.ndarray, s_d: np.ndarray) -> dict[str, Any]:
@@ -252,9 +253,10 @@ class PointSensor:
         return ControllerContext(nominal, initial_features=s0, scene=self.scene.on(nominal), q0=q0)
 
     @staticmethod
-    def kinematic_input(q, v, s, a_dot, reference) -> PointInput:
-        """The loop's input from features ``s`` and the reference ``(s_d, ṡ_d, s̈_d)``."""
-        return PointInput(q, v, s, *reference)
+    def kinematic_input(q, v, s, a_dot, reference) -> FeatureInput:
+        """The loop's input from features ``s`` and the reference ``(s_d, ṡ_d, s̈_d)`` (no
+        rate measured)."""
+        return FeatureInput(q, v, s, *reference)
 
     def signals(self, kin, s: np.ndarray, s_d: np.ndarray) -> dict[str, Any]:
         """The recorded features ``s``, the desired ``s_d`` and the model's error ``e_s``
