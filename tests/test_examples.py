@@ -76,8 +76,9 @@ def _socket_example():
 
 
 def test_socket_example_drives_a_robot_process_with_the_simulators_controller():
-    """The robot in a child process over TCP gives exactly the in-process trajectory, and
-    that is the simulator's sampled run (which integrates the plant adaptively) to 1e-8."""
+    """The robot in a child process over the Unix socket gives exactly the in-process
+    trajectory, and that is the simulator's sampled run (which integrates the plant
+    adaptively) to 1e-8."""
     import dataclasses
 
     import numpy as np
@@ -86,17 +87,19 @@ def test_socket_example_drives_a_robot_process_with_the_simulators_controller():
 
     example = _socket_example()
     config = "paper_3r_camera_250hz.yaml"
-    remote = example.run(config, 0.4, realtime=False, in_process=False)
+    remote = example.run(config, 0.4, realtime=False, in_process=False, tick_timeout=5.0)
     local = example.run(config, 0.4, realtime=False, in_process=True)
+    assert remote["q"].shape == (400, 3)
     np.testing.assert_array_equal(remote["q"], local["q"])
     exp = dataclasses.replace(load_experiment(config), duration=0.4, record_dt=0.001)
     simulated = exp.run()
     np.testing.assert_allclose(remote["q"], simulated["q"][:400], rtol=0, atol=1e-8)
     assert remote["p99_us"] > 0
 
-    proc = _run([sys.executable, str(EXAMPLES / "socket_robot.py"), "--duration", "0.2"])
+    script = [sys.executable, str(EXAMPLES / "socket_robot.py")]
+    proc = _run([*script, "--duration", "0.2", "--tick-timeout", "5"])
     assert proc.returncode == 0, proc.stderr
-    assert "0.200 s at 1000 Hz (robot in another process, TCP 127.0.0.1)" in proc.stdout
+    assert "0.200 s at 1000 Hz (robot in another process, Unix socket)" in proc.stdout
     assert re.search(r"round trip per tick: p50 \d+ µs, p99 \d+ µs", proc.stdout)
 
 
