@@ -294,7 +294,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             plot=not args.no_plot,
         )
     except KeyboardInterrupt:
-        sys.stderr.write(f"\nvservo sweep: interrupted; rerun the same command to resume ({out})\n")
+        lead = "\n" if sys.stderr.isatty() and not args.quiet else ""  # after a progress bar
+        sys.stderr.write(
+            f"{lead}vservo sweep: interrupted; rerun the same command to resume ({out})\n"
+        )
         return 130
     if not args.quiet:
         sys.stdout.write(

@@ -17,6 +17,7 @@ scheduler lets connect: securing it is the cluster's owner's job (Dask's TLS con
 from __future__ import annotations
 
 import os
+import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -30,6 +31,12 @@ def local_cluster(n_workers: int) -> Any:
     On 127.0.0.1, TLS with temporary credentials (module docs), no dashboard, and no
     statistical profiler: Dask samples every worker's stack each
     10 ms for the dashboard's profile page, which measured 4-7 % of each run's wall time.
+    **Ctrl-C** reaches every process of the terminal's foreground group; only this one acts
+    on it (it closes the cluster and says so in one line): each worker ignores SIGINT
+    (:func:`dask_setup`, run as the workers' preload), and Dask's own log records of the
+    teardown that follows are not shown (``silence_logs`` at CRITICAL). Before, the workers
+    printed about 100 lines of nanny tracebacks (``KeyboardInterrupt``, ``CancelledError``,
+    ``CommClosedError``). A run that fails, or a worker that is lost, is in that run's record.
     """
     import logging
     import warnings
@@ -41,17 +48,25 @@ def local_cluster(n_workers: int) -> Any:
     # the nannies copy the configuration at construction and hand it to their workers
     from distributed.security import Security
 
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    preload = [*dask.config.get("distributed.worker.preload", []), __name__]
+    settings = {"distributed.worker.profile.enabled": False, "distributed.worker.preload": preload}
+    with dask.config.set(settings):
         return LocalCluster(
             n_workers=n_workers,
             threads_per_worker=1,
             processes=True,
             dashboard_address=None,
-            silence_logs=logging.ERROR,
+            silence_logs=logging.CRITICAL,
             protocol="tls",
             security=Security.temporary(),
             host="127.0.0.1",
         )
+
+
+def dask_setup(worker: Any) -> None:
+    """Dask's preload hook, run in each local worker process at its start: ignore SIGINT
+    (:func:`local_cluster`); the coordinator stops the workers when it is interrupted."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @contextmanager
