@@ -64,3 +64,11 @@ def test_a_local_cluster_admits_no_client_without_its_credentials() -> None:
         assert reply == b"" or reply[:1] == b"\x15"  # dropped, or a TLS alert: no Dask reply
         with Client(cluster, security=cluster.security) as client:  # the owner still can
             assert client.submit(pow, 3, 3).result() == 27
+
+
+def test_tls_credentials_name_a_missing_file(tmp_path) -> None:
+    from vservo.experiments.cluster import SchedulerError, tls_security
+
+    (tmp_path / "ca.pem").write_text("")
+    with pytest.raises(SchedulerError, match=r"^--tls-cert .*me\.pem: no such file$"):
+        tls_security(tmp_path / "ca.pem", tmp_path / "me.pem")

@@ -10,6 +10,7 @@
     vservo compare CONFIG [--out DIR] [--workers N | --scheduler ADDRESS] [--force] [--no-plot]
                    [--quiet]
     vservo sweep CONFIG [--out DIR] [--workers N | --scheduler ADDRESS] [--force] [--retry-failed]
+                 [--tls-ca-file CA.pem --tls-cert CERT.pem [--tls-key KEY.pem]]
 
 With no CONFIG, ``run`` runs the shipped paper scenario. Exit status: 0 when the run reached
 its final time, 1 when it stopped early (the partial result is saved), 2 for bad input
@@ -288,6 +289,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             out,
             workers=args.workers,
             scheduler=args.scheduler,
+            security=_tls_credentials(args),
             force=args.force,
             retry_failed=args.retry_failed,
             progress=None if args.quiet else sys.stderr,
@@ -306,6 +308,19 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         )
         print_summary(report.summary, sys.stdout)
     return 0
+
+
+def _tls_credentials(args: argparse.Namespace) -> object | None:
+    """``--tls-ca-file/--tls-cert/--tls-key`` as a ``distributed.Security`` (None: none given,
+    Dask's configuration applies). Raises SchedulerError (exit 2) when they are incomplete."""
+    from vservo.experiments.cluster import SchedulerError, tls_security
+
+    given = [args.tls_ca_file, args.tls_cert, args.tls_key]
+    if not any(given):
+        return None
+    if args.scheduler is None or not (args.tls_ca_file and args.tls_cert):
+        raise SchedulerError("--tls-ca-file and --tls-cert (and --tls-key) go with --scheduler")
+    return tls_security(args.tls_ca_file, args.tls_cert, args.tls_key)
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -538,6 +553,10 @@ def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
         help="local worker processes (default: one per core; 0: no Dask)",
     )
     parser.add_argument("--scheduler", help="address of an existing Dask scheduler")
+    tls = "PEM file: with --scheduler tls://..., instead of Dask's distributed.comm.tls config"
+    parser.add_argument("--tls-ca-file", help=f"the cluster's CA certificate ({tls})")
+    parser.add_argument("--tls-cert", help=f"this client's certificate ({tls})")
+    parser.add_argument("--tls-key", help="this client's key (PEM; default: in --tls-cert)")
     parser.add_argument("--force", action="store_true", help="discard a previous sweep in --out")
     parser.add_argument("--retry-failed", action="store_true", help="redo runs that failed")
     parser.add_argument("--no-plot", action="store_true", help="skip the plots")

@@ -11,18 +11,60 @@ cluster therefore speaks TLS with credentials made for it alone
 (``distributed.Security.temporary()``: a fresh CA and key pair held in this process's memory,
 mutual authentication required) and has no dashboard; a client without those credentials —
 another user, another process — cannot connect. ``--scheduler ADDRESS`` trusts whatever that
-scheduler lets connect: securing it is the cluster's owner's job (Dask's TLS configuration).
+scheduler lets connect: securing it is the cluster's owner's job. A lab's TLS cluster
+(``dask scheduler --protocol tls --tls-ca-file ... --tls-cert ... --tls-key ...``) is reached
+with a client certificate signed by the same CA, given as Dask users give it (the
+``distributed.comm.tls`` configuration: ``DASK_DISTRIBUTED__COMM__TLS__CA_FILE``,
+``..._TLS__CLIENT__CERT``, ``..._TLS__CLIENT__KEY`` or a Dask YAML file) or as files
+(:func:`tls_security`, ``vservo sweep --tls-ca-file/--tls-cert/--tls-key``). A scheduler that
+does not answer within :data:`CONNECT_TIMEOUT`, or a TLS handshake that fails, raises
+:class:`SchedulerError` with one line saying which.
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import ssl
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
-__all__ = ["dask_client", "local_cluster"]
+from vservo.experiments.section import ConfigError
+
+__all__ = ["CONNECT_TIMEOUT", "SchedulerError", "dask_client", "local_cluster", "tls_security"]
+
+CONNECT_TIMEOUT = 5.0
+"""How long [s] a client waits for an existing scheduler (Dask's own default is 30 s)."""
+
+
+class SchedulerError(ConfigError):
+    """An existing scheduler cannot be reached, or the TLS handshake with it failed (the CLI
+    reports it in one line, exit status 2)."""
+
+
+def tls_security(ca_file: str, cert: str, key: str | None = None) -> Any:
+    """Client credentials from PEM files, as ``dask scheduler`` and ``dask worker`` take
+    theirs (``--tls-ca-file``, ``--tls-cert``, ``--tls-key``): the CA that signed the
+    cluster's certificates, this client's certificate and its key (None: in ``cert``).
+
+    Returns
+    -------
+    distributed.Security
+        TLS required, the peer verified against ``ca_file``.
+    """
+    from distributed.security import Security
+
+    for flag, path in (("--tls-ca-file", ca_file), ("--tls-cert", cert), ("--tls-key", key)):
+        if path is not None and not Path(path).is_file():
+            raise SchedulerError(f"{flag} {path}: no such file")
+    return Security(
+        tls_ca_file=str(ca_file),
+        tls_client_cert=str(cert),
+        tls_client_key=None if key is None else str(key),
+        require_encryption=True,
+    )
 
 
 def local_cluster(n_workers: int) -> Any:
@@ -83,6 +125,12 @@ def dask_client(
         Address of an existing scheduler (``tcp://host:8786``, ``tls://...``).
     security : distributed.Security, optional
         Credentials for ``scheduler`` (default: Dask's configuration).
+
+    Raises
+    ------
+    SchedulerError
+        ``scheduler`` did not answer within :data:`CONNECT_TIMEOUT`, or refused the
+        credentials (or they it).
     """
     from distributed import Client
 
@@ -90,7 +138,7 @@ def dask_client(
         raise ValueError(f"a local Dask cluster needs workers >= 1, got {workers}")
     cluster = None
     if scheduler is not None:
-        client = Client(scheduler, security=security)
+        client = _connect(scheduler, security)
     else:
         cluster = local_cluster(workers or os.cpu_count() or 1)
         client = Client(cluster, security=cluster.security)
@@ -101,6 +149,32 @@ def dask_client(
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+def _connect(address: str, security: Any) -> Any:
+    """A client on the scheduler at ``address``, or SchedulerError saying why not."""
+    from distributed import Client
+
+    hint = "check --tls-ca-file/--tls-cert/--tls-key or Dask's distributed.comm.tls settings"
+    try:
+        return Client(address, security=security, timeout=CONNECT_TIMEOUT)
+    except ssl.SSLError as exc:  # raised here, before any connection: the files themselves
+        reason = f"unusable TLS credentials ({exc.reason or exc}); {hint}"
+    except TypeError as exc:  # a tls:// address and no credentials at all
+        if "ssl_context" not in str(exc):
+            raise
+        reason = f"a tls:// scheduler needs client credentials; {hint}"
+    except RuntimeError as exc:  # TLS credentials and a tcp:// address
+        if "encryption required" not in str(exc):
+            raise
+        reason = "TLS credentials are given, so the address must be tls://host:port"
+    except OSError as exc:
+        text = " ".join(str(exc).split())
+        if text.startswith("Timed out"):
+            reason = f"no answer within {CONNECT_TIMEOUT:g} s (is it running, at that address?)"
+        else:  # refused at the handshake: mostly a certificate one side does not trust
+            reason = f"the connection failed ({text.rsplit('SSLError: ', 1)[-1]}); {hint}"
+    raise SchedulerError(f"Dask scheduler {address}: {reason}")
 
 
 @contextmanager
