@@ -102,8 +102,9 @@ def _environment() -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def lab(tmp_path_factory) -> Iterator[tuple[str, Path]]:
-    """A TLS scheduler and two workers from the dask CLI; yields (address, folder)."""
+def lab(tmp_path_factory) -> Iterator[tuple[str, Path, set[str]]]:
+    """A TLS scheduler and two workers from the dask CLI; yields the address, the folder
+    with the certificates and the workers' process ids."""
     folder = tmp_path_factory.mktemp("lab")
     ca = _authority(folder, "ca")
     _issue(ca, folder, "node")  # the scheduler's and the workers' certificate
@@ -137,7 +138,7 @@ def lab(tmp_path_factory) -> Iterator[tuple[str, Path]]:
                         **common,
                     )
                 )
-        yield address, folder
+        yield address, folder, {str(proc.pid) for proc in procs[1:]}
     finally:  # no graceful shutdown to wait for: the workers would retry the scheduler
         for proc in procs:
             if proc.poll() is None:
@@ -182,7 +183,7 @@ def _records(out: Path) -> dict[str, dict]:
 
 
 def test_a_sweep_on_a_tls_cluster_from_the_cli_gives_the_in_process_records(lab) -> None:
-    address, folder = lab
+    address, folder, worker_pids = lab
     flags = ["--tls-ca-file", "ca.pem", "--tls-cert", "user.pem", "--tls-key", "user.key"]
     files = zip(TLS_ENV, flags[1::2], strict=True)
     env = {f"DASK_DISTRIBUTED__COMM__TLS__{key}": path for key, path in files}
@@ -198,10 +199,9 @@ def test_a_sweep_on_a_tls_cluster_from_the_cli_gives_the_in_process_records(lab)
     assert len(local) == 2 and all(r["status"] == "ok" for r in local.values())
     assert _records(folder / "flags") == local
     assert _records(folder / "config") == local
-    coordinator_pids = {str(p.pid) for p in procs.values()}
     for out in ("flags", "config"):  # the runs ran on the lab's workers
         for path in (folder / out / "runs").glob("*.json"):
-            assert json.loads(path.read_text())["host"].split(":")[-1] not in coordinator_pids
+            assert json.loads(path.read_text())["host"].split(":")[-1] in worker_pids
 
 
 def _closed_port() -> int:
@@ -211,7 +211,7 @@ def _closed_port() -> int:
 
 
 def test_a_wrong_certificate_or_no_scheduler_is_a_one_line_error(lab) -> None:
-    address, folder = lab
+    address, folder, _ = lab
     stranger = ["--tls-cert", "stranger.pem", "--tls-key", "stranger.key"]
     user = ["--tls-cert", "user.pem", "--tls-key", "user.key"]
     nowhere = f"tls://127.0.0.1:{_closed_port()}"
