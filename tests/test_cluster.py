@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import os
+import signal
 
 import pytest
 from dask.config import get as dask_config_get
 
 from vservo.experiments.cluster import dask_client, local_cluster
+
+
+def _ignores_ctrl_c() -> bool:
+    return signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 
 
 def test_local_client_has_the_workers_asked_for_without_the_profiler() -> None:
@@ -20,6 +25,8 @@ def test_local_client_has_the_workers_asked_for_without_the_profiler() -> None:
         assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
         profiling = client.run(dask_config_get, "distributed.worker.profile.enabled")
         assert list(profiling.values()) == [False, False]
+        # Ctrl-C on a terminal reaches them too: they leave it to the coordinator
+        assert list(client.run(_ignores_ctrl_c).values()) == [True, True]
         assert client.submit(sum, [1, 2, 3]).result() == 6
     assert client.status == "closed"
 

@@ -76,9 +76,8 @@ def local_cluster(n_workers: int) -> Any:
     **Ctrl-C** reaches every process of the terminal's foreground group; only this one acts
     on it (it closes the cluster and says so in one line): each worker ignores SIGINT
     (:func:`dask_setup`, run as the workers' preload), and Dask's own log records of the
-    teardown that follows are not shown (``silence_logs`` at CRITICAL). Before, the workers
-    printed about 100 lines of nanny tracebacks (``KeyboardInterrupt``, ``CancelledError``,
-    ``CommClosedError``). A run that fails, or a worker that is lost, is in that run's record.
+    teardown that follows are not shown (``silence_logs`` at CRITICAL): they were about 100
+    lines of nanny tracebacks. A run that fails, or a worker that is lost, is in its record.
     """
     import logging
     import warnings
