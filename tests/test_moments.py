@@ -186,3 +186,16 @@ def test_the_generic_loop_passes_check_controller(model) -> None:
         rectangle = ImageMoments(corners, [600.0, 600.0], [0.0, 0.0])
         passed = check_controller(FeatureIBVS, params={"K_k": 1.5}, features=rectangle)
     assert "u_dot_model" in passed and "yaml_roundtrip" in passed
+
+
+def test_a_vertex_on_an_edge_changes_nothing() -> None:
+    """A rectangle with a sixth vertex in the middle of an edge (its first three vertices on
+    a line: the plane comes from every vertex) has the rectangle's features and matrix."""
+    rectangle = [[-0.06, -0.03, 0], [0.06, -0.03, 0], [0.06, 0.03, 0], [-0.06, 0.03, 0]]
+    padded = [rectangle[0], [0.0, -0.03, 0], *rectangle[1:]]
+    plain, extra = ImageMoments(rectangle, FOCAL, CENTRE), ImageMoments(padded, FOCAL, CENTRE)
+    P, P6 = seen(rectangle), seen(padded)
+    np.testing.assert_allclose(extra.measure(P6), plain.measure(P), rtol=1e-12)
+    np.testing.assert_allclose(
+        extra.interaction_matrix(P6), plain.interaction_matrix(P), rtol=1e-9, atol=1e-9
+    )

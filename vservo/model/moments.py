@@ -64,29 +64,35 @@ _ISOTROPIC_TOL = 1e-6
 
 def _edges(x: np.ndarray, y: np.ndarray):
     """The polygon's edges ``(x_k, y_k) → (x_{k+1}, y_{k+1})`` and their ``c_k``."""
-    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    x1, y1 = np.concatenate((x[1:], x[:1])), np.concatenate((y[1:], y[:1]))
     return x, y, x1, y1, x * y1 - x1 * y
 
 
-def _raw_moments(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
-    """The signed raw moments ``m_ij``, ``i + j ≤ 3``, of the polygon with vertices (x, y)."""
+def _raw_moments(x: np.ndarray, y: np.ndarray, order: int = 3) -> dict[str, float]:
+    """The signed raw moments ``m_ij``, ``i + j ≤ order`` (2 or 3), of the polygon with
+    vertices (x, y)."""
     x0, y0, x1, y1, c = _edges(x, y)
-    g21 = 3 * x0 * x0 * y0 + 2 * x0 * x1 * y0 + x1 * x1 * y0
-    g21 = g21 + x0 * x0 * y1 + 2 * x0 * x1 * y1 + 3 * x1 * x1 * y1
-    g12 = 3 * y0 * y0 * x0 + 2 * y0 * y1 * x0 + y1 * y1 * x0
-    g12 = g12 + y0 * y0 * x1 + 2 * y0 * y1 * x1 + 3 * y1 * y1 * x1
-    return {
+    m = {
         "m00": 0.5 * c.sum(),
         "m10": ((x0 + x1) * c).sum() / 6.0,
         "m01": ((y0 + y1) * c).sum() / 6.0,
         "m20": ((x0 * x0 + x0 * x1 + x1 * x1) * c).sum() / 12.0,
         "m02": ((y0 * y0 + y0 * y1 + y1 * y1) * c).sum() / 12.0,
         "m11": ((x0 * y1 + 2.0 * x0 * y0 + 2.0 * x1 * y1 + x1 * y0) * c).sum() / 24.0,
-        "m30": ((x0**3 + x0 * x0 * x1 + x0 * x1 * x1 + x1**3) * c).sum() / 20.0,
-        "m03": ((y0**3 + y0 * y0 * y1 + y0 * y1 * y1 + y1**3) * c).sum() / 20.0,
-        "m21": (g21 * c).sum() / 60.0,
-        "m12": (g12 * c).sum() / 60.0,
     }
+    if order < 3:
+        return m
+    g21 = 3 * x0 * x0 * y0 + 2 * x0 * x1 * y0 + x1 * x1 * y0
+    g21 = g21 + x0 * x0 * y1 + 2 * x0 * x1 * y1 + 3 * x1 * x1 * y1
+    g12 = 3 * y0 * y0 * x0 + 2 * y0 * y1 * x0 + y1 * y1 * x0
+    g12 = g12 + y0 * y0 * x1 + 2 * y0 * y1 * x1 + 3 * y1 * y1 * x1
+    m.update(
+        m30=((x0**3 + x0 * x0 * x1 + x0 * x1 * x1 + x1**3) * c).sum() / 20.0,
+        m03=((y0**3 + y0 * y0 * y1 + y0 * y1 * y1 + y1**3) * c).sum() / 20.0,
+        m21=(g21 * c).sum() / 60.0,
+        m12=(g12 * c).sum() / 60.0,
+    )
+    return m
 
 
 def _moment_gradients(x: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
@@ -125,8 +131,10 @@ def _moment_gradients(x: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
         per_edge = [dg[i] * c + g * dc[i] for i in range(4)]
         grad[:, 0] += per_edge[0]
         grad[:, 1] += per_edge[1]
-        grad[:, 0] += np.roll(per_edge[2], 1)  # vertex k + 1 of edge k is vertex k + 1
-        grad[:, 1] += np.roll(per_edge[3], 1)
+        grad[1:, 0] += per_edge[2][:-1]  # the end of edge k is vertex k + 1
+        grad[0, 0] += per_edge[2][-1]
+        grad[1:, 1] += per_edge[3][:-1]
+        grad[0, 1] += per_edge[3][-1]
         out[name] = grad.ravel()
     return out
 
@@ -142,11 +150,14 @@ def _central(m: dict[str, float]) -> tuple[float, float, float, dict[str, float]
         "20": m["m20"] - xg * m["m10"],
         "02": m["m02"] - yg * m["m01"],
         "11": m["m11"] - xg * m["m01"],
-        "30": m["m30"] - 3 * xg * m["m20"] + 2 * xg * xg * m["m10"],
-        "03": m["m03"] - 3 * yg * m["m02"] + 2 * yg * yg * m["m01"],
-        "21": m["m21"] - 2 * xg * m["m11"] - yg * m["m20"] + 2 * xg * xg * m["m01"],
-        "12": m["m12"] - 2 * yg * m["m11"] - xg * m["m02"] + 2 * yg * yg * m["m10"],
     }
+    if "m30" in m:
+        mu.update({
+            "30": m["m30"] - 3 * xg * m["m20"] + 2 * xg * xg * m["m10"],
+            "03": m["m03"] - 3 * yg * m["m02"] + 2 * yg * yg * m["m01"],
+            "21": m["m21"] - 2 * xg * m["m11"] - yg * m["m20"] + 2 * xg * xg * m["m01"],
+            "12": m["m12"] - 2 * yg * m["m11"] - xg * m["m02"] + 2 * yg * yg * m["m10"],
+        })  # fmt: skip
     return a, xg, yg, mu
 
 
@@ -183,7 +194,7 @@ class ImageMoments(FeatureModel):
                 "does)",
                 key="points",
             )
-        _, _, _, mu = _central(_raw_moments(x, y))
+        _, _, _, mu = _central(_raw_moments(x, y, order=2))
         spread = math.hypot(mu["20"] - mu["02"], 2.0 * mu["11"]) / (mu["20"] + mu["02"])
         if not spread > _ISOTROPIC_TOL:
             raise CameraError(
@@ -200,7 +211,7 @@ class ImageMoments(FeatureModel):
     def measure(self, P: ArrayLike) -> np.ndarray:
         """``[x_g, y_g, a, α]`` [px, px, px², rad] of the camera-frame vertices ``P`` [m]."""
         x, y, _ = self._normalized(P)
-        a, xg, yg, mu = _central(_raw_moments(x, y))
+        a, xg, yg, mu = _central(_raw_moments(x, y, order=2))
         fx, fy = self.focal.tolist()
         ox, oy = self.principal_point.tolist()
         alpha = 0.5 * math.atan2(2.0 * mu["11"], mu["20"] - mu["02"])
@@ -216,7 +227,7 @@ class ImageMoments(FeatureModel):
         """``∂s/∂vec(P)`` (4, 3N): the moments' gradients in the vertices' normalized
         coordinates, through ``∂(x_k, y_k)/∂P_k = [[1/Z, 0, −X/Z²], [0, 1/Z, −Y/Z²]]``."""
         x, y, P = self._normalized(P)
-        m = _raw_moments(x, y)
+        m = _raw_moments(x, y, order=2)
         g = _moment_gradients(x, y)
         sign = 1.0 if m["m00"] > 0 else -1.0
         m = {k: sign * v for k, v in m.items()}
@@ -251,8 +262,12 @@ class ImageMoments(FeatureModel):
         x, y, P = self._normalized(P)
         a, xg, yg, mu = _central(_raw_moments(x, y))
         # the target's plane n·P = d in the camera frame: 1/Z = (n_x x + n_y y + n_z)/d
-        normal = np.cross(P[1] - P[0], P[2] - P[0])
-        normal /= np.linalg.norm(normal)
+        X, Y, Z = P.T  # Newell's normal, Σ P_k × P_{k+1}: any three vertices may be collinear
+        X1, Y1, Z1 = (np.concatenate((c[1:], c[:1])) for c in (X, Y, Z))
+        normal = np.array(
+            (((Y - Y1) * (Z + Z1)).sum(), ((Z - Z1) * (X + X1)).sum(), ((X - X1) * (Y + Y1)).sum())
+        )
+        normal /= math.sqrt(float(normal @ normal))
         d = float(normal @ P.mean(axis=0))
         A, B, C = (normal / d).tolist()
         inv_zg = A * xg + B * yg + C
