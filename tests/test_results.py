@@ -223,15 +223,15 @@ def test_a_failed_save_keeps_the_previous_result_whole(tmp_path: Path, monkeypat
     first = make_result()
     first.save(tmp_path)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
-    import vservo.simulation.results as results
+    import vservo.files as files
 
-    real = results.os.fsync
+    real = files.os.fsync
 
     def full_disk(fd):
         real(fd)
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(results.os, "fsync", full_disk)
+    monkeypatch.setattr(files.os, "fsync", full_disk)
     with pytest.raises(OSError, match="No space left"):
         make_result().save(tmp_path)
     monkeypatch.undo()

@@ -33,6 +33,7 @@ from vservo import __version__
 from vservo.experiments.config import ConfigError, parse_value
 from vservo.experiments.output import claim_folder, safe_name
 from vservo.experiments.spec import ExperimentSpec
+from vservo.files import FileError, write_atomic
 from vservo.simulation.results import Result
 
 __all__ = ["main"]
@@ -198,12 +199,21 @@ def _run_into(args: argparse.Namespace, exp, out: Path) -> int:
         progress.close()
     if result.stop_reason and hint:
         result.summary["stop_hint"] = hint
-    result.save(out)
+    try:
+        result.save(out)
+    except FileError as exc:
+        err.write(f"vservo: error: {exc}; this run is not saved\n")
+        return 2
     figures = []
     if args.plot:
         from vservo.reports.plotting import plot_paper_figures
 
         figures = plot_paper_figures(result, out)
+    if args.force:  # figures of the run this one replaced would describe the wrong result
+        from vservo.reports.plotting import FIGURE_FILES
+
+        for name in set(FIGURE_FILES) - {p.name for p in figures}:
+            (out / name).unlink(missing_ok=True)
     if not args.quiet:
         sys.stdout.write(f"{exp.name}: results in {out}/\n")
         _print_table(summary_rows(result), sys.stdout)
@@ -351,9 +361,9 @@ def _cmd_init(args: argparse.Namespace) -> int:
     except RobotError as exc:
         raise ConfigError(str(exc)) from None
     try:
-        out.write_text(text)
-    except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot write: {exc.strerror}") from None
+        write_atomic(out, text)
+    except FileError as exc:
+        raise ConfigError(f"--out {exc}") from None
     sys.stdout.write(
         f"wrote {out}: a starter experiment for {args.robot}\n"
         f"  vservo inspect {out}    # what it starts from\n"
@@ -411,7 +421,7 @@ def _visualize(args: argparse.Namespace, result: Result) -> int:
             )
             if status == "interrupted":
                 sys.stderr.write("vservo: viewer stopped\n")
-    except (VizError, ValueError, RuntimeError) as exc:
+    except (VizError, ValueError, RuntimeError, FileError) as exc:
         sys.stderr.write(f"vservo: error: {exc}\n")
         return 2
     return 0
@@ -673,7 +683,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, _terminate)
     try:
         return args.func(args)
-    except (ConfigError, FileNotFoundError) as exc:
+    except (ConfigError, FileNotFoundError, FileError) as exc:
         sys.stderr.write(f"vservo: error: {exc}\n")
         return 2
     except BrokenPipeError:  # stdout closed early (`vservo list | head`): stop quietly

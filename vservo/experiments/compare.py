@@ -35,6 +35,7 @@ of an image-point variant —, |e_a|, ‖τ‖ of all variants on shared axes, l
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import time
@@ -50,6 +51,7 @@ from vservo.experiments.config import ConfigError, Section, load_yaml
 from vservo.experiments.experiment import Experiment
 from vservo.experiments.output import safe_name
 from vservo.experiments.spec import ExperimentSpec
+from vservo.files import write_atomic
 from vservo.simulation.metrics import DEFAULT_WINDOW, point_error, run_metrics
 from vservo.simulation.results import Result, _jsonable
 
@@ -221,8 +223,8 @@ def run_variant(comp: Comparison, name: str, folder: Path | None) -> VariantOutc
     if result.stop_reason == "interrupted":  # Ctrl-C / SIGTERM: stop the comparison here
         raise KeyboardInterrupt
     metrics = run_metrics(result)
-    if folder is not None:
-        result.save(folder)
+    if folder is not None:  # <out>/runs/<slug>: no link followed below <out>
+        result.save(folder, inside=folder.parent.parent)
     status = "ok" if result.stop_reason is None else "stopped"
     return VariantOutcome(name, status, result.stop_reason, metrics, folder)
 
@@ -396,17 +398,18 @@ def write_tables(comp: Comparison, outcomes: list[VariantOutcome], out: Path) ->
         "",
         markdown_table(outcomes),
     ]
-    (out / "comparison.md").write_text("\n".join(md))
+    write_atomic(out / "comparison.md", "\n".join(md))
     keys: list[str] = []
     for o in outcomes:
         keys += [k for k in o.metrics if k not in keys]
-    with open(out / "metrics.csv", "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(["variant", "status", "message", *keys])
-        for o in outcomes:
-            row = [o.name, o.status, o.message or ""]
-            row += ["" if o.metrics.get(k) is None else o.metrics.get(k) for k in keys]
-            writer.writerow(row)
+    table = io.StringIO(newline="")
+    writer = csv.writer(table)
+    writer.writerow(["variant", "status", "message", *keys])
+    for o in outcomes:
+        row = [o.name, o.status, o.message or ""]
+        row += ["" if o.metrics.get(k) is None else o.metrics.get(k) for k in keys]
+        writer.writerow(row)
+    write_atomic(out / "metrics.csv", table.getvalue())
     rows = [
         {
             "variant": o.name,
@@ -417,7 +420,7 @@ def write_tables(comp: Comparison, outcomes: list[VariantOutcome], out: Path) ->
         }
         for o in outcomes
     ]
-    (out / "metrics.json").write_text(json.dumps(_jsonable(rows), indent=1) + "\n")
+    write_atomic(out / "metrics.json", json.dumps(_jsonable(rows), indent=1) + "\n")
 
 
 # ----------------------------------------------------------------------------- plots
@@ -466,8 +469,10 @@ def plot_overlay(outcomes: list[VariantOutcome], path: Path, title: str = "") ->
         axes[0].set_title(f"{title}  (x: run stopped early)")
     fig.tight_layout(rect=(0, 0.025 * rows + 0.01, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -5,10 +5,11 @@
 * no ``--out``: ``runs/<name>-<YYYYmmdd-HHMMSS>`` is created with an exclusive ``mkdir``; if
   another process got that name in the same second, ``-2``, ``-3``... follow. ``<name>`` is
   :func:`safe_name` of the experiment's name (``../../x`` or ``/etc`` cannot leave ``runs/``).
-* ``--out DIR``: the folder is created if needed and a lock file ``.vservo.lock`` is created
-  in it exclusively (``O_CREAT | O_EXCL``); a second process finds it and stops with one line
-  before running anything. A lock left by a killed process (its pid no longer runs) is taken
-  over. A non-empty folder still needs ``--force``.
+* ``--out DIR``: the folder is created if needed and its lock file ``.vservo.lock`` is locked
+  (``fcntl.flock``, :func:`vservo.files.holding_lock`); a second process finds it locked and
+  stops with one line before running anything. The kernel drops the lock of a killed process,
+  so its lock file is taken over, by one claimant only. A non-empty folder still needs
+  ``--force``.
 
 Claiming also proves the folder is writable (a read-only folder, ``--out`` under a file, a
 missing permission), so such problems surface before the simulation, not after it.
@@ -25,6 +26,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from vservo.experiments.config import ConfigError
+from vservo.files import LOCK_FILE, FileError, LockHeld, holding_lock
 
 __all__ = [
     "LOCK_FILE",
@@ -34,8 +36,6 @@ __all__ = [
     "process_alive",
     "safe_name",
 ]
-
-LOCK_FILE = ".vservo.lock"
 
 
 def safe_name(name: str, default: str = "run") -> str:
@@ -57,33 +57,6 @@ def process_alive(pid: int) -> bool:
     except PermissionError:
         return True  # someone else's live process
     return True
-
-
-def _lock(folder: Path) -> Path:
-    lock = folder / LOCK_FILE
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().split()[0])
-            except (OSError, ValueError, IndexError):
-                pid = -1
-            if pid > 0 and not process_alive(pid):
-                with contextlib.suppress(FileNotFoundError):
-                    lock.unlink()  # left by a killed process
-                continue
-            who = f"process {pid}" if pid > 0 else "another process"
-            raise ConfigError(
-                f"--out {folder}: {who} is writing into this folder ({lock} exists; delete it "
-                "if no vservo runs there)"
-            ) from None
-        except OSError as exc:
-            raise ConfigError(f"--out {folder}: cannot write here: {exc.strerror}") from None
-        with os.fdopen(fd, "w") as fh:
-            fh.write(f"{os.getpid()}\n")
-        return lock
-    raise ConfigError(f"--out {folder}: cannot take the lock {lock}")
 
 
 def make_folder(out: str | Path) -> Path:
@@ -136,10 +109,22 @@ def claim_folder(out: str | Path | None, name: str, force: bool = False) -> Iter
 
 @contextlib.contextmanager
 def lock_folder(folder: Path) -> Iterator[Path]:
-    """Hold ``folder``'s exclusive lock file for the ``with`` block (module docs)."""
-    lock = _lock(folder)
-    try:
+    """Hold ``folder``'s lock for the ``with`` block (module docs).
+
+    Raises
+    ------
+    ConfigError
+        Another live process holds it, or the lock file cannot be used (a link, FIFO or
+        device planted there, a folder that cannot be written).
+    """
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(holding_lock(folder))
+        except LockHeld as exc:
+            who = f"process {exc.pid}" if exc.pid else "another process"
+            raise ConfigError(
+                f"--out {folder}: {who} is writing into this folder ({exc.path} is locked)"
+            ) from None
+        except FileError as exc:
+            raise ConfigError(f"--out {folder}: cannot write here: {exc}") from None
         yield folder
-    finally:
-        with contextlib.suppress(OSError):
-            lock.unlink()

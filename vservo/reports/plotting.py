@@ -30,10 +30,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from vservo.files import write_atomic
 from vservo.simulation.metrics import point_error
 from vservo.simulation.results import Result
 
-__all__ = ["plot_paper_figures", "plot_point_figures"]
+__all__ = ["FIGURE_FILES", "plot_paper_figures", "plot_point_figures"]
+
+FIGURE_FILES = (
+    "fig1_image_plane.png",
+    "fig2_errors.png",
+    "fig3_kinematic_estimates.png",
+    "fig4_torques.png",
+    "fig5_jacobian_health.png",
+)
+"""Every figure file a run's plots may write (a rerun with ``--force`` removes those it did not
+write again: they showed the previous run)."""
 
 
 def _kinematic_units(result: Result) -> tuple[str, str]:
@@ -234,7 +245,10 @@ def plot_point_figures(result: Result, folder: Path) -> list[Path]:
 
 
 def _save(fig, path: Path) -> Path:
+    """``fig`` written to ``path`` as PNG (:func:`vservo.files.write_atomic`), then closed."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
+    finally:
+        plt.close(fig)
     return path

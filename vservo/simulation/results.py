@@ -7,25 +7,25 @@ Files in a result folder:
 * ``summary.json`` — metrics, stop reason, integrator statistics, wall time, true parameters
   and the experiment config (when run from one).
 
-Files are written to a unique temporary name and renamed, so a folder never holds a
-half-written file. The same config on the same machine gives a bit-identical ``result.npz``
-(the zip members carry no timestamps); ``summary.json`` differs in ``wall_time`` only.
+Both files are written whole to unpredictable temporary names before either is renamed into
+place (:func:`vservo.files.write_together`), so a folder never holds a half-written file and a
+full disk keeps the previous pair. The same config on the same machine gives a bit-identical
+``result.npz`` (the zip members carry no timestamps); ``summary.json`` differs in
+``wall_time`` only.
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import io
 import json
-import os
-import tempfile
 import zipfile
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
+
+from vservo.files import make_folder, read_regular, write_together
 
 __all__ = ["Result"]
 
@@ -45,29 +45,21 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _write_atomic(path: Path, write: Callable[[BinaryIO], Any]) -> None:
-    """Write ``path`` through a fresh temporary file in its folder, then rename it.
-
-    The temporary name is unique (``mkstemp``, created exclusively: a planted file or symlink
-    is never followed) and the data reach the disk before the rename, so readers see the old
-    file or the new one, never a mix; on any error the temporary file is removed.
-    """
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 MAX_LOAD_BYTES = 2 << 30
 """Largest total size of the arrays :meth:`Result.load` accepts (2 GiB: what a run may record,
 :data:`vservo.experiments.experiment.MAX_RECORD_BYTES`)."""
+
+
+MAX_SUMMARY_BYTES = 64 << 20
+"""Largest ``summary.json`` :meth:`Result.load` reads (64 MiB; a run's summary takes kB)."""
+
+
+def _read(path: Path, limit: int) -> bytes:
+    """A regular file's bytes up to ``limit`` (a FIFO, device or bigger file: ValueError)."""
+    try:
+        return read_regular(path, limit, follow=True)  # a folder the user named
+    except OSError as exc:
+        raise ValueError(f"{path}: not a vservo result file ({exc})") from None
 
 
 def _load_arrays(path: Path, data: bytes) -> dict[str, np.ndarray]:
@@ -137,57 +129,77 @@ class Result:
             raise ValueError(f"loop must be 'kinematic' or 'dynamic', got {loop!r}")
         return {name: self.signals[name] for name in sources.get(loop, ()) if name in self.signals}
 
-    def save(self, folder: str | Path) -> Path:
-        """Write ``result.npz``, then ``summary.json`` into ``folder`` (created if needed).
+    def save(self, folder: str | Path, *, inside: str | Path | None = None) -> Path:
+        """Write ``result.npz`` and ``summary.json`` into ``folder`` (created if needed).
 
         The summary records the SHA-256 of the ``result.npz`` it belongs to
-        (``result_sha256``), so :meth:`load` can refuse a pair mixed from two runs (a summary
-        replaced while its result was not, e.g. on a full disk).
+        (``result_sha256``), so :meth:`load` can refuse a pair mixed from two runs. Both files
+        are whole on the disk before either replaces its predecessor: a full disk or a file
+        size limit leaves the previous pair as it was (:func:`vservo.files.write_together`).
+
+        Parameters
+        ----------
+        inside : path-like, optional
+            A folder above ``folder`` (an output folder others may write): no link between it
+            and ``folder`` is followed.
+
+        Raises
+        ------
+        vservo.files.FileError
+            The pair could not be written (one line: which file, why, what was kept).
         """
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
+        folder = make_folder(folder, inside)
         buffer = io.BytesIO()
         np.savez(buffer, **self.signals)
         data = buffer.getvalue()
         summary = dict(self.summary, result_sha256=hashlib.sha256(data).hexdigest())
         text = json.dumps(_jsonable(summary), indent=2, allow_nan=False) + "\n"
-        _write_atomic(folder / RESULT_FILE, lambda fh: fh.write(data))
-        _write_atomic(folder / SUMMARY_FILE, lambda fh: fh.write(text.encode()))
+        write_together([(folder / RESULT_FILE, data), (folder / SUMMARY_FILE, text)], inside=inside)
         return folder
 
     @classmethod
     def load(cls, folder: str | Path) -> Result:
         """Read a result folder written by :meth:`save`.
 
+        The archive is checked first (a torn or corrupt file is reported as such), then the
+        summary must carry the checksum of that archive.
+
         Raises
         ------
         FileNotFoundError
             No ``result.npz`` in ``folder``.
         ValueError
-            A file that is not a vservo result (corrupt, or its arrays would take more than
-            :data:`MAX_LOAD_BYTES` to load), or a ``summary.json`` of another ``result.npz``.
+            A file that is not a vservo result (corrupt, not a regular file, or its arrays
+            would take more than :data:`MAX_LOAD_BYTES` to load), or a ``summary.json`` that is
+            not the one of this ``result.npz`` (another checksum, or none).
         """
         folder = Path(folder)
         npz = folder / RESULT_FILE
         if not npz.is_file():
             raise FileNotFoundError(f"{folder}: no {RESULT_FILE} (not a vservo result folder)")
-        data = npz.read_bytes()
+        data = _read(npz, MAX_LOAD_BYTES + (64 << 20))  # the arrays and the archive's frame
+        signals = _load_arrays(npz, data)
         summary_path = folder / SUMMARY_FILE
         summary: dict[str, Any] = {}
         if summary_path.is_file():
             try:
-                summary = json.loads(summary_path.read_text(encoding="utf-8"))
+                summary = json.loads(_read(summary_path, MAX_SUMMARY_BYTES).decode("utf-8"))
             except (UnicodeDecodeError, json.JSONDecodeError) as exc:
                 raise ValueError(f"{summary_path}: not a vservo summary ({exc})") from None
             if not isinstance(summary, dict):
                 raise ValueError(f"{summary_path}: not a vservo summary (not a mapping)")
             expected = summary.pop("result_sha256", None)  # a fact of the files, not the run
-            if expected is not None and expected != hashlib.sha256(data).hexdigest():
+            if expected is None:
+                raise ValueError(
+                    f"{summary_path}: no result_sha256: not written with this {RESULT_FILE} "
+                    "(every summary vservo writes names its result's checksum)"
+                )
+            if expected != hashlib.sha256(data).hexdigest():
                 raise ValueError(
                     f"{folder}: {SUMMARY_FILE} belongs to another {RESULT_FILE} (checksum "
                     "differs): the folder mixes two runs"
                 )
-        return cls(_load_arrays(npz, data), summary)
+        return cls(signals, summary)
 
     def __repr__(self) -> str:
         end = float(self.t[-1]) if len(self.t) else 0.0

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vservo.files import make_folder, write_atomic
 from vservo.simulation.results import Result
 from vservo.viz.scene import DEFAULT_FPS, Scene, import_meshcat, make_replay
 
@@ -306,11 +307,14 @@ def export_html(
     scene_args
         Passed to :class:`~vservo.viz.scene.Scene` (``robot``, ``camera``, ``target``,
         ``meshes``).
+
+    Raises
+    ------
+    vservo.files.FileError
+        ``path`` cannot be written (a folder there, a read-only folder, a full disk): one
+        line; nothing is left behind and a previous file at ``path`` is unchanged.
     """
     text = replay_html(result, fps=fps, autoplay=autoplay, **scene_args)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    make_folder(path.parent)
+    return write_atomic(path, text)

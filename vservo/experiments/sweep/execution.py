@@ -21,9 +21,10 @@ from vservo.experiments.compare import _message
 from vservo.experiments.output import lock_folder, make_folder
 from vservo.experiments.sweep.progress import SweepProgress
 from vservo.experiments.sweep.spec import Sweep
-from vservo.experiments.sweep.storage import _atomic_write, _prepare_out, _resume_index, index_row
+from vservo.experiments.sweep.storage import _prepare_out, _resume_index, index_row
 from vservo.experiments.sweep.summary import summarize_sweep
 from vservo.experiments.sweep.tasks import run_task
+from vservo.files import open_append, write_atomic
 from vservo.simulation.results import _jsonable
 
 
@@ -98,7 +99,7 @@ def _run_locked(
 ) -> SweepReport:
     _prepare_out(sweep, out, force)
     start = time.perf_counter()
-    index = _resume_index(out)
+    index = _resume_index(out, sweep)
     if retry_failed:
         index = {k: r for k, r in index.items() if r.get("status") != "failed"}
     total = sweep.n_runs()
@@ -107,7 +108,7 @@ def _run_locked(
         "variants": sweep.variants,
         "parameters": sweep.parameters,
         "seed_path": sweep.seed_path,
-        "results_dir": str((out / "results").resolve()) if sweep.keep_results else None,
+        "results_dir": str(out.resolve() / "results") if sweep.keep_results else None,
     }
     done_ids = set(index)
     del index  # the coordinator keeps only ids while running; rows are re-read at the end
@@ -128,12 +129,13 @@ def _run_locked(
                 yield task
 
     def store(record: dict[str, Any], fh) -> None:
-        _atomic_write(out / "runs" / f"{record['run_id']}.json", json.dumps(record) + "\n")
+        path = out / "runs" / f"{record['run_id']}.json"
+        write_atomic(path, json.dumps(record) + "\n", inside=out)
         fh.write(json.dumps(index_row(record)) + "\n")
         fh.flush()
         bar.update(record)
 
-    with open(out / "index.jsonl", "a") as fh:
+    with open_append(out / "index.jsonl") as fh:
         if cluster[0] == 0 and cluster[1] is None:
             for task in dispatch(fh):
                 store(run_task(bundle, task), fh)

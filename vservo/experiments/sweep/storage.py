@@ -1,22 +1,35 @@
 """A sweep's output folder on disk: run files, the index, and recovery after a crash.
 
-Run files are written atomically; ``index.jsonl`` gets one line per finished run (a line
-torn by a crash is ignored, and run files not yet indexed are indexed on resume).
+Every file is written through :mod:`vservo.files` (whole or not at all, never through a link,
+no link followed below the sweep's folder); ``index.jsonl`` gets one line per finished run,
+appended without following a link (a line torn by a crash is ignored, run files not yet
+indexed are indexed on resume, and the temporary files of a killed writer are removed).
+Bookkeeping files are read only when they are regular files, up to a bound.
 ``--force`` removes only what a sweep writes (:data:`SWEEP_FILES`, :data:`SWEEP_FOLDERS`).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from vservo.experiments.config import ConfigError
-from vservo.experiments.output import LOCK_FILE
 from vservo.experiments.sweep.spec import Sweep
+from vservo.files import (
+    LOCK_FILE,
+    FileError,
+    make_folder,
+    open_append,
+    open_regular,
+    read_regular,
+    remove_temporaries,
+    write_atomic,
+)
 from vservo.simulation.results import _jsonable
 
 INDEX_FIELDS = (
@@ -31,13 +44,8 @@ INDEX_FIELDS = (
 )
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+MAX_RECORD_FILE = 16 << 20
+"""Largest run file or ``sweep.json`` read (16 MiB; a record takes a few kB)."""
 
 
 def index_row(record: dict[str, Any]) -> dict[str, Any]:
@@ -52,16 +60,35 @@ def index_row(record: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def read_index(path: Path) -> dict[str, dict[str, Any]]:
-    """Rows of ``index.jsonl`` by run id.
+def belongs(sweep: Sweep, row: dict[str, Any]) -> bool:
+    """Whether an index row or run record is one of ``sweep``'s runs: run id ``%06d`` of its
+    index below :meth:`~Sweep.n_runs`, of the variant at that index, with its parameters."""
+    run_id, index = row.get("run_id"), row.get("index")
+    if not (isinstance(run_id, str) and run_id.isdigit() and isinstance(index, int)):
+        return False
+    names = list(sweep.variants)
+    return (
+        run_id == f"{index:06d}"
+        and 0 <= index < sweep.n_runs()
+        and row.get("variant") == names[index % len(names)]
+        and isinstance(row.get("params"), dict)
+        and all(p.name in row["params"] for p in sweep.parameters)
+    )
 
-    A line that is not a run's row — torn by a crash, not UTF-8, not JSON, or JSON of another
-    shape (``42``, ``{}``) — is ignored: that run counts as not done and is redone.
+
+def read_index(path: Path, sweep: Sweep | None = None) -> dict[str, dict[str, Any]]:
+    """Rows of ``index.jsonl`` by run id (only those of ``sweep``'s runs, when given).
+
+    A line that is not a run's row — torn by a crash, not UTF-8, not JSON, JSON of another
+    shape (``42``, ``{}``), or a row of another sweep — is ignored: that run counts as not done
+    and is redone.
     """
     rows: dict[str, dict[str, Any]] = {}
-    if not path.is_file():
+    try:
+        fh = open_regular(path)
+    except FileNotFoundError:
         return rows
-    with open(path, encoding="utf-8", errors="replace") as fh:
+    with fh:
         for line in fh:
             line = line.strip()
             if not line:
@@ -70,7 +97,9 @@ def read_index(path: Path) -> dict[str, dict[str, Any]]:
                 row = json.loads(line)
             except (json.JSONDecodeError, RecursionError):
                 continue
-            if isinstance(row, dict) and isinstance(row.get("run_id"), str) and "status" in row:
+            if not (isinstance(row, dict) and isinstance(row.get("run_id"), str)):
+                continue
+            if "status" in row and (sweep is None or belongs(sweep, row)):
                 rows[row["run_id"]] = row
     return rows
 
@@ -80,27 +109,26 @@ def _write_index_csv(rows: list[dict[str, Any]], path: Path) -> None:
     for r in rows:
         pnames += [p for p in r.get("params", {}) if p not in pnames]
     head = ["run_id", "variant", "seed", "status", "success", *pnames, *INDEX_FIELDS, "message"]
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(head)
-        for r in rows:
-            w.writerow(
-                [r.get("run_id"), r.get("variant"), r.get("seed"), r.get("status"), r["success"]]
-                + [r.get("params", {}).get(p) for p in pnames]
-                + [r.get(k) for k in INDEX_FIELDS]
-                + [r.get("message") or ""]
-            )
-    os.replace(tmp, path)
+    text = io.StringIO(newline="")
+    w = csv.writer(text)
+    w.writerow(head)
+    for r in rows:
+        w.writerow(
+            [r.get("run_id"), r.get("variant"), r.get("seed"), r.get("status"), r["success"]]
+            + [r.get("params", {}).get(p) for p in pnames]
+            + [r.get(k) for k in INDEX_FIELDS]
+            + [r.get("message") or ""]
+        )
+    write_atomic(path, text.getvalue())
 
 
 def _prepare_out(sweep: Sweep, out: Path, force: bool) -> None:
     meta_path = out / "sweep.json"
     h = sweep.config_hash()
-    if meta_path.is_file():
+    if os.path.lexists(meta_path):
         try:
-            old = json.loads(meta_path.read_text(encoding="utf-8")).get("config_hash")
-        except (UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+            old = json.loads(read_regular(meta_path, MAX_RECORD_FILE)).get("config_hash")
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
             raise ConfigError(
                 f"{meta_path}: not a sweep description (corrupt); use --force to start over"
             ) from None
@@ -116,7 +144,9 @@ def _prepare_out(sweep: Sweep, out: Path, force: bool) -> None:
             f"--out {out}: folder exists, is not empty and holds no sweep (sweep.json); "
             "choose another folder"
         )
-    (out / "runs").mkdir(parents=True, exist_ok=True)
+    _make_folder(out, "runs")
+    remove_temporaries(out)  # left by a killed writer (the lock is held)
+    remove_temporaries(out / "runs")
     if not meta_path.is_file():
         meta = {
             "name": sweep.name,
@@ -125,7 +155,7 @@ def _prepare_out(sweep: Sweep, out: Path, force: bool) -> None:
             "n_runs": sweep.n_runs(),
             "config": sweep.raw["sweep"],
         }
-        _atomic_write(meta_path, json.dumps(_jsonable(meta), indent=1) + "\n")
+        write_atomic(meta_path, json.dumps(_jsonable(meta), indent=1) + "\n")
 
 
 SWEEP_FILES = (
@@ -141,9 +171,23 @@ SWEEP_FILES = (
 SWEEP_FOLDERS = ("runs", "results")
 
 
+def _make_folder(out: Path, name: str) -> Path:
+    """``out/name`` created if needed; a link there is refused (ConfigError), not followed."""
+    try:
+        return make_folder(out / name, inside=out)
+    except FileError as exc:
+        raise ConfigError(f"--out {out}: {exc}") from None
+
+
 def _remove_sweep_files(out: Path) -> None:
-    """Delete what a sweep writes into ``out`` (``--force``); other files stay."""
+    """Delete what a sweep writes into ``out`` (``--force``); other files stay, and a link
+    where a sweep keeps a folder is refused (ConfigError), neither followed nor removed."""
     for name in SWEEP_FOLDERS:
+        if (out / name).is_symlink():
+            raise ConfigError(
+                f"--out {out}: {out / name} is a link, not a folder a sweep wrote; remove it "
+                "or choose another --out"
+            )
         if (out / name).is_dir():
             shutil.rmtree(out / name)
     for name in SWEEP_FILES:
@@ -153,7 +197,7 @@ def _remove_sweep_files(out: Path) -> None:
 def _read_record(path: Path) -> dict[str, Any] | None:
     """A run file's record, or None when it is not one (torn, binary, edited...)."""
     try:
-        record = json.loads(path.read_text(encoding="utf-8"))
+        record = json.loads(read_regular(path, MAX_RECORD_FILE))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
         return None
     if not (isinstance(record, dict) and isinstance(record.get("run_id"), str)):
@@ -161,15 +205,17 @@ def _read_record(path: Path) -> dict[str, Any] | None:
     return record if record["run_id"] == path.stem else None
 
 
-def _recover(out: Path, index: dict[str, dict[str, Any]], fh) -> int:
+def _recover(out: Path, sweep: Sweep, index: dict[str, dict[str, Any]], fh: TextIO) -> int:
     """Index run files written before a crash but not yet indexed (unreadable ones are
-    deleted: their runs are redone)."""
+    deleted: their runs are redone; those of no run of ``sweep`` are left alone)."""
     n = 0
     for path in sorted((out / "runs").glob("*.json")):
         if path.stem not in index:
             record = _read_record(path)
             if record is None:
                 path.unlink()
+                continue
+            if not belongs(sweep, record):
                 continue
             row = index_row(record)
             index[row["run_id"]] = row
@@ -179,18 +225,16 @@ def _recover(out: Path, index: dict[str, dict[str, Any]], fh) -> int:
     return n
 
 
-def _resume_index(out: Path) -> dict[str, dict[str, Any]]:
-    """The rows of ``out/index.jsonl`` by run id, after repairing what a crash left: a line
-    cut short is ended, and run files not yet indexed are indexed (:func:`_recover`)."""
+def _resume_index(out: Path, sweep: Sweep) -> dict[str, dict[str, Any]]:
+    """The rows of ``sweep``'s runs in ``out/index.jsonl`` by run id, after repairing what a
+    crash left: a line cut short is ended, and run files not yet indexed are indexed
+    (:func:`_recover`)."""
     index_path = out / "index.jsonl"
-    index = read_index(index_path)
-    torn = index_path.is_file() and index_path.stat().st_size > 0
-    if torn:
-        with open(index_path, "rb") as fh:
-            fh.seek(-1, os.SEEK_END)
-            torn = fh.read(1) != b"\n"
-    with open(index_path, "a") as fh:
+    index = read_index(index_path, sweep)
+    with open_append(index_path) as fh:
+        size = os.fstat(fh.fileno()).st_size
+        torn = size > 0 and os.pread(fh.fileno(), 1, size - 1) != b"\n"
         if torn:  # a line cut by a crash: end it so the next line starts clean
             fh.write("\n")
-        _recover(out, index, fh)
+        _recover(out, sweep, index, fh)
     return index

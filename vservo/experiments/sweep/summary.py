@@ -18,6 +18,7 @@ import numpy as np
 
 from vservo.experiments.sweep.spec import Sweep
 from vservo.experiments.sweep.storage import _write_index_csv, read_index
+from vservo.files import write_atomic
 from vservo.simulation.results import _jsonable
 
 
@@ -50,7 +51,7 @@ def _regions(xs: list[float], ok: list[bool]) -> list[list[float]]:
 
 def summarize_sweep(sweep: Sweep, out: Path, plot: bool = True) -> dict[str, Any]:
     """Success rates, metric quantiles and success regions per variant, from the index."""
-    rows = sorted(read_index(out / "index.jsonl").values(), key=lambda r: r["index"])
+    rows = sorted(read_index(out / "index.jsonl", sweep).values(), key=lambda r: r["index"])
     _write_index_csv(rows, out / "index.csv")
     grid = sweep.grid_parameters
     xparam = grid[0].name if grid else None
@@ -93,8 +94,8 @@ def summarize_sweep(sweep: Sweep, out: Path, plot: bool = True) -> dict[str, Any
     if grid:
         summary["grid"] = [p.name for p in grid]
         summary["points"] = _by_point(rows, summary["grid"])
-    (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=1) + "\n")
-    (out / "summary.md").write_text(_summary_markdown(summary))
+    write_atomic(out / "summary.json", json.dumps(_jsonable(summary), indent=1) + "\n")
+    write_atomic(out / "summary.md", _summary_markdown(summary))
     if plot and rows:
         plot_sweep(sweep, rows, out)
     return summary
@@ -233,8 +234,7 @@ def plot_sweep(sweep: Sweep, rows: list[dict[str, Any]], out: Path) -> list[Path
         ax.grid(alpha=0.3, axis="x")
         fig.tight_layout()
         paths.append(out / "success_region.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        _save_png(fig, paths[-1])
     data = []
     for v in names:
         vals = [r.get("rms_exy_window") for r in rows if r["variant"] == v]
@@ -248,8 +248,7 @@ def plot_sweep(sweep: Sweep, rows: list[dict[str, Any]], out: Path) -> list[Path
         ax.grid(alpha=0.3, which="both")
         fig.tight_layout()
         paths.append(out / "rms_exy_box.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        _save_png(fig, paths[-1])
         fig, ax = plt.subplots(figsize=(7, 4))
         allv = [v for d in data for v in d]
         bins = np.logspace(np.log10(min(allv)), np.log10(max(allv)) + 1e-9, 30)
@@ -262,9 +261,18 @@ def plot_sweep(sweep: Sweep, rows: list[dict[str, Any]], out: Path) -> list[Path
         ax.legend(fontsize=7)
         fig.tight_layout()
         paths.append(out / "rms_exy_hist.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        _save_png(fig, paths[-1])
     return paths
+
+
+def _save_png(fig, path: Path) -> None:
+    """``fig`` written to ``path`` as PNG (:func:`vservo.files.write_atomic`), then closed."""
+    import matplotlib.pyplot as plt
+
+    try:
+        write_atomic(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
+    finally:
+        plt.close(fig)
 
 
 def print_summary(summary: dict[str, Any], stream: TextIO = sys.stdout) -> None:

@@ -59,7 +59,8 @@ def run_task(bundle: dict[str, Any], task: dict[str, Any]) -> dict[str, Any]:
         record["status"] = "ok" if result.stop_reason is None else "stopped"
         record["message"] = result.stop_reason
         if bundle.get("results_dir"):
-            result.save(Path(bundle["results_dir"]) / task["run_id"])
+            results = Path(bundle["results_dir"])  # <out>/results: no link followed below <out>
+            result.save(results / task["run_id"], inside=results.parent)
     except Exception as exc:  # a failed run is a record, never a crashed sweep
         record["status"] = "failed"
         record["message"] = _message(exc)
