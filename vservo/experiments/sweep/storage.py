@@ -126,19 +126,20 @@ def _prepare_out(sweep: Sweep, out: Path, force: bool) -> None:
     meta_path = out / "sweep.json"
     h = sweep.config_hash()
     if os.path.lexists(meta_path):
-        try:
-            old = json.loads(read_regular(meta_path, MAX_RECORD_FILE)).get("config_hash")
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
-            raise ConfigError(
-                f"{meta_path}: not a sweep description (corrupt); use --force to start over"
-            ) from None
         if force:
             _remove_sweep_files(out)  # what a sweep wrote, never a user's other files
-        elif old != h:
-            raise ConfigError(
-                f"{out}: holds a sweep of a different config (hash {old}, this one {h}); "
-                "use --force to start over or another --out"
-            )
+        else:
+            try:
+                old = json.loads(read_regular(meta_path, MAX_RECORD_FILE)).get("config_hash")
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+                raise ConfigError(
+                    f"{meta_path}: not a sweep description (corrupt); use --force to start over"
+                ) from None
+            if old != h:
+                raise ConfigError(
+                    f"{out}: holds a sweep of a different config (hash {old}, this one {h}); "
+                    "use --force to start over or another --out"
+                )
     elif out.exists() and any(p.name != LOCK_FILE for p in out.iterdir()):
         raise ConfigError(
             f"--out {out}: folder exists, is not empty and holds no sweep (sweep.json); "
