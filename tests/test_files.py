@@ -129,6 +129,14 @@ def snapshot(folder: Path) -> dict[str, tuple[bytes, int, int]]:
     return out
 
 
+def written_through(before: dict[str, tuple[bytes, int, int]], vault: Path) -> int:
+    """How many of the files in ``vault`` were changed, created or removed since ``before``."""
+    after = snapshot(vault)
+    return sum(before[k] != after[k] for k in set(before) & set(after)) + len(
+        set(before) ^ set(after)
+    )
+
+
 def temporaries(folder: Path) -> list[str]:
     return [str(p) for p in folder.rglob("*") if files.is_temporary(p.name)]
 
@@ -266,6 +274,9 @@ def test_links_planted_by_another_user_are_never_written_through(shared: Path) -
         vservo("sweep", str(sweep_cfg), "--out", str(sweep), "--workers", "0", "--force",
                "--quiet", cwd=shared),
     ]  # fmt: skip
+    through_outputs = written_through(before, shared / "vault")
+    sys.stderr.write(f"links at outputs: {cases}, files written through: {through_outputs}\n")
+    assert through_outputs == 0
     assert [p.returncode for p in again] == [0, 0, 0], [p.stderr for p in again]
     for name in names:
         path = shared / name
@@ -284,23 +295,30 @@ def test_links_planted_by_another_user_are_never_written_through(shared: Path) -
         vservo("compare", str(comparison), "--out", str(comp), "--force", "--quiet",
                cwd=shared),
     ]  # fmt: skip
+    through_folders = written_through(before, shared / "vault")
+    sys.stderr.write(f"links at runs/: 2, files written through: {through_folders}\n")
+    assert through_folders == 0
     for proc in refused:
         assert "is a link, not a folder" in one_line_error(proc)
-    written_through = sum(
-        before[key] != value for key, value in snapshot(shared / "vault").items()
-    ) + len(set(before) ^ set(snapshot(shared / "vault")))
-    sys.stderr.write(f"links planted: {cases}, files written through them: {written_through}\n")
     assert cases == len(names) + 2
-    assert written_through == 0
 
 
 # ------------------------------------------------------------------ the lock
 CLAIMANTS = """
-import os, sys, time
+import os, random, sys, time
 from pathlib import Path
 from vservo.experiments.config import ConfigError
 from vservo.experiments.output import lock_folder
 root, dead, trials, claimants = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+unlink = os.unlink
+
+
+def preempted_unlink(*args, **kwargs):  # as if the claimant lost its core just before
+    time.sleep(random.uniform(0.0, 0.01))
+    return unlink(*args, **kwargs)
+
+
+os.unlink = preempted_unlink
 double = 0
 for trial in range(trials):
     out, flag = root / f"out{trial}", root / f"held{trial}"
@@ -311,6 +329,7 @@ for trial in range(trials):
     for _ in range(claimants):
         pid = os.fork()
         if pid == 0:
+            random.seed(os.getpid())
             os.close(start)
             os.read(go, 1)  # every claimant starts at once
             try:
@@ -330,26 +349,28 @@ for trial in range(trials):
     os.close(start)
     codes = [os.waitstatus_to_exitcode(os.waitpid(k, 0)[1]) for k in kids]
     assert set(codes) <= {0, 1, 3} and 0 in codes, codes
-    double += codes.count(3)
+    double += 3 in codes
 print(double)
 """
 
 
 def test_a_stale_lock_is_taken_over_by_one_claimant_only(tmp_path: Path) -> None:
     """Issue 28 item 3 (library): a dead pid in the lock, six claimants released together,
-    200 times; never two holders at once (before: 40 of 200 trials had two)."""
+    200 times; never two holders at once. Each unlink is delayed 0-10 ms (a claimant preempted
+    between its look at the stale lock and its removal), so the race shows on a busy
+    2-core machine too: before the fix two claimants held the folder in most trials."""
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     trials, claimants = 200, 6
     proc = subprocess.run(
         [sys.executable, "-c", CLAIMANTS, str(tmp_path), str(dead.pid), str(trials),
          str(claimants)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True, text=True, timeout=300, cwd=tmp_path,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     double = int(proc.stdout)
     sys.stderr.write(
-        f"stale-lock trials: {trials} x {claimants} claimants, double holds: {double}\n"
+        f"stale-lock trials: {trials} x {claimants} claimants, trials with two holders: {double}\n"
     )
     assert double == 0
 
@@ -452,7 +473,7 @@ def test_the_lock_is_released_when_its_holder_is_killed(tmp_path: Path) -> None:
     out = tmp_path / "out"
     out.mkdir()
     holder = subprocess.Popen(
-        [sys.executable, "-c", HOLDER, str(out)], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", HOLDER, str(out)], stdout=subprocess.PIPE, text=True, cwd=tmp_path
     )
     assert holder.stdout.readline() == "held\n"
     with pytest.raises(ConfigError, match=f"process {holder.pid} is writing into"):
@@ -477,6 +498,7 @@ Result({"t": t, "x": np.sin(t)}, {"run": "new", "pad": "p" * pad}).save(sys.argv
 def save_in_child(folder: Path, n: int, pad: int, **popen) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-c", SAVE, str(folder), str(n), str(pad)],
+        cwd=folder.parent,
         capture_output=True,
         text=True,
         timeout=120,
