@@ -218,6 +218,27 @@ def test_a_summary_of_another_result_is_refused(tmp_path: Path) -> None:
         Result.load(a)
 
 
+def test_a_summary_without_its_checksum_is_refused(tmp_path: Path) -> None:
+    """Pairing is not opt-out: a summary that names no result_sha256 belongs to no archive."""
+    make_result().save(tmp_path)
+    data = json.loads((tmp_path / SUMMARY_FILE).read_text())
+    del data["result_sha256"]
+    (tmp_path / SUMMARY_FILE).write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=r"summary\.json: no result_sha256"):
+        Result.load(tmp_path)
+
+
+def test_a_torn_archive_is_reported_as_torn_not_as_a_mixed_pair(tmp_path: Path) -> None:
+    """The archive is checked before the checksum: a half-written result.npz (what a save
+    without temporary file and rename leaves) is told apart from a pair of two runs."""
+    make_result(2000).save(tmp_path)
+    data = (tmp_path / RESULT_FILE).read_bytes()
+    (tmp_path / RESULT_FILE).write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match="not a vservo result") as info:
+        Result.load(tmp_path)
+    assert "mixes two runs" not in str(info.value)
+
+
 def test_a_failed_save_keeps_the_previous_result_whole(tmp_path: Path, monkeypatch) -> None:
     """Written to a temporary file and renamed: a crash mid-write leaves the old files."""
     first = make_result()
@@ -266,7 +287,9 @@ def test_an_archive_that_would_expand_beyond_the_bound_is_refused(tmp_path: Path
 
 
 def test_concurrent_saves_never_crash_and_readers_never_see_a_torn_file(tmp_path: Path) -> None:
-    """Three processes save 30 results each into one folder while this one reads it."""
+    """Three processes save 30 results each into one folder while this one reads it: between
+    the two renames of a save a reader may find a mixed pair (told as such), never a torn
+    archive (which writing in place, without temporary file and rename, would show)."""
     import subprocess
     import sys
     import time

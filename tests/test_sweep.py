@@ -195,6 +195,29 @@ def test_corrupt_index_lines_and_run_files_are_redone_not_fatal(tmp_path: Path) 
     assert sorted(read_index(out / "index.jsonl")) == [f"{i:06d}" for i in range(sw.n_runs())]
 
 
+def test_rows_and_run_files_of_no_run_of_this_sweep_are_not_counted(tmp_path: Path) -> None:
+    """A foreign index row or run file (another sweep's, or edited) never counts as finished:
+    before, "finished 5/4"."""
+    sw = load_sweep(sweep_data(), "<t>")  # 4 runs
+    out = tmp_path / "out"
+    run_sweep(sw, out, workers=0, plot=False)
+    row = json.loads((out / "index.jsonl").read_text().splitlines()[0])
+    foreign = [
+        {**row, "run_id": "000099", "index": 99},  # beyond the sweep
+        {**row, "run_id": "000001", "index": 1, "variant": "not a variant"},
+        {**row, "run_id": "run-x", "index": 2},
+    ]
+    with open(out / "index.jsonl", "a") as fh:
+        fh.writelines(json.dumps(r) + "\n" for r in foreign)
+    record = json.loads((out / "runs" / "000000.json").read_text())
+    (out / "runs" / "000042.json").write_text(json.dumps({**record, "run_id": "000042"}))
+    again = run_sweep(sw, out, workers=0, plot=False)
+    assert (again.skipped, again.ran) == (4, 0)
+    assert again.summary["finished"] == again.summary["runs"] == 4
+    assert sorted(read_index(out / "index.jsonl", sw)) == [f"{i:06d}" for i in range(4)]
+    assert json.loads((out / "summary.json").read_text())["finished"] == 4
+
+
 def test_retry_failed_redoes_only_failed_runs(tmp_path: Path) -> None:
     data = sweep_data()
     data["variants"]["broken"] = {"kinematic_loop": {"params": {"K_k": -1.0}}}  # always fails
