@@ -136,3 +136,16 @@ def test_an_output_under_a_file_fails_before_the_simulation(tmp_path: Path):
     assert proc.wait(timeout=60) == 2
     assert time.monotonic() - start < 15.0
     assert "a parent is a file" in proc.stderr.read()
+
+
+def test_a_forced_claim_removes_what_a_killed_writer_left_and_nothing_else(tmp_path: Path):
+    from vservo.files import _temporary_name
+
+    out = tmp_path / "out"
+    out.mkdir()
+    left = out / _temporary_name("result.npz")  # as a save killed mid-write leaves it
+    left.write_bytes(b"PK\x03\x04half")
+    (out / "notes.tmp").write_text("a user's file")
+    with claim_folder(out, "x", force=True):
+        assert not left.exists()
+    assert (out / "notes.tmp").read_text() == "a user's file"

@@ -9,7 +9,8 @@
   (``fcntl.flock``, :func:`vservo.files.holding_lock`); a second process finds it locked and
   stops with one line before running anything. The kernel drops the lock of a killed process,
   so its lock file is taken over, by one claimant only. A non-empty folder still needs
-  ``--force``.
+  ``--force``; the temporary files a killed writer left there (:func:`vservo.files.is_temporary`)
+  are removed.
 
 Claiming also proves the folder is writable (a read-only folder, ``--out`` under a file, a
 missing permission), so such problems surface before the simulation, not after it.
@@ -26,7 +27,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from vservo.experiments.config import ConfigError
-from vservo.files import LOCK_FILE, FileError, LockHeld, holding_lock
+from vservo.files import LOCK_FILE, FileError, LockHeld, holding_lock, remove_temporaries
 
 __all__ = [
     "LOCK_FILE",
@@ -104,6 +105,7 @@ def claim_folder(out: str | Path | None, name: str, force: bool = False) -> Iter
     with lock_folder(folder):
         if not force and any(p.name != LOCK_FILE for p in folder.iterdir()):
             raise ConfigError(f"--out {folder}: folder exists and is not empty (use --force)")
+        remove_temporaries(folder)  # a killed writer's (the lock is held)
         yield folder
 
 
