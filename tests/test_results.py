@@ -228,6 +228,19 @@ def test_a_summary_without_its_checksum_is_refused(tmp_path: Path) -> None:
         Result.load(tmp_path)
 
 
+def test_a_folder_at_summary_json_is_neither_skipped_nor_half_replaced(tmp_path: Path) -> None:
+    make_result().save(tmp_path)
+    before = (tmp_path / RESULT_FILE).read_bytes()
+    (tmp_path / SUMMARY_FILE).unlink()
+    (tmp_path / SUMMARY_FILE).mkdir()
+    with pytest.raises(ValueError, match=r"summary\.json: not a vservo result file"):
+        Result.load(tmp_path)
+    with pytest.raises(OSError, match=r"summary\.json: cannot replace: a folder is in the way"):
+        make_result(7).save(tmp_path)
+    assert (tmp_path / RESULT_FILE).read_bytes() == before  # not replaced alone
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
 def test_a_torn_archive_is_reported_as_torn_not_as_a_mixed_pair(tmp_path: Path) -> None:
     """The archive is checked before the checksum: a half-written result.npz (what a save
     without temporary file and rename leaves) is told apart from a pair of two runs."""

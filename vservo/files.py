@@ -264,6 +264,9 @@ def write_together(
             raise FileError(
                 exc.errno or errno.EIO, f"{exc.message}; the partial file was removed, {note}"
             ) from None
+        for path, _ in pairs:  # no rename once one target is known to refuse it
+            if _is_folder(dir_fd, path.name):
+                raise FileError(errno.EISDIR, f"{path}: cannot replace: a folder is in the way")
         for k, (path, _) in enumerate(pairs):
             try:
                 os.replace(staged[k], path.name, src_dir_fd=dir_fd, dst_dir_fd=dir_fd)
@@ -302,6 +305,13 @@ def write_atomic(
         The file could not be written (one line naming it); the target is unchanged.
     """
     return write_together([(path, data)], inside=inside)[0]
+
+
+def _is_folder(dir_fd: int, name: str) -> bool:
+    try:
+        return stat.S_ISDIR(os.stat(name, dir_fd=dir_fd, follow_symlinks=False).st_mode)
+    except OSError:
+        return False
 
 
 def _exists(dir_fd: int, name: str) -> bool:

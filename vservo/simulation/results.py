@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import os
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -181,7 +182,7 @@ class Result:
         signals = _load_arrays(npz, data)
         summary_path = folder / SUMMARY_FILE
         summary: dict[str, Any] = {}
-        if summary_path.is_file():
+        if os.path.lexists(summary_path):  # a folder or FIFO there is refused, not skipped
             try:
                 summary = json.loads(_read(summary_path, MAX_SUMMARY_BYTES).decode("utf-8"))
             except (UnicodeDecodeError, json.JSONDecodeError) as exc:
