@@ -23,7 +23,7 @@ from vservo.controllers.base import (
 from vservo.experiments.config import ConfigError, load_yaml
 from vservo.experiments.experiment import experiment_from_dict
 from vservo.kernels import compiled
-from vservo.simulation.digital import DigitalController
+from vservo.simulation.digital import DigitalController, TickError
 from vservo.testing import check_controller
 
 CALIBRATED = {"a_perp0": [15.127216, 15.127216, 0.0, 0.0], "a_z0": [0.026, 0.026]}
@@ -446,3 +446,116 @@ def test_an_unknown_time_domain_is_refused() -> None:
 
     with pytest.raises(ValueError, match="time_domain = 'hybrid'"):
         _with_dynamic(Odd).runner()
+
+
+# --------------------------------------------------------------------- refused ticks
+def _tick_inputs(exp, k, period=1e-3):
+    """The inputs of tick ``k`` along a smooth joint motion (1 ms ticks)."""
+    q = exp.q0 + 0.01 * k * np.array([1.0, -0.5, 0.3])
+    v = np.array([10.0, -5.0, 3.0]) if k else np.zeros(3)
+    p, a_dot = _features(exp, q, v)
+    return k * period, q, v, p, a_dot
+
+
+def _state(ctrl):
+    return ctrl.x.copy(), ctrl.ticks, ctrl._w, list(ctrl._encoders)
+
+
+@pytest.mark.parametrize(
+    ("change", "argument", "message"),
+    [
+        ({"t": 0.0005}, "t", r"t = 0.0005 s is before the previous tick's t = 0.001 s"),
+        ({"t": 1e9}, "t", r"more than 1 s after the previous tick"),
+        ({"t": float("nan")}, "t", r"t must be a finite time"),
+        ({"q": np.zeros(2)}, "q", r"q must be 3 numbers, got shape \(2,\)"),
+        ({"v": np.zeros((3, 1))}, "v", r"v must be 3 numbers, got shape \(3, 1\)"),
+        ({"p": np.zeros(4)}, "p", r"p must be 3 numbers"),
+        ({"q": ["a", "b", "c"]}, "q", r"q must be 3 numbers, got \['a', 'b', 'c'\]"),
+        ({"q": np.array([0.0, np.nan, 0.0])}, "q", r"q is not finite \(\[0.0, nan, 0.0\]\)"),
+        ({"v": np.array([np.inf, 0.0, 0.0])}, "v", r"v is not finite"),
+        ({"a_dot": float("nan")}, "a_dot", r"a_dot must be a finite area rate"),
+        ({"p_time": float("nan")}, "p_time", r"p_time must be a finite capture time"),
+        ({"p_time": 0.5}, "p_time", r"not after t = 0.002 s, got 0.5"),
+    ],
+    ids=[
+        "t-backwards",
+        "t-jump",
+        "t-nan",
+        "q-short",
+        "v-2d",
+        "p-long",
+        "q-text",
+        "q-nan",
+        "v-inf",
+        "a_dot-nan",
+        "p_time-nan",
+        "p_time-future",
+    ],
+)
+def test_a_refused_tick_names_its_argument_and_changes_nothing(change, argument, message):
+    """Validated first (one exception type, the argument named), and the controller is left
+    as it was: the next good tick gives the bits it gives without the refused one."""
+    exp = paper()
+    runner = exp.runner()
+    x0 = runner.initial_state()[6:]
+    refused = DigitalController(runner, x0, 8, 1000.0, lag=0.0025, prediction=True)
+    clean = DigitalController(runner, x0, 8, 1000.0, lag=0.0025, prediction=True)
+    for k in range(2):
+        for ctrl in (refused, clean):
+            t, q, v, p, a_dot = _tick_inputs(exp, k)
+            ctrl.step(t, q, v, p, a_dot, t)
+    t, q, v, p, a_dot = _tick_inputs(exp, 2)
+    bad = {"t": t, "q": q, "v": v, "p": p, "a_dot": a_dot, "p_time": t, **change}
+    before = _state(refused)
+    with pytest.raises(TickError, match=message) as info:
+        refused.step(**bad)
+    assert info.value.argument == argument
+    assert isinstance(info.value, ValueError) and isinstance(info.value, StopSimulation)
+    after = _state(refused)
+    assert np.array_equal(after[0], before[0]) and after[1:3] == before[1:3]
+    assert len(after[3]) == len(before[3])
+    for k in range(2, 8):
+        t, q, v, p, a_dot = _tick_inputs(exp, k)
+        a, b = refused.step(t, q, v, p, a_dot, t), clean.step(t, q, v, p, a_dot, t)
+        for field in ("u", "u_dot", "tau", "x", "p"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (k, field)
+
+
+def test_a_nan_encoder_refused_under_lag_does_not_fail_a_later_tick():
+    """The issue's case: NaN q at tick 10 with a kinematic lag of 4 ticks. Its encoders
+    stayed in the history, and tick 14 (whose kinematic loop runs at tick 10's time) failed."""
+    exp = paper()
+    runner = exp.runner()
+    ctrl = DigitalController(runner, runner.initial_state()[6:], 8, 1000.0, lag=0.004)
+    for k in range(16):
+        t, q, v, p, a_dot = _tick_inputs(exp, k)
+        if k == 10:
+            with pytest.raises(TickError, match="q is not finite"):
+                ctrl.step(t, np.full(3, np.nan), v, p, a_dot)
+        cmd = ctrl.step(t, q, v, p, a_dot)
+        assert np.all(np.isfinite(cmd.tau)), k
+    assert ctrl.ticks == 16
+
+
+def test_a_refused_tick_leaves_the_area_filter_as_it_was():
+    exp = paper(frame_rate=1000.0, area_rate="filtered", area_rate_filter=0.02)
+    refused, clean = DigitalController.from_experiment(exp), DigitalController.from_experiment(exp)
+    t, q, v, p, _ = _tick_inputs(exp, 0)
+    for ctrl in (refused, clean):
+        ctrl.step(t, q, v, p)
+    t, q, v, p, _ = _tick_inputs(exp, 1)
+    with pytest.raises(TickError, match="q is not finite"):
+        refused.step(t, np.array([np.nan, 0.0, 0.0]), v, p + np.array([0.0, 0.0, 50.0]))
+    assert refused.step(t, q, v, p).a_dot == clean.step(t, q, v, p).a_dot
+
+
+def test_image_points_are_checked_against_their_own_size():
+    data, label = load_yaml("ur5_eye_in_hand_points.yaml")
+    data = copy.deepcopy(data)
+    data["simulation"] = {"duration": 0.1, "integrator": "rk4", "dt": 1e-3,
+                          "controller_rate": 1000.0}  # fmt: skip
+    exp = experiment_from_dict(data, label)
+    ctrl = DigitalController.from_experiment(exp)
+    n_p = exp.runner().sensor.size
+    with pytest.raises(TickError, match=rf"p must be {n_p} numbers, got shape \(3,\)"):
+        ctrl.step(0.0, exp.q0, exp.v0, np.zeros(3))

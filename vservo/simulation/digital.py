@@ -51,6 +51,7 @@ used unchanged.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -65,10 +66,33 @@ from vservo.kernels import all_finite
 from vservo.kernels import compiled as kernels
 from vservo.model.reference import SumOfSines
 
-__all__ = ["INTEGRATIONS", "Command", "DigitalController"]
+__all__ = ["INTEGRATIONS", "Command", "DigitalController", "TickError"]
 
 
 INTEGRATIONS = ("euler", "rk4")
+
+
+def _finite(value: Any) -> bool:
+    """Whether ``value`` is a finite real number."""
+    try:
+        return math.isfinite(value)
+    except (TypeError, OverflowError):  # not a number, or an int beyond ±1.8e308
+        return False
+
+
+class TickError(StopSimulation, ValueError):
+    """:meth:`DigitalController.step` refused its inputs; ``argument`` names the one at fault
+    (``t``, ``q``, ``v``, ``p``, ``a_dot`` or ``p_time``).
+
+    Raised before anything changes (state, area filter, encoder history, tick count), so the
+    next good tick runs as if this one had not been called. A ``ValueError`` (a bad argument)
+    and a :class:`~vservo.controllers.base.StopSimulation` (in the simulator the run ends,
+    its data kept, with this message as the stop reason).
+    """
+
+    def __init__(self, argument: str, message: str) -> None:
+        super().__init__(message)
+        self.argument = argument
 
 
 @dataclass(frozen=True)
@@ -158,9 +182,16 @@ class DigitalController:
         """Which state entries belong to a discrete-time loop (None: none do)."""
         self._w: float | None = None  # the area filter's state
         self.ticks = 0
-        # encoders at past ticks (lag, prediction): (t, q), newest last, bounded
+        self._t: float | None = None  # the last tick's time
+        self.max_gap = max(float(history), self.lag)
+        """Longest step [s] from one tick's ``t`` to the next (the encoder history's span)."""
+        n = cascade.plant.n
+        self._sizes = (n, n, getattr(cascade.sensor, "size", 3))
+        """The lengths of ``q``, ``v`` and ``p``."""
+        # encoders at past ticks (lag, prediction): (t, q, v), newest last, bounded; with the
+        # current tick's, which joins them once the tick succeeds, they span the history
         self._encoders: deque[tuple[float, np.ndarray, np.ndarray]] = deque(
-            maxlen=int(np.ceil(max(history, self.lag) * rate)) + 2
+            maxlen=int(np.ceil(max(history, self.lag) * rate)) + 1
         )
         bound = self._bind_evaluate()
         if bound is not None:
@@ -206,30 +237,35 @@ class DigitalController:
         ``[x, y, a]`` [px, px, px²] with their area rate ``a_dot`` [px²/s] (unless filtered),
         or image points ``[u_0, v_0, ...]`` [px] (no area rate).
 
+        The inputs are checked first: ``t`` finite, not before the previous tick and at most
+        :attr:`max_gap` after it; ``q``, ``v`` of the robot's size and ``p`` of the features',
+        all finite; ``a_dot`` finite (or None); ``p_time`` finite and not after ``t``.
+
         Raises
         ------
+        TickError
+            An input is refused (nothing changed; the message names the argument).
         StopSimulation
             A loop stops the run (e.g. a singular Ĵ*), or the command or state is not finite.
         """
         h = self.period
-        if self.prediction and p_time is None:
-            raise ValueError("frame prediction needs the frame's capture time p_time [s]")
+        self._check(t, q, v, p, a_dot, p_time)
         s_k = t - self.lag  # the kinematic loop's time
+        now = None
         if self.lag or self.prediction:
-            self._encoders.append((t, np.asarray(q, float), np.asarray(v, float)))
-            q_k, v_k = self._encoders_at(s_k)
+            now = (t, np.asarray(q, float), np.asarray(v, float))
+            q_k, v_k = self._encoders_at(s_k, now)
         else:
             q_k, v_k = q, v
         if self.prediction:
-            p = self._predicted(s_k, q_k, v_k, np.asarray(p, float), float(p_time))
+            p = self._predicted(s_k, q_k, v_k, np.asarray(p, float), float(p_time), now)
+        w_next = self._w
         if self.area_rate_filter is not None:
             T_f = self.area_rate_filter
             a_m = float(p[2])
             w = a_m if self._w is None else self._w
             a_dot = (a_m - w) / T_f
-            self._w = w + h * (a_m - w) / T_f
-        elif a_dot is None and self._cascade.sensor.kind == "sphere":
-            raise ValueError("a_dot is needed unless the controller filters the area rate")
+            w_next = w + h * (a_m - w) / T_f
         x_now = self.x
         a_dot = None if a_dot is None else float(a_dot)
         inputs = (q, v, q_k, v_k, p, a_dot)
@@ -238,6 +274,10 @@ class DigitalController:
         if not all_finite(tau, x_next):
             raise StopSimulation(f"non-finite controller output at t = {t:.4f} s")
         self.x = x_next
+        self._w = w_next
+        self._t = float(t)
+        if now is not None:
+            self._encoders.append(now)
         self.ticks += 1
         return Command(
             np.asarray(ref.u, float),
@@ -250,6 +290,59 @@ class DigitalController:
             kdiag,
             ddiag,
         )
+
+    def _check(self, t, q, v, p, a_dot, p_time) -> None:
+        """Refuse a tick's inputs (:meth:`step`) with a :class:`TickError`. Valid arrays cost a
+        few scalar comparisons and one finiteness kernel call per two arrays (≈ 1 µs)."""
+        if not _finite(t):
+            raise TickError("t", f"t must be a finite time [s], got {t!r}")
+        last = self._t
+        if last is not None and not 0.0 <= t - last <= self.max_gap:
+            when = "before" if t < last else f"more than {self.max_gap:g} s after"
+            raise TickError("t", f"t = {t!r} s is {when} the previous tick's t = {last!r} s")
+        n_q, n_v, n_p = self._sizes
+        try:  # the simulator's and a robot loop's arrays: shapes, then one finiteness pass
+            valid = (
+                type(q) is type(v) is type(p) is np.ndarray
+                and q.shape == (n_q,)
+                and v.shape == (n_v,)
+                and p.shape == (n_p,)
+                and all_finite(q, v)
+                and all_finite(p)
+            )
+        except (TypeError, ValueError):  # e.g. an array of text
+            valid = False
+        if not valid:  # other sequences (lists), or a fault to name
+            for name, value, size in (("q", q, n_q), ("v", v, n_v), ("p", p, n_p)):
+                try:
+                    arr = np.asarray(value, dtype=float)
+                except (TypeError, ValueError):
+                    raise TickError(name, f"{name} must be {size} numbers, got {value!r}") from None
+                if arr.shape != (size,):
+                    raise TickError(name, f"{name} must be {size} numbers, got shape {arr.shape}")
+                if not np.isfinite(arr).all():
+                    raise TickError(
+                        name,
+                        f"{name} is not finite ({arr.tolist()}) at t = {t:.4f} s: refused, as it "
+                        "would make a non-finite controller output",
+                    )
+        if a_dot is None:
+            if self.area_rate_filter is None and self._cascade.sensor.kind == "sphere":
+                raise TickError(
+                    "a_dot", "a_dot is needed unless the controller filters the area rate"
+                )
+        elif not _finite(a_dot):
+            raise TickError("a_dot", f"a_dot must be a finite area rate [px²/s], got {a_dot!r}")
+        if p_time is None:
+            if self.prediction:
+                raise TickError(
+                    "p_time", "frame prediction needs the frame's capture time p_time [s]"
+                )
+        elif not (_finite(p_time) and p_time <= t + 1e-12):
+            raise TickError(
+                "p_time",
+                f"p_time must be a finite capture time not after t = {t!r} s, got {p_time!r}",
+            )
 
     def _advance(self, t: float, x_now: np.ndarray, x_out: np.ndarray, inputs: tuple) -> np.ndarray:
         """The state one period on: continuous loops integrated (Euler or RK4) from their
@@ -270,14 +363,19 @@ class DigitalController:
         x_out = self._evaluate(t, x, *inputs)[2]
         return x_out if self._discrete is None else np.where(self._discrete, 0.0, x_out)
 
-    def _encoders_at(self, s: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(q, θ̇)`` at time ``s`` from the history, linear between ticks (before the first
-        tick: the first; older than the history: the oldest)."""
+    def _encoders_at(
+        self, s: float, now: tuple[float, np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, θ̇)`` at time ``s`` from the history and this tick's encoders ``now`` (not
+        yet in it), linear between ticks (before the first tick: the first; older than the
+        history: the oldest)."""
+        if now[0] <= s + 1e-12:
+            return now[1], now[2]
+        newer = now
         hist = self._encoders
-        newer = None
         for entry in reversed(hist):
             if entry[0] <= s + 1e-12:
-                if newer is None or s - entry[0] <= 1e-12:
+                if s - entry[0] <= 1e-12:
                     return entry[1], entry[2]
                 w = (s - entry[0]) / (newer[0] - entry[0])
                 return (
@@ -285,11 +383,11 @@ class DigitalController:
                     entry[2] + w * (newer[2] - entry[2]),
                 )
             newer = entry
-        return hist[0][1], hist[0][2]
+        return newer[1], newer[2]
 
-    def _predicted(self, s, q_s, v_s, p, p_time) -> np.ndarray:
+    def _predicted(self, s, q_s, v_s, p, p_time, now) -> np.ndarray:
         """The frame carried from its capture time to ``s``: ``p + Ĵ*(θ(s), p) (θ(s) −
-        θ(t_j))`` (module docs)."""
+        θ(t_j))`` (module docs); ``now`` this tick's encoders."""
         if p_time >= s - 1e-12:
             return p
         nk = self._nk
@@ -299,7 +397,7 @@ class DigitalController:
                 "frame prediction needs a kinematic loop with a model of its feature "
                 "Jacobian (feature_jacobian returns None)"
             )
-        q_j = self._encoders_at(p_time)[0]
+        q_j = self._encoders_at(p_time, now)[0]
         out = p + J @ (q_s - q_j)
         if not out[2] > 0.0:
             raise StopSimulation(
