@@ -2,7 +2,10 @@
 
 Every config error names the file, the key path and what is valid, e.g.
 ``paper.yaml: kinematic_loop.params.K_k: must be positive definite``; a :class:`Section` is a
-mapping of a config file with its key path, whose accessors raise such errors.
+mapping of a config file with its key path, whose accessors raise such errors. A number key
+with a physical range (``camera.focal``, ``simulation.dt``, …) is read with its :class:`Range`,
+so a value outside it (``1e-300``, ``1e9``) is refused with the range, before it reaches the
+model as an overflow or a run that never ends.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ConfigError", "Section", "shorten"]
+__all__ = ["ConfigError", "Range", "Section", "shorten"]
 
 
 class ConfigError(ValueError):
@@ -23,6 +26,27 @@ class ConfigError(ValueError):
 def shorten(text: str, limit: int = 200) -> str:
     """``text`` cut to ``limit`` characters (an error message never echoes a huge value)."""
     return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+@dataclass(frozen=True)
+class Range:
+    """The sane interval ``[low, high]`` of a number key, in ``unit`` (a documented bound: a
+    value outside it is refused at parse time with the range in the message)."""
+
+    low: float
+    high: float
+    unit: str
+
+    def __str__(self) -> str:
+        return f"[{self.low:g}, {self.high:g}] {self.unit}"
+
+    def __contains__(self, value: float) -> bool:
+        return self.low <= value <= self.high
+
+
+def _digits(value: int) -> str:
+    """An integer too large for a float, described without echoing it."""
+    return f"an integer of {len(str(abs(value)))} digits"
 
 
 @dataclass
@@ -66,32 +90,53 @@ class Section:
     def get(self, key: str, default: Any = None) -> Any:
         return self.data.get(key, default)
 
-    def number(self, key: str, default: float | None = None, positive: bool = False) -> float:
+    def number(
+        self,
+        key: str,
+        default: float | None = None,
+        positive: bool = False,
+        within: Range | None = None,
+    ) -> float:
+        """``key`` as a finite float (> 0 if ``positive``; in ``within`` if given)."""
         value = self.data.get(key, default)
         if value is None:
             raise self.error(key, "missing (required)")
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.error(key, f"expected a number, got {value!r}")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an int beyond ±1.8e308 (a config given as a mapping)
+            raise self.error(key, f"must be finite, got {_digits(value)}") from None
         if not np.isfinite(value):
             raise self.error(key, f"must be finite, got {value}")
         if positive and value <= 0.0:
             raise self.error(key, f"must be > 0, got {value}")
+        if within is not None and value not in within:
+            raise self.error(key, f"must be in {within}, got {value:g}")
         return value
 
-    def vector(self, key: str, size: int | None = None, default: Any = None) -> np.ndarray:
+    def vector(
+        self,
+        key: str,
+        size: int | None = None,
+        default: Any = None,
+        within: Range | None = None,
+    ) -> np.ndarray:
+        """``key`` as a 1-D float array (of ``size`` entries if given; each in ``within``)."""
         value = self.data.get(key, default)
         if value is None:
             raise self.error(key, "missing (required)")
         try:
             arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise self.error(key, f"expected a list of numbers, got {value!r}") from None
         if arr.ndim != 1 or (size is not None and arr.size != size):
             want = f"{size} numbers" if size is not None else "a list of numbers"
             raise self.error(key, f"expected {want}, got {value!r}")
         if not np.all(np.isfinite(arr)):
             raise self.error(key, f"must be finite, got {value!r}")
+        if within is not None and not all(x in within for x in arr.tolist()):
+            raise self.error(key, f"each must be in {within}, got {arr.tolist()}")
         return arr
 
     def choice(self, key: str, choices: tuple[str, ...], default: str | None = None) -> str:
