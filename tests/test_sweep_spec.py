@@ -68,6 +68,38 @@ def test_parameter_errors(param, match) -> None:
         load_sweep(sweep_data(parameters={"p": param}), "<t>")
 
 
+@pytest.mark.parametrize(
+    ("source", "spec", "match"),
+    [
+        ("uniform", [1, float("nan")], r"uniform: expected two finite numbers, got \[1, nan\]"),
+        ("uniform", [float("-inf"), 1], "uniform: expected two finite numbers"),
+        ("uniform", [9 * 10**400, 1], "uniform: expected two finite numbers, got"),
+        ("uniform", [2, 1], r"uniform: needs lo <= hi, got \[2, 1\]"),
+        ("uniform", [-1e308, 1e308], "uniform: hi - lo overflows"),
+        ("normal", [0, float("inf")], "normal: expected two finite numbers"),
+        ("normal", [0, -1], "normal: the standard deviation must be >= 0"),
+        ("loguniform", [1, float("inf")], "loguniform: expected two finite numbers"),
+        ("loguniform", [0, 1], "loguniform: needs 0 < lo <= hi"),
+        ("integers", [1, 1e300], "integers: expected two whole numbers within ±2\\^53"),
+        ("integers", [0, 1.5], "integers: expected two whole numbers"),
+        ("integers", [5, 1], "integers: needs lo <= hi"),
+    ],
+)
+def test_random_ranges_are_checked_for_their_draw(source, spec, match) -> None:
+    """Refused when loaded, in one line, instead of an OverflowError or a NaN draw at run time."""
+    with pytest.raises(ConfigError, match=match):
+        load_sweep(sweep_data(parameters={"p": {source: spec, "set": "a.b"}}), "<t>")
+
+
+@pytest.mark.parametrize(
+    ("source", "spec"), [("uniform", [2, 2]), ("integers", [-3, 3.0]), ("normal", [0, 0])]
+)
+def test_degenerate_but_valid_ranges_draw(source, spec) -> None:
+    sweep = load_sweep(sweep_data(parameters={"p": {source: spec, "set": "a.b"}}), "<t>")
+    values = [t["params"]["p"] for t in sweep.tasks()]
+    assert values and all(np.isfinite(values))
+
+
 def test_grid_values_run_from_start_to_stop_by_step() -> None:
     data = sweep_data(
         parameters={"g": {"grid": {"start": -180, "stop": 180, "step": 90}, "set": "x"}}

@@ -22,6 +22,7 @@ import numpy as np
 
 from vservo.experiments.compare import _top, merge_variants, resolve_base
 from vservo.experiments.config import ConfigError
+from vservo.experiments.section import shorten
 from vservo.experiments.spec import ExperimentSpec, check_path
 from vservo.experiments.sweep.effects import EFFECTS
 from vservo.simulation.results import _jsonable
@@ -149,11 +150,39 @@ def _parameter(name: str, raw: Any, label: str) -> Parameter:
             raise ConfigError(f"{where}.{source}: expected [a, b]")
         if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in spec):
             raise ConfigError(f"{where}.{source}: expected two numbers, got {spec!r}")
-        if source == "loguniform" and not (0 < spec[0] <= spec[1]):
-            raise ConfigError(f"{where}.loguniform: needs 0 < lo <= hi")
-        if source == "normal" and spec[1] < 0:
-            raise ConfigError(f"{where}.normal: the standard deviation must be >= 0")
+        _check_range(f"{where}.{source}", source, spec)
     return Parameter(name, source, spec, target, arg, options, only, unit)
+
+
+MAX_WHOLE = 2**53
+"""Largest magnitude of an ``integers: [lo, hi]`` bound (every whole number up to it is a
+float and an int64)."""
+
+
+def _check_range(where: str, source: str, spec: list[int | float]) -> None:
+    """The two numbers of a random source, checked for its draw: finite; ``uniform`` and
+    ``integers`` ``lo <= hi`` (``hi - lo`` finite; whole numbers within ±2⁵³ for
+    ``integers``), ``loguniform`` ``0 < lo <= hi``, ``normal`` a standard deviation >= 0."""
+    try:
+        lo, hi = float(spec[0]), float(spec[1])
+    except OverflowError:  # an int beyond ±1.8e308
+        lo = hi = math.inf
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ConfigError(f"{where}: expected two finite numbers, got {shorten(repr(spec))}")
+    if source == "normal":
+        if hi < 0:
+            raise ConfigError(f"{where}: the standard deviation must be >= 0")
+        return
+    if source == "loguniform" and not 0 < lo <= hi:
+        raise ConfigError(f"{where}: needs 0 < lo <= hi")
+    if not lo <= hi:
+        raise ConfigError(f"{where}: needs lo <= hi, got {spec!r}")
+    if not math.isfinite(hi - lo):
+        raise ConfigError(f"{where}: hi - lo overflows, got {spec!r}")
+    if source == "integers" and not all(
+        float(v).is_integer() and abs(v) <= MAX_WHOLE for v in spec
+    ):
+        raise ConfigError(f"{where}: expected two whole numbers within ±2^53, got {spec!r}")
 
 
 @dataclass
