@@ -13,7 +13,9 @@
 
 With no CONFIG, ``run`` runs the shipped paper scenario. Exit status: 0 when the run reached
 its final time, 1 when it stopped early (the partial result is saved), 2 for bad input
-(a one-line message naming the file and key; never a traceback).
+(a one-line message naming the file and key; never a traceback), 130 when Ctrl-C or SIGTERM
+stopped a comparison, a sweep, or any command outside a run (e.g. while a config is built;
+one line). ``--fps`` is in :data:`FPS_RANGE`.
 """
 
 from __future__ import annotations
@@ -175,6 +177,7 @@ def _simulation_overrides(spec: ExperimentSpec, args: argparse.Namespace) -> Exp
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    _check_fps(args.fps)
     exp = _spec(args).build()
     if (args.viz or args.html) and (missing := _viz_missing()):
         sys.stderr.write(f"vservo: error: {missing}\n")  # before the run, not after it
@@ -232,6 +235,19 @@ def _positive(text: str) -> float:
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
     return value
+
+
+FPS_RANGE = (1.0, 240.0)
+"""``--fps`` bounds [frames/s]: a replay holds one frame per 1/fps of simulated time (30 s at
+10⁹ frames/s would be 3·10¹⁰ frames)."""
+
+
+def _check_fps(fps: float) -> None:
+    """``--fps`` in :data:`FPS_RANGE` (ConfigError otherwise: one line, exit 2), checked before
+    a run, not after it."""
+    low, high = FPS_RANGE
+    if not low <= fps <= high:
+        raise ConfigError(f"--fps: must be in [{low:g}, {high:g}] frames/s, got {fps:g}")
 
 
 def _worker_count(text: str) -> int:
@@ -434,7 +450,7 @@ def _add_viz_arguments(parser: argparse.ArgumentParser) -> None:
         help="--viz playback speed x real time (default 1)",
     )
     viz.add_argument(
-        "--fps", type=float, default=30.0, help="replay frame rate (default 30 frames/s)"
+        "--fps", type=float, default=30.0, help="replay frame rate, 1-240 (default 30 frames/s)"
     )
     viz.add_argument(
         "--no-hold",
@@ -464,6 +480,7 @@ def _add_set_argument(parser: argparse.ArgumentParser, whose: str = "") -> None:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
+    _check_fps(args.fps)
     if not (args.viz or args.html):
         raise ConfigError("replay: give --viz and/or --html OUT.html")
     try:
@@ -676,6 +693,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, FileNotFoundError) as exc:
         sys.stderr.write(f"vservo: error: {exc}\n")
         return 2
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM outside a run (a run saves its part)
+        sys.stderr.write(f"vservo: interrupted ({exc.args[0] if exc.args else 'SIGINT'})\n")
+        return 130
     except BrokenPipeError:  # stdout closed early (`vservo list | head`): stop quietly
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # so the interpreter's final flush cannot fail

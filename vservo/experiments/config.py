@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from vservo.experiments.section import ConfigError, Section, shorten
+from vservo.experiments.section import ConfigError, Range, Section, shorten
 from vservo.experiments.shipped import shipped_folder
 from vservo.experiments.spec import ActuationSpec, RobotSpec, SensingSpec
 from vservo.model.camera import (
@@ -71,6 +71,25 @@ MAX_CONFIG_BYTES = 1 << 20
 MAX_EXPANDED_NODES = 100_000
 """Largest config after expanding YAML aliases (nodes): a guard against "billion laughs"."""
 
+MAX_EXPANDED_BYTES = 4 << 20
+"""Largest text of a config after expanding YAML aliases (4 MiB: the UTF-8 bytes of every
+scalar, keys included, each counted at every use). One long string aliased many times stays
+under :data:`MAX_EXPANDED_NODES` but is gigabytes once a message quotes it or a sweep writes
+it; a config without aliases holds at most :data:`MAX_CONFIG_BYTES`, and the shipped ones
+under 10 kB."""
+
+FOCAL_RANGE = Range(1.0, 1e6, "px")
+"""``camera.focal``, each of fα_x, fα_y = focal length × pixel density: 1 px to 10⁶ px (the
+paper's 8 mm lens at 72,727 px/m is 582 px; a 1 m lens on 1 µm pixels 10⁶ px). Beyond it the
+projection and the sphere's β ↔ radius conversion overflow or divide by zero."""
+
+RADIUS_RANGE = Range(1e-4, 100.0, "m")
+"""``target.radius``: a sphere of 0.1 mm to 100 m."""
+
+BETA_RANGE = Range(1e-9, 1e4, "1/(m·px)")
+"""``target.beta`` = 1 / (r_s sqrt(π fα_x fα_y)): what :data:`RADIUS_RANGE` and
+:data:`FOCAL_RANGE` allow (the paper's 0.1); the area ``(β z_c)⁻²`` stays a float."""
+
 _FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
 
 
@@ -98,33 +117,65 @@ _FastLoader = _loader(yaml.CSafeLoader) if getattr(yaml, "__with_libyaml__", Fal
 
 
 def _check_expansion(root: yaml.Node) -> None:
-    """Refuse a document whose alias-expanded size exceeds MAX_EXPANDED_NODES."""
-    sizes: dict[int, int] = {}
-    order, stack = [], [root]
+    """Refuse a document whose alias-expanded size exceeds MAX_EXPANDED_NODES nodes or
+    MAX_EXPANDED_BYTES of scalar text (each alias counted as a copy of its anchor)."""
+    sizes: dict[int, tuple[int, int] | None] = {}  # id → (nodes, bytes); None: being counted
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
     while stack:  # iterative post-order: deep nesting must not overflow the stack here
-        node = stack.pop()
-        if id(node) in sizes:
+        node, children_done = stack.pop()
+        if isinstance(node, yaml.ScalarNode):
+            sizes[id(node)] = (1, len(node.value.encode("utf-8", "surrogatepass")))
             continue
-        sizes[id(node)] = -1
-        order.append(node)
-        if isinstance(node, yaml.SequenceNode):
-            stack.extend(node.value)
-        elif isinstance(node, yaml.MappingNode):
-            stack.extend(n for pair in node.value for n in pair)
-    for node in reversed(order):
         if isinstance(node, yaml.SequenceNode):
             children = node.value
-        elif isinstance(node, yaml.MappingNode):
-            children = [n for pair in node.value for n in pair]
         else:
-            children = []
-        size = 1 + sum(max(sizes[id(c)], 1) for c in children)
+            children = [n for pair in node.value for n in pair]
+        if not children_done:
+            if id(node) not in sizes:
+                sizes[id(node)] = None
+                stack.append((node, True))
+                stack.extend((c, False) for c in children if id(c) not in sizes)
+            continue
+        size, text = 1, 0
+        for child in children:  # each counted in full; one being counted (an alias of an
+            nodes, length = sizes[id(child)] or (1, 0)  # enclosing anchor) as one node
+            size, text = size + nodes, text + length
         if size > MAX_EXPANDED_NODES:
             raise ConfigError(
                 f"the document expands to more than {MAX_EXPANDED_NODES:,} nodes through YAML "
                 "aliases (anchors reused inside each other); refused"
             )
-        sizes[id(node)] = size
+        if text > MAX_EXPANDED_BYTES:
+            raise ConfigError(
+                f"the document's text expands to more than {MAX_EXPANDED_BYTES >> 20} MiB "
+                "through YAML aliases (a long value reused many times); refused"
+            )
+        sizes[id(node)] = (size, text)
+
+
+def _check_integers(data: Any) -> None:
+    """Refuse an integer no float can hold (beyond ±1.8e308: every number of a config is used
+    as a float), naming its key; each mapping or list visited once (aliases, recursion)."""
+    seen: set[int] = set()
+    stack: list[tuple[Any, str]] = [(data, "")]
+    while stack:
+        value, path = stack.pop()
+        if isinstance(value, int) and not isinstance(value, bool):
+            try:
+                float(value)
+            except OverflowError:
+                where = f"{path}: " if path else ""
+                raise ConfigError(
+                    f"{where}an integer of {len(str(abs(value)))} digits is out of range "
+                    "(numbers are at most ±1.8e308)"
+                ) from None
+        elif isinstance(value, dict | list) and id(value) not in seen:
+            seen.add(id(value))
+            if isinstance(value, dict):
+                items = ((v, f"{path}.{k}" if path else str(k)) for k, v in value.items())
+            else:
+                items = ((v, f"{path}[{i}]") for i, v in enumerate(value))
+            stack.extend(items)
 
 
 def _read_text(p: Path) -> str:
@@ -179,7 +230,8 @@ def _parse_text(text: str, label: str) -> dict[str, Any]:
 
 
 def parse_value(text: str, label: str) -> Any:
-    """A YAML value read as config files are (``1e9`` a number, aliases bounded; no tags).
+    """A YAML value read as config files are (``1e9`` a number, aliases bounded, integers
+    within float range; no tags).
 
     Raises
     ------
@@ -188,11 +240,13 @@ def parse_value(text: str, label: str) -> Any:
     """
     try:
         try:
-            return yaml.load(text, Loader=_FastLoader)
+            data = yaml.load(text, Loader=_FastLoader)
         except yaml.YAMLError:
             if _FastLoader is _Loader:
                 raise
-            return yaml.load(text, Loader=_Loader)
+            data = yaml.load(text, Loader=_Loader)
+        _check_integers(data)
+        return data
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
@@ -297,7 +351,7 @@ def parse_camera(sec: Section, target_position: np.ndarray | None = None) -> Cam
         sec.check_keys(("focal", "position", "rotation"), ("principal_point", "image_bounds"))
         frame, pose = WORLD_FRAME, sec
         position = pose.vector("position", 3)
-    focal = sec.vector("focal", 2)
+    focal = sec.vector("focal", 2, within=FOCAL_RANGE)
     principal = sec.vector("principal_point", 2, default=[0.0, 0.0])
     rot = pose.get("rotation", _IDENTITY)
     try:
@@ -447,13 +501,14 @@ def parse_set_point(sec: Section, scene: PointScene) -> ConstantFeatures:
 
 
 def parse_target(sec: Section) -> SphereTarget:
-    """``target:`` → SphereTarget (exactly one of ``beta`` or ``radius`` [m])."""
+    """``target:`` → SphereTarget (exactly one of ``beta`` [1/(m·px)] in :data:`BETA_RANGE` or
+    ``radius`` [m] in :data:`RADIUS_RANGE`)."""
     sec.check_keys((), ("type", "beta", "radius"))
     if ("beta" in sec.data) == ("radius" in sec.data):
         raise ConfigError(f"{sec.file}: {sec.path}: give exactly one of beta or radius")
     if "beta" in sec.data:
-        return SphereTarget(beta=sec.number("beta", positive=True))
-    return SphereTarget(radius=sec.number("radius", positive=True))
+        return SphereTarget(beta=sec.number("beta", positive=True, within=BETA_RANGE))
+    return SphereTarget(radius=sec.number("radius", positive=True, within=RADIUS_RANGE))
 
 
 def parse_reference(sec: Section, initial_features: np.ndarray | None = None) -> SumOfSines:

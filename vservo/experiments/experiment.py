@@ -35,6 +35,7 @@ from vservo.experiments.config import (
     target_type,
 )
 from vservo.experiments.priors import resolve_loop_vectors
+from vservo.experiments.section import Range
 from vservo.experiments.spec import ExperimentSpec, SimulationSpec
 from vservo.model.camera import WORLD_FRAME, Camera, CameraError, SphereTarget
 from vservo.model.reference import ConstantFeatures, SumOfSines
@@ -172,6 +173,17 @@ def _target_in(plant: Robot, q0: np.ndarray, frame: str) -> np.ndarray:
     return plant.target_kinematics(q0, zero, plant.new_data(), frame_id=plant.frame_id(frame)).p
 
 
+DT_RANGE = Range(1e-6, 0.1, "s")
+"""``simulation.dt``, the RK4 step: 1 µs (30 s are then 3·10⁷ steps) to 0.1 s."""
+
+MIN_STEP_RANGE = Range(1e-10, 1e-2, "s")
+"""``simulation.min_step`` of the adaptive integrator: below 0.1 ns a diverging run grinds on
+instead of stopping (the default is 0.1 µs; at 1e-15 s a step no longer moves t = 30 s)."""
+
+CONTROLLER_RATE_RANGE = Range(1.0, 1e5, "Hz")
+"""``simulation.controller_rate``: 1 Hz to 100 kHz (a tick costs tens of µs of wall time)."""
+
+
 def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
     sec = top.section("simulation", default={})
     sec.check_keys((), SimulationSpec.keys())
@@ -183,7 +195,9 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
         for key in ("method", "rtol", "atol", "min_step"):
             if key in sec.data:
                 raise sec.error(key, "only used with integrator: adaptive")
-        integrator = make_integrator("rk4", dt=sec.number("dt", default=1e-3, positive=True))
+        integrator = make_integrator(
+            "rk4", dt=sec.number("dt", default=1e-3, positive=True, within=DT_RANGE)
+        )
     else:
         if "dt" in sec.data:
             raise sec.error("dt", "only used with integrator: rk4 (adaptive chooses its steps)")
@@ -192,7 +206,7 @@ def _simulation(top: Section) -> tuple[float, Integrator, float, float]:
             method=sec.choice("method", ("dopri5", "bs23"), default="dopri5"),
             rtol=sec.number("rtol", default=1e-5, positive=True),
             atol=sec.number("atol", default=1e-8, positive=True),
-            h_min=sec.number("min_step", default=1e-7, positive=True),
+            h_min=sec.number("min_step", default=1e-7, positive=True, within=MIN_STEP_RANGE),
         )
     record_dt = sec.number("record_dt", default=0.01, positive=True)
     if record_dt > duration:
@@ -235,7 +249,7 @@ def _realism(
     sim = top.section("simulation", default={})
     rate = None
     if sim.get("controller_rate") is not None:
-        rate = sim.number("controller_rate", positive=True)
+        rate = sim.number("controller_rate", positive=True, within=CONTROLLER_RATE_RANGE)
     for key in ("controller_integration", "frame_prediction", "kinematic_lag"):
         if key in sim.data and rate is None and not (sensing and sensing.sampled):
             raise sim.error(key, "only used with sampled-data control (controller_rate)")

@@ -66,6 +66,7 @@ from vservo.model.camera import Camera, CameraError
 
 __all__ = [
     "AREA_RATES",
+    "FRAME_RATE_RANGE",
     "ON_TARGET_LOST",
     "PROJECTIONS",
     "ActuationOptions",
@@ -76,6 +77,10 @@ __all__ = [
     "exact_sphere_features",
     "render_sphere",
 ]
+
+FRAME_RATE_RANGE = (1.0, 1e5)
+"""``frame_rate`` bounds [Hz]: 1 Hz to a 100 kHz high-speed camera (each frame is an event
+of the sampled-data clock: 10⁹ Hz would be 3·10¹⁰ events in 30 s)."""
 
 PROJECTIONS = ("law7", "exact")
 AREA_RATES = ("measured", "filtered")
@@ -106,8 +111,8 @@ class SensingOptions:
     Parameters
     ----------
     frame_rate : float, optional
-        Camera frame rate [Hz]; features are sampled at ``j / frame_rate`` and held.
-        Default: one frame per controller sample.
+        Camera frame rate [Hz] in :data:`FRAME_RATE_RANGE`; features are sampled at
+        ``j / frame_rate`` and held. Default: one frame per controller sample.
     latency_frames : int
         Delay of each frame, in frames (needs ``frame_rate``).
     latency : float
@@ -151,6 +156,11 @@ class SensingOptions:
 
     def __post_init__(self) -> None:
         _positive("frame_rate", self.frame_rate)
+        low, high = FRAME_RATE_RANGE
+        if self.frame_rate is not None and not low <= self.frame_rate <= high:
+            raise SensingError(
+                f"must be in [{low:g}, {high:g}] Hz, got {self.frame_rate:g}", "frame_rate"
+            )
         if isinstance(self.latency_frames, bool) or not isinstance(self.latency_frames, int):
             raise SensingError(
                 f"must be a whole number of frames, got {self.latency_frames!r}", "latency_frames"
