@@ -41,6 +41,7 @@ EXPECTED = {
     "top_level_scalar.yaml": "the top level must be a mapping",
     "comparison_as_run.yaml": "is a comparison file",
     "alias_bytes_q0.yaml": "the document's text expands to more than 4 MiB through YAML aliases",
+    "aliases_before_their_anchor_is_counted.yaml": "expands to more than 100,000 nodes",
     "huge_integer_duration.yaml": "simulation.duration: an integer of 401 digits is out of range",
     "tiny_focal.yaml": "camera.focal: each must be in [1, 1e+06] px, got [1e-300, 1e-300]",
     "tiny_beta.yaml": "target.beta: must be in [1e-09, 10000] 1/(m·px), got 1e-300",
