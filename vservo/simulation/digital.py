@@ -141,7 +141,8 @@ class DigitalController:
         Frame prediction (module docs); then :meth:`step` needs each frame's capture time.
     history : float
         How far back [s] the encoder history reaches (beyond ``L`` plus a frame period, the
-        oldest entry stands in).
+        oldest entry stands in); with ``L``, the longest step of ``t`` between two ticks
+        (:attr:`max_gap`).
     """
 
     def __init__(
@@ -239,7 +240,8 @@ class DigitalController:
 
         The inputs are checked first: ``t`` finite, not before the previous tick and at most
         :attr:`max_gap` after it; ``q``, ``v`` of the robot's size and ``p`` of the features',
-        all finite; ``a_dot`` finite (or None); ``p_time`` finite and not after ``t``.
+        all finite; ``a_dot`` finite (or None); ``p_time`` finite and not after ``t`` (by more
+        than 1 ns).
 
         Raises
         ------
@@ -338,7 +340,7 @@ class DigitalController:
                 raise TickError(
                     "p_time", "frame prediction needs the frame's capture time p_time [s]"
                 )
-        elif not (_finite(p_time) and p_time <= t + 1e-12):
+        elif not (_finite(p_time) and p_time <= t + 1e-9):  # the sampled clock's instant
             raise TickError(
                 "p_time",
                 f"p_time must be a finite capture time not after t = {t!r} s, got {p_time!r}",
