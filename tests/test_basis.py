@@ -112,3 +112,28 @@ def test_an_ambiguous_column_is_refused():
     assert independent_columns(np.column_stack([a, nearly]), tol=1e-4).rank == 1
     with pytest.raises(BasisError, match="tol must be in"):
         independent_columns(np.column_stack([a, b]), tol=0.0)
+
+
+def test_a_tiny_column_far_above_rounding_is_kept():
+    """A column 1e-6 of the largest (a URDF axis tilted by 1e-6 rad) is real, not roundoff:
+    the decision is relative to the largest column norm, so it is kept, and its dependent
+    copy (residual at rounding level) is eliminated."""
+    rng = np.random.default_rng(2)
+    a, b = rng.standard_normal((2, 40))
+    W = np.column_stack([a, 1e-6 * b, 2e-6 * b, a + b])
+    basis = independent_columns(W)
+    assert basis.independent.tolist() == [0, 1]
+    assert basis.dependent.tolist() == [2, 3]
+
+
+def test_the_so101_base_is_decided_and_the_refusal_names_the_way_out():
+    robot = Robot.load("so101", locked_joints=["root_joint", "gripper"])
+    base = BaseParameters(robot)  # was refused: column 1's norm 1.47e-6 was "ambiguous"
+    assert "shoulder_link.mcx" in base.parameter_names
+    W = dynamic_samples(robot, 20, seed=0)
+    np.testing.assert_allclose(
+        W[:, base.dependent_columns], W[:, base.independent_columns] @ base.combination,
+        atol=1e-10 * np.abs(W).max(),
+    )  # fmt: skip
+    with pytest.raises(BasisError, match="use regressor: full instead"):
+        BaseParameters(robot, tol=1.3e-6)

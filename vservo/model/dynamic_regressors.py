@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from vservo.kernels import compiled as kernels
-from vservo.model.basis import independent_columns
+from vservo.model.basis import DEFAULT_TOL, independent_columns
 from vservo.model.robot import Robot
 from vservo.plugins import Registry
 
@@ -253,14 +253,18 @@ class FullInertial(DynamicRegressor):
         return _standard_parameters(robot)
 
 
+REMEDY = "; use regressor: full instead (the standard parameters: no rank decision to make)"
+"""What an ambiguous base selection's message suggests."""
+
+
 class BaseParameters(DynamicRegressor):
     """Base (identifiable) parameters: the minimal linear combinations of the standard ones.
 
     The full regressor ``W`` stacked over random samples ``(q, v, v_r, a_r)`` splits into
     independent columns ``W_1`` and dependent ones ``W_2 = W_1 K`` by the fixed-order rank test
     of :func:`vservo.model.basis.independent_columns` (a column is kept when its part orthogonal to
-    the columns kept before it exceeds ``tol`` of its norm; the first column of each dependent
-    group is kept, whatever the CPU or BLAS). Then
+    the columns kept before it exceeds ``tol`` of the largest column norm; the first column of
+    each dependent group is kept, whatever the CPU or BLAS). Then
 
         W π = W_1 (π_1 + K π_2) = W_1 β
 
@@ -283,8 +287,9 @@ class BaseParameters(DynamicRegressor):
         Seed of the sample generator (``q`` uniform in [−π, π], the rest standard normal).
         The selection does not depend on it (nor on ``n_samples``): only ``K``'s last bits do.
     tol : float
-        Relative residual threshold of the rank test (far from every residual: the test
-        refuses a decision within a factor 1000 of it).
+        Residual threshold of the rank test, relative to the largest column norm (far from
+        every residual: the test refuses a decision within a factor
+        :data:`vservo.model.basis.MARGIN` of it, and the message names ``regressor: full``).
 
     Attributes
     ----------
@@ -294,7 +299,9 @@ class BaseParameters(DynamicRegressor):
         ``K``, the base combination ``β = π[independent] + K π[dependent]``.
     """
 
-    def __init__(self, robot: Robot, n_samples: int = 20, seed: int = 0, tol: float = 1e-8) -> None:
+    def __init__(
+        self, robot: Robot, n_samples: int = 20, seed: int = 0, tol: float = DEFAULT_TOL
+    ) -> None:
         self.robot = robot
         self._full = FullInertial(robot)
         n_full = self._full.n_params
@@ -313,7 +320,7 @@ class BaseParameters(DynamicRegressor):
                 for _ in range(n_samples)
             ]
         )
-        basis = independent_columns(stacked, tol, f"base parameters of {robot.name!r}")
+        basis = independent_columns(stacked, tol, f"base parameters of {robot.name!r}", REMEDY)
         self.independent_columns = basis.independent
         self.dependent_columns = basis.dependent
         self.combination = basis.combination
