@@ -507,3 +507,39 @@ def test_the_starting_step_is_hairers_rule_with_numpys_rms_to_the_bit(n):
     d2 = np.sqrt(np.mean(((f(h, x0 + h * f0) - f0) / scale) ** 2)) / h
     expected = min(100 * h, (0.01 / max(d1, d2)) ** (1.0 / 5), 10.0)
     assert integ._initial_step(f, 0.0, x0, f0, 10.0, IntegrationStats()) == expected
+
+
+# -------------------------------------------------------------------- step-size collapse
+def stiff(t: float, x: np.ndarray) -> np.ndarray:
+    """A slow oscillator beside a mode at −10⁴ 1/s: stability, not accuracy, sets the step
+    (≈ 3e-4 s, against the 5e-4 s of 20,000 steps over 10 s)."""
+    return np.array([x[1], -x[0], x[0] - 1e4 * x[2]])
+
+
+@pytest.mark.usefixtures("loop")
+@pytest.mark.parametrize("method", METHODS)
+def test_a_collapsed_step_size_warns_once_with_the_hint(method: str) -> None:
+    integ = EmbeddedRK(method)
+    integ.stiffness_hint = lambda: "joint 'wrist' is too light for its gain"
+    rec = Recorder()
+
+    def on_step(t: float, x: np.ndarray) -> None:
+        rec.on_step(t, x)
+        if len(rec.steps) >= 3 * integrators.COLLAPSE_BLOCK:
+            raise StopSimulation("seen enough")
+
+    with pytest.warns(integrators.StepSizeWarning) as caught, pytest.raises(StopSimulation):
+        integ.integrate(
+            stiff, 0.0, np.array([1.0, 0.0, 0.0]), 10.0, np.array([10.0]), rec.on_sample,
+            on_step, rec.stats,
+        )  # fmt: skip
+    assert len(caught) == 1  # once per run, though every block of steps is as short
+    text = str(caught[0].message)
+    assert "collapsed to a mean" in text and "joint 'wrist' is too light" in text
+
+
+@pytest.mark.usefixtures("loop")
+def test_a_run_at_its_natural_pace_does_not_warn(recwarn) -> None:
+    rec = integrate(EmbeddedRK("dopri5", rtol=1e-10, atol=1e-12), [T_END])
+    assert rec.stats.steps > 0
+    assert not [w for w in recwarn if issubclass(w.category, integrators.StepSizeWarning)]

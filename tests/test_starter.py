@@ -14,14 +14,16 @@ from concurrent.futures import ProcessPoolExecutor
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vservo.experiments.config import _parse_text, load_yaml
 from vservo.experiments.experiment import experiment_from_dict
-from vservo.experiments.starter import starter_config
-from vservo.model.robot import RobotError
+from vservo.experiments.starter import arm_chain, arm_status, starter_config
+from vservo.model.robot import Robot, RobotError
 
-ARMS = ["ur5", "ur10", "panda", "xarm7", "z1", "talos_arm", "paper_3r"]
+ARMS = ["ur5", "ur10", "panda", "xarm7", "z1", "talos_arm", "paper_3r", "so101", "a1"]
+BUDGET = 30_000  # evaluations for the 20 s of a starter (so101 took 452,804 with K_D >= 0.5)
 
 
 def _run(name: str) -> dict:
@@ -41,15 +43,83 @@ def test_the_starter_converges_on_its_first_run(summaries, name):
     assert s["stop_reason"] is None
     assert s["converged"], (s["rms_exy_window"], s["rms_ea_window"])
     assert s["min_jacobian_ratio"] >= 0.05
+    assert s["rhs_evaluations"] <= BUDGET
 
 
 def test_grippers_and_free_flyers_are_locked_continuous_joints_refused():
     text = starter_config("panda")
-    assert "locked_joints: ['panda_finger_joint1', 'panda_finger_joint2']" in text
-    with pytest.raises(RobotError, match="is continuous"):
-        starter_config("kinova")
+    assert "locked_joints:                 # held at 0 (or lock_configuration)\n" in text
+    assert "\n    - panda_finger_joint1\n    - panda_finger_joint2\n  q0:" in text
     with pytest.raises(RobotError, match="three image features need at least 3"):
         starter_config("double_pendulum")
+
+
+def test_every_continuous_joint_is_named_with_both_ways_out():
+    with pytest.raises(RobotError) as caught:
+        starter_config("bravo7_no_ee")
+    text = str(caught.value)
+    for joint in ("'joint1'", "'joint4'", "'joint6'"):
+        assert joint in text
+    assert 'type="revolute"' in text and "<limit" in text
+    assert "robot.locked_joints: [joint1, joint4, joint6]" in text
+
+
+@pytest.mark.parametrize(
+    ("name", "frame", "not_frame"),
+    [("baxter", "left_gripper", "sonar_ring"), ("a1", "FL_foot", "imu_link")],
+)
+def test_the_target_is_an_end_effector_never_a_sensor_frame(name, frame, not_frame):
+    chain = arm_chain(name)
+    assert chain.frame == frame and frame != not_frame
+    text = starter_config(name)
+    assert f"  target_frame: {frame} " in text
+    others = [f for f, _ in chain.candidates if f != frame]
+    assert others and all(f in text for f in others[:3])  # the candidates, in the comments
+    robot = Robot.load(name, frame, locked_joints=chain.locked)
+    assert robot.n == len(chain.joints) >= 3  # everything off the chain is locked
+
+
+@pytest.mark.parametrize("name", ["solo8", "quadruped"])
+def test_two_joint_legs_are_refused_not_started_singular(name):
+    with pytest.raises(RobotError, match="has 2 movable joint"):
+        starter_config(name)
+
+
+def test_ur3_is_not_silently_a_ur5():
+    with pytest.raises(RobotError, match=r"UR5Loader.*'ur3_limited'"):
+        starter_config("ur3")
+    assert "ur3_limited" in starter_config("ur3_limited")
+
+
+def test_an_ambiguous_base_gives_a_full_starter_that_says_why(tmp_path: Path):
+    """The Bravo with joints 1, 4, 6 made revolute (what its refusal asks for): its rpy of
+    3.141592654 leaves columns 2e-10 of the largest, which no rank test can decide."""
+    urdf = tmp_path / "bravo.urdf"
+    urdf.write_text(_bravo_revolute())
+    text = starter_config(str(urdf))
+    assert "regressor: full                # not base: its rank decision is ambiguous" in text
+    robot = Robot.load(str(urdf), arm_chain(str(urdf)).frame)
+    q0 = np.array(load_yaml_text(text)["robot"]["q0"])
+    g = robot.gravity(q0)
+    assert np.all(np.abs(g) <= 0.8 * robot.model.effortLimit)  # was 12-15 N m on joint2 (9)
+
+
+def _bravo_revolute() -> str:
+    import re
+
+    import example_robot_data as erd
+
+    path = erd.ROBOTS["bravo7_no_ee"](verbose=False).df_path
+    text = Path(path).read_text()
+    return re.sub(
+        r'(<joint name="joint[146]") type="continuous">',
+        r'\1 type="revolute"><limit lower="-3.14159" upper="3.14159" effort="9" velocity="1"/>',
+        text,
+    )
+
+
+def load_yaml_text(text: str) -> dict:
+    return _parse_text(text, "<starter>")
 
 
 def test_init_writes_a_config_that_loads_from_any_folder(tmp_path: Path):
@@ -77,12 +147,30 @@ def test_init_writes_a_config_that_loads_from_any_folder(tmp_path: Path):
 
 
 def test_arm_status_tells_usable_arms_from_the_others():
-    from vservo.experiments.starter import arm_status
-
-    assert arm_status("ur5") == (True, "6 joints")
+    assert arm_status("ur5") == (True, "6 joints to tool0")
     ok, detail = arm_status("panda")
-    assert ok and "locking panda_finger_joint1, panda_finger_joint2" in detail
+    assert ok and "locking 2: panda_finger_joint1, panda_finger_joint2" in detail
     ok, detail = arm_status("kinova")
-    assert not ok and "is continuous" in detail
+    assert not ok and "are continuous" in detail and "j2s6s200_joint_6" in detail
     ok, detail = arm_status("double_pendulum")
     assert not ok and "at least 3" in detail
+    ok, detail = arm_status("ur3")
+    assert not ok and detail.startswith("example-robot-data") and "ur3_limited" in detail
+
+
+def test_run_refuses_a_config_naming_ur3(tmp_path: Path):
+    script = Path(sys.executable).parent / "vservo"
+    out = tmp_path / "arm.yaml"
+    made = subprocess.run(
+        [str(script), "init", "ur3_limited", "--out", str(out)], capture_output=True, text=True,
+        check=False,
+    )  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    out.write_text(out.read_text().replace("source: ur3_limited", "source: ur3"))
+    proc = subprocess.run(
+        [str(script), "run", str(out)], capture_output=True, text=True,
+        cwd=tmp_path, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert "robot.source" in proc.stderr and "UR5Loader" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -19,12 +19,14 @@ its final time, 1 when it stopped early (the partial result is saved), 2 for bad
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TextIO
@@ -184,16 +186,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_into(args: argparse.Namespace, exp, out: Path) -> int:
-    from vservo.simulation.stability import rk4_hint
+    from vservo.simulation.integrators import EmbeddedRK
+    from vservo.simulation.stability import rk4_hint, stiffness_hint
 
     err = sys.stderr
+    if isinstance(exp.integrator, EmbeddedRK):
+        exp.integrator.stiffness_hint = functools.partial(stiffness_hint, exp)
     hint = rk4_hint(exp)
     if hint:
         err.write(f"vservo: warning: {hint}\n")
     if not args.quiet:
         err.write(f"vservo: {exp.name} — {exp.duration:g} s with {exp.integrator.describe()}\n")
     progress = None if args.quiet else Progress(err, exp.name)
-    result = exp.run(progress)
+    with warnings.catch_warnings():
+        warnings.showwarning = lambda message, *_, **__: err.write(
+            f"\nvservo: warning: {message}\n"
+        )
+        result = exp.run(progress)
     if progress is not None:
         progress.close()
     if result.stop_reason and hint:
@@ -316,22 +325,23 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _check_robots() -> int:
-    """``vservo list robots --check``: load every robot and say which are usable arms."""
-    from vservo.experiments.starter import arm_status
-    from vservo.model.robot import available_robots
+    """``vservo list robots --check``: which robots ``vservo init NAME`` gives a running
+    starter for (cached per example-robot-data version: :func:`check_robots`)."""
+    from vservo.reports.catalog import check_robots
 
-    names = [n for group in available_robots().values() for n in group]
-    sys.stderr.write(f"vservo: loading {len(names)} robots (1-2 min)...\n")
-    usable = 0
-    for name in names:
-        ok, detail = arm_status(name)
-        usable += ok
-        detail = detail if len(detail) <= 90 else detail[:87] + "..."
-        sys.stdout.write(f"  {'usable' if ok else '   –  '} {name:<28} {detail}\n")
-        sys.stdout.flush()
+    def progress(i: int, total: int, name: str) -> None:
+        sys.stderr.write(f"\rvservo: checking {i}/{total}: {name:<28}")
+        sys.stderr.flush()
+
+    results = check_robots(progress)
+    sys.stderr.write("\r" + " " * 60 + "\r")
+    for r in results:
+        mark = "usable" if r["usable"] else "   –  "
+        sys.stdout.write(f"  {mark} {r['name']:<28} {r['detail']}\n")
+    usable = sum(r["usable"] for r in results)
     sys.stdout.write(
-        f"{usable} of {len(names)} can be servoed as fixed-base chains (a free-flyer root "
-        "locked where there is one): vservo init NAME writes a starter\n"
+        f"{usable} of {len(results)} usable: vservo init NAME writes a starter whose first "
+        "seconds run and converge (a free-flyer root, grippers and joints off the chain locked)\n"
     )
     return 0
 

@@ -34,6 +34,7 @@ from vservo.model.camera import (
     look_at_rotation,
     rotation_from_sequence,
 )
+from vservo.model.erd_loaders import loader_problem
 from vservo.model.features import FEATURE_MODELS, square_corners
 from vservo.model.mounts import WORLD_FRAME, CameraMount, TargetMount
 from vservo.model.reference import ConstantFeatures, SumOfSines
@@ -242,6 +243,9 @@ def load_robot(sec: Section) -> Robot:
         raise sec.error("package_dirs", f"expected a list of folders, got {package_dirs!r}")
     here = Path(sec.file).parent if Path(sec.file).is_file() else Path(".")
     package_dirs = [str(here / d) if not Path(d).is_absolute() else d for d in package_dirs]
+    problem = loader_problem(source)
+    if problem:
+        raise sec.error("source", problem)
     try:
         return Robot.load(source, frame, offset, locked, lock_cfg, package_dirs)
     except RobotError as exc:

@@ -4,11 +4,14 @@ Writing a new scene by hand means choosing a configuration, a camera that sees t
 reference that starts at the first image, priors, and gains that suit the arm's inertia. For
 an example-robot-data name or a URDF, :func:`starter_config` chooses each from the model:
 
-* **joints**: a free-flyer root is locked (a fixed base), and so are gripper joints (names with
-  ``finger``, ``gripper`` or ``jaw``); continuous joints on the arm are refused (vservo needs
-  ``nq == nv``);
+* **joints**: the chain to an end effector (:func:`arm_chain`): the tool or hand frame at
+  the end of the longest serial chain, never a sensor frame; a free-flyer root, gripper
+  joints (names with ``finger``, ``gripper`` or ``jaw``), massless joints and every joint off
+  that chain are locked; a chain of fewer than 3 joints, or with continuous joints (vservo
+  needs ``nq == nv``), is refused naming every such joint and both ways out;
 * **q0**: the most dexterous of 400 seeded random configurations within the joint limits
-  (largest smallest singular value of the target's 3×n Jacobian, away from the limits);
+  (largest smallest singular value of the target's 3×n Jacobian, away from the limits) among
+  those whose gravity torque is within :data:`HOLD_FRACTION` of the URDF effort limits;
 * **camera**: 1.43 m from the target at q0, on the side away from the base and above it,
   looking at it (``look_at: target``); fα = 600 px, a 640×480 image, a 2 cm sphere — the image
   scale of the shipped UR5 scene (area ≈ 220 px²), for which the kinematic gains are tuned;
@@ -16,9 +19,12 @@ an example-robot-data name or a URDF, :func:`starter_config` chooses each from t
   area, slow (0.3-0.5 rad/s);
 * **priors by meaning**: the camera turned 30° about the world axis (0.3, 1, 0.2), focal
   10 % long, β from the known radius; the inertial parameters 1.25 × the nominal model's;
-* **dynamic gains** per joint from the nominal mass matrix at q0:
-  ``K_D,i = clip(M_ii / 0.05 s, 0.5, 200)`` N·m·s/rad (a uniform gain copied from a heavy arm
-  makes a light wrist's σ dynamics stiff).
+* **dynamic loop**: base parameters, or the full ones when the base selection cannot decide
+  on this model (the YAML says why); ``K_D,i = M_ii(q0) / 0.05 s`` scaled down to keep
+  ``λ_max(M⁻¹ K_D) ≤ 150 1/s`` (:func:`damping_gains`), ``gamma_d`` scaled down to keep the
+  adaptation loop ≤ 150 1/s (:func:`adaptation_gain`): a uniform gain copied from a heavy arm
+  makes a light wrist stiff (so101: 452,804 evaluations for 20 s; now ≤ 30,000 on every arm
+  ``vservo init`` accepts).
 
 The result is YAML text with comments; a test runs it for every arm the test suite knows.
 """
@@ -26,56 +32,266 @@ The result is YAML text with comments; a test runs it for every arm the test sui
 from __future__ import annotations
 
 import math
+import re
+import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from vservo.model.robot import Robot, RobotError
+from vservo.model.basis import BasisError
+from vservo.model.dynamic_regressors import BaseParameters, FullInertial
+from vservo.model.erd_loaders import loader_problem
+from vservo.model.robot import Robot, RobotError, _did_you_mean
 
-__all__ = ["arm_status", "starter_config"]
+__all__ = ["ArmChain", "arm_chain", "arm_status", "starter_config"]
 
 CAMERA_DISTANCE = 1.43  # m: with fα = 600 px and r = 2 cm, a ≈ 220 px² (the UR5 scene)
 GRIPPER_WORDS = ("finger", "gripper", "jaw")
+SENSOR_WORDS = (
+    "imu", "camera", "sonar", "range", "laser", "lidar", "sensor", "optical", "rgb", "depth",
+    "kinect", "gps", "gyro", "accel",
+)  # fmt: skip
+"""A frame whose name contains one of these is never chosen as the end effector."""
+TOOL_WORDS = ("tool", "tcp", "ee", "effector", "hand", "gripper", "grasp", "flange", "tip")
+"""Name tokens (``_``-separated, prefixes) that mark a frame as a tool or hand frame."""
 
 
-def _joints_to_lock(source: str, package_dirs: list[str]) -> list[str]:
-    model, _, _ = Robot._load_model(source, package_dirs)
-    locked = []
+@dataclass(frozen=True)
+class ArmChain:
+    """The serial chain a starter servos, read from the model before any reduction.
+
+    Attributes
+    ----------
+    frame : str
+        The end effector: the target frame.
+    joints : list of str
+        The movable joints from the root to ``frame`` (what the starter servos).
+    locked : list of str
+        Every other joint: a free-flyer root, gripper joints, joints off the chain.
+    candidates : list of tuple[str, int]
+        End-effector frames of every chain, ``(frame, number of joints)``, longest first.
+    """
+
+    frame: str
+    joints: list[str]
+    locked: list[str]
+    candidates: list[tuple[str, int]]
+
+
+def _tokens(name: str) -> list[str]:
+    return [t for t in re.split(r"[^a-z0-9]+", name.lower()) if t]
+
+
+def _is_tool(name: str) -> bool:
+    return any(t.startswith(w) for t in _tokens(name) for w in TOOL_WORDS)
+
+
+def _is_sensor(name: str) -> bool:
+    return any(w in name.lower() for w in SENSOR_WORDS)
+
+
+def _tip_frame(model: pin.Model, joint: int, unique: set[str]) -> str | None:
+    """The end-effector frame carried by ``joint``: the last tool/hand frame on it, else its
+    last frame; never a sensor frame nor a frame whose name is not unique."""
+    frames = [
+        f.name
+        for f in model.frames
+        if f.parentJoint == joint
+        and f.type != pin.FrameType.JOINT
+        and f.name in unique
+        and not _is_sensor(f.name)
+    ]
+    tools = [name for name in frames if _is_tool(name)]
+    return (tools or frames or [None])[-1]
+
+
+def arm_chain(source: str, target_frame: str | None = None) -> ArmChain:
+    """The chain to servo on ``source``: the longest serial chain and its end effector.
+
+    A free-flyer root, gripper joints (names with ``finger``, ``gripper`` or ``jaw``) and
+    joints that carry no mass are locked first. The end effector is the tool or hand frame
+    (:data:`TOOL_WORDS`) at the end of the longest remaining chain of movable joints (ties: the
+    first in the model), else the last frame there, never a sensor frame
+    (:data:`SENSOR_WORDS`); ``target_frame`` overrides it. Every joint off the chain to the
+    end effector is locked too (at its neutral value).
+
+    Raises
+    ------
+    RobotError
+        The robot cannot be loaded, ``target_frame`` does not exist, the chain has fewer than
+        3 joints, or a joint on it is continuous (each is named, with the two ways out).
+    """
+    problem = loader_problem(source)
+    if problem:
+        raise RobotError(problem)
+    model, _, _ = Robot._load_model(source, [])
+    names = list(model.names)
+    counts: dict[str, int] = {}
+    for f in model.frames:
+        counts[f.name] = counts.get(f.name, 0) + 1
+    unique = {name for name, count in counts.items() if count == 1}
+    carried = [model.inertias[j].mass for j in range(model.njoints)]
+    for jid in range(model.njoints - 1, 0, -1):
+        carried[model.parents[jid]] += carried[jid]
+    fixed = [
+        jid
+        for jid in range(1, model.njoints)
+        if model.joints[jid].shortname() == "JointModelFreeFlyer"
+        or any(w in names[jid].lower() for w in GRIPPER_WORDS)
+        or carried[jid] <= 1e-9  # moves no mass (a massless finger): nothing to servo
+    ]
+    depth = [0] * model.njoints
     for jid in range(1, model.njoints):
-        joint, name = model.joints[jid], model.names[jid]
-        if joint.shortname() == "JointModelFreeFlyer" or any(
-            w in name.lower() for w in GRIPPER_WORDS
-        ):
-            locked.append(name)
-        elif joint.nq != joint.nv:
-            raise RobotError(
-                f"robot {source!r}: joint {name!r} ({joint.shortname()}) is continuous; vservo "
-                "needs revolute joints with limits on the arm (edit the URDF)",
-            )
-    return locked
+        depth[jid] = depth[model.parents[jid]] + (jid not in fixed)
+    has_movable_child = [False] * model.njoints
+    for jid in range(model.njoints - 1, 0, -1):
+        if jid not in fixed or has_movable_child[jid]:
+            has_movable_child[model.parents[jid]] = True
+    leaves = [j for j in range(1, model.njoints) if j not in fixed and not has_movable_child[j]]
+    candidates = []
+    for leaf in sorted(leaves, key=lambda j: (-depth[j], j)):
+        frame = _tip_frame(model, leaf, unique)
+        if frame is not None:
+            candidates.append((frame, depth[leaf]))
+    if target_frame is None:
+        if not candidates:
+            raise RobotError(f"robot {source!r}: no movable joint carries a frame to servo")
+        target_frame = candidates[0][0]
+    elif target_frame not in unique:
+        frames = sorted(f.name for f in model.frames if f.name in unique and f.name != "universe")
+        raise RobotError(
+            f"robot {source!r} has no frame {target_frame!r} (or several of that name)."
+            f"{_did_you_mean(target_frame, frames)} Frames: {', '.join(frames)}",
+            key="target_frame",
+        )
+    tip = model.frames[model.getFrameId(target_frame)].parentJoint
+    chain = [j for j in list(model.supports[tip])[1:] if j not in fixed]
+    if len(chain) < 3:
+        raise RobotError(
+            f"robot {source!r}: the chain to {target_frame!r} has {len(chain)} movable joint(s) "
+            f"({', '.join(names[j] for j in chain) or 'none'}); three image features need at "
+            "least 3",
+            key="target_frame" if target_frame else "source",
+        )
+    continuous = [j for j in chain if model.joints[j].nq != model.joints[j].nv]
+    if continuous:
+        listed = ", ".join(f"{names[j]!r} ({model.joints[j].shortname()})" for j in continuous)
+        raise RobotError(
+            f"robot {source!r}: joint(s) {listed} on the chain to {target_frame!r} are "
+            "continuous (nq = 2, nv = 1), and vservo integrates q as a vector (nq == nv): in "
+            'the URDF make each type="revolute" with <limit lower="-3.14159" '
+            'upper="3.14159" effort=... velocity=.../>, or lock them (robot.locked_joints: '
+            f"[{', '.join(names[j] for j in continuous)}], held at 0)"
+        )
+    on_chain = set(chain)
+    locked = [names[j] for j in range(1, model.njoints) if j not in on_chain]
+    return ArmChain(target_frame, [names[j] for j in chain], locked, candidates)
 
 
 def arm_status(source: str) -> tuple[bool, str]:
-    """Whether ``source`` is an arm vservo can servo, and how: ``(usable, detail)``.
+    """Whether ``vservo init source`` gives a starter that runs: ``(usable, detail)``.
 
-    Usable: after locking a free-flyer root and gripper joints (as :func:`starter_config`
-    does), a model with at least 3 joints, all with ``nq == nv``, that Pinocchio can reduce.
+    Usable: :func:`arm_chain` finds a chain of at least 3 joints without a continuous one,
+    :func:`starter_config` writes a starter, and the starter, run as written (20 s
+    simulated, ≤ 30,000 evaluations: about a second), reaches its end and converges (window
+    RMS errors within :mod:`vservo.simulation.metrics`' thresholds) — what ``vservo init
+    NAME && vservo run`` gives. The detail says which step failed and why.
     """
+    from vservo.experiments.config import _parse_text
+    from vservo.experiments.experiment import experiment_from_dict
+
+    label = f"<starter of {source}>"
     try:
-        locked = _joints_to_lock(source, [])
-        robot = Robot.load(source, locked_joints=locked)
+        chain = arm_chain(source)
+        summary = experiment_from_dict(_parse_text(starter_config(source), label), label)
+        summary = summary.run().summary
     except (RobotError, ValueError, RuntimeError) as exc:
-        return False, str(exc).split(": ", 1)[-1][:120]
-    if robot.n < 3:
-        return False, f"{robot.n} movable joint(s): three image features need at least 3"
-    detail = f"{robot.n} joints"
-    if locked:
-        detail += f", locking {', '.join(locked)}"
+        return False, str(exc).removeprefix(f"robot {source!r}: ")
+    if summary["stop_reason"] is not None:
+        return False, f"the starter stops: {summary['stop_reason']}"
+    if not summary["converged"]:
+        return False, (
+            f"the starter does not converge (RMS |e_xy| {summary['rms_exy_window']:.3g} px, "
+            f"|e_a| {summary['rms_ea_window']:.3g} px² over its last {summary['window']:g} s)"
+        )
+    detail = f"{len(chain.joints)} joints to {chain.frame}"
+    if chain.locked:
+        detail += f", locking {len(chain.locked)}: {', '.join(chain.locked)}"
     return True, detail
 
 
-def _dexterous_q0(robot: Robot, samples: int = 400, seed: int = 0) -> np.ndarray:
+DAMPING_TIME = 0.05  # s
+DAMPING_RATE_MAX = 150.0  # 1/s
+K_D_MAX = 200.0  # N m s/rad
+K_D_RULE = f"M_ii(q0) / {DAMPING_TIME:g} s, at most {K_D_MAX:g}"
+
+
+def damping_gains(M: np.ndarray) -> tuple[np.ndarray, float]:
+    """Slotine-Li's ``K_D`` per joint from the mass matrix at q0, and its fastest rate.
+
+    ``K_D,i = c · min(M_ii / τ, K_D_MAX)`` [N·m·s/rad] with ``τ`` = :data:`DAMPING_TIME`: each
+    joint's σ decays in about τ, whatever the arm's size (a uniform gain, or a floor, copied
+    from a heavy arm makes a light wrist stiff). The σ dynamics ``M σ̇ = −K_D σ`` decay at the
+    generalized eigenvalues of ``(K_D, M)``; through the off-diagonal terms of ``M`` the
+    largest, ``λ_max(M⁻¹ K_D)``, can be far above ``1/τ`` (the SO-101 at 1/τ = 20 1/s: 331
+    1/s), and the adaptive integrator's step follows it. So ``c ≤ 1`` scales all gains to keep
+    ``λ_max ≤`` :data:`DAMPING_RATE_MAX`.
+
+    Returns
+    -------
+    K_D : (n,) ndarray
+        The gains [N·m·s/rad].
+    rate : float
+        ``λ_max(M⁻¹ K_D)`` with these gains [1/s].
+    """
+    K = np.minimum(np.diag(M) / DAMPING_TIME, K_D_MAX)
+    L = np.linalg.cholesky(M)  # K x = λ M x  ⇔  (L⁻¹ K L⁻ᵀ) y = λ y
+    rate = float(np.linalg.eigvalsh(np.linalg.solve(L, np.linalg.solve(L, np.diag(K)).T)).max())
+    if rate > DAMPING_RATE_MAX:
+        K, rate = K * (DAMPING_RATE_MAX / rate), DAMPING_RATE_MAX
+    return K, rate
+
+
+GAMMA_D = 0.5
+ADAPTATION_RATE_MAX = 150.0  # 1/s
+
+
+def adaptation_gain(M: np.ndarray, Y_g: np.ndarray) -> tuple[float, float]:
+    """Slotine-Li's scalar ``gamma_d`` for the arm, and the adaptation loop's rate [1/s].
+
+    Near rest the loop ``M σ̇ = Y_g ã``, ``dã/dt = −Γ Y_gᵀ σ`` (``Y_g = Y(q0, 0, 0, 0)``, the
+    gravity regressor) oscillates at ``ω = sqrt(λ_max(M⁻¹ Y_g Γ Y_gᵀ))``: ``Y_g`` has the same
+    size on every arm (gravity times lever arms of order one) but ``M`` scales with the arm,
+    so the UR5's ``Γ = 0.5`` gives 33 1/s on the UR5 and 418 1/s on the SO-101, whose step
+    size then follows it. ``Γ = min(0.5, 0.5 (ω_max / ω_0.5)²)`` keeps ``ω ≤``
+    :data:`ADAPTATION_RATE_MAX`.
+    """
+    omega2 = float(np.linalg.eigvals(np.linalg.solve(M, GAMMA_D * Y_g @ Y_g.T)).real.max())
+    if omega2 <= ADAPTATION_RATE_MAX**2:
+        return GAMMA_D, math.sqrt(max(omega2, 0.0))
+    return GAMMA_D * ADAPTATION_RATE_MAX**2 / omega2, ADAPTATION_RATE_MAX
+
+
+GAMMA_RULE = f"{GAMMA_D:g}, less if the loop is faster than {ADAPTATION_RATE_MAX:g} 1/s"
+HOLD_FRACTION = 0.8
+"""q0 is chosen among configurations whose gravity torque is at most this fraction of every
+finite URDF effort limit (when any of the samples is)."""
+
+
+def _hold_ratio(robot: Robot, q: np.ndarray, data: pin.Data) -> float:
+    """``max_i |g_i(q)| / τ_max,i`` over the joints with a finite, positive effort limit."""
+    limits = np.asarray(robot.model.effortLimit, float)
+    bounded = np.isfinite(limits) & (limits > 0)
+    if not bounded.any():
+        return 0.0
+    g = pin.computeGeneralizedGravity(robot.model, data, q)
+    return float(np.max(np.abs(g[bounded]) / limits[bounded]))
+
+
+def _dexterous_q0(robot: Robot, samples: int = 400, seed: int = 0) -> tuple[np.ndarray, float]:
+    """``(q0, hold ratio)``: the most dexterous sample that can be held (module docs)."""
     model = robot.model
     lo = np.maximum(model.lowerPositionLimit, -math.pi)
     hi = np.minimum(model.upperPositionLimit, math.pi)
@@ -83,14 +299,21 @@ def _dexterous_q0(robot: Robot, samples: int = 400, seed: int = 0) -> np.ndarray
     margin = 0.15 * (hi - lo)
     rng = np.random.default_rng(seed)
     data = robot.new_data()
-    best, best_q = -1.0, None
+    best_key, best_q, best_hold = None, None, 0.0
     for _ in range(samples):
         q = rng.uniform(lo + margin, hi - margin)
         kin = robot.target_kinematics(q, np.zeros(robot.n), data, jacobian=True)
         score = float(np.linalg.svd(kin.J, compute_uv=False)[-1])
-        if score > best:
-            best, best_q = score, q
-    return best_q
+        hold = _hold_ratio(robot, q, data)
+        # holdable samples first (most dexterous); else the one closest to holdable
+        key = (1, score) if hold <= HOLD_FRACTION else (0, -hold)
+        if best_key is None or key > best_key:
+            best_key, best_q, best_hold = key, q, hold
+    return best_q, best_hold
+
+
+def _comment(text: str) -> str:
+    return "\n".join("# " + line for line in textwrap.wrap(text, 94))
 
 
 def _fmt(values) -> str:
@@ -110,29 +333,61 @@ def starter_config(
     RobotError
         The robot cannot be loaded, has a continuous joint on the arm, or no movable joint.
     """
-    locked = _joints_to_lock(source, [])
-    robot = Robot.load(source, target_frame, locked_joints=locked)
-    if robot.n < 3:
-        raise RobotError(
-            f"robot {source!r}: {robot.n} movable joint(s) after locking {locked or 'none'}; "
-            "three image features need at least 3"
-        )
-    q0 = _dexterous_q0(robot)
+    chain = arm_chain(source, target_frame)
+    robot = Robot.load(source, chain.frame, locked_joints=chain.locked)
+    q0, hold = _dexterous_q0(robot)
     p = robot.target_position(q0)
     away = np.array([p[0], p[1], 0.0])
     away = away / np.linalg.norm(away) if np.linalg.norm(away) > 1e-6 else np.array([1.0, 0, 0])
     direction = away + np.array([0.0, 0.0, 0.6])
     camera = p + CAMERA_DISTANCE * direction / np.linalg.norm(direction)
     M = pin.crba(robot.model, robot.new_data(), q0)
-    K_D = np.clip(np.diag(M) / 0.05, 0.5, 200.0)
+    M = np.triu(M) + np.triu(M, 1).T
+    if np.linalg.eigvalsh(M).min() <= 1e-12 * max(1.0, float(np.abs(M).max())):
+        light = [robot.joint_names[i] for i in np.flatnonzero(np.diag(M) <= 1e-9 * M.max())]
+        raise RobotError(
+            f"robot {source!r}: the mass matrix at q0 is singular (joints moving no inertia: "
+            f"{', '.join(light) or 'a combination'}); the dynamic loop needs M(q) > 0: give "
+            "the links masses or --target-frame another chain"
+        )
+    K_D, rate = damping_gains(M)
+    try:
+        model = BaseParameters(robot)
+        regressor = "base"
+        why = "                # the identifiable combinations of the inertial parameters"
+    except BasisError as exc:
+        regressor = "full"
+        why = (
+            "                # not base: its rank decision is ambiguous on this model\n"
+            f"    # ({str(exc).split(': ', 1)[1].split(': rounding')[0]})"
+        )
+        model = FullInertial(robot)
+    zero = np.zeros(robot.n)
+    gamma_d, omega = adaptation_gain(M, model.regressor(q0, zero, zero, zero))
     name = Path(source).stem if source.endswith(".urdf") else source
-    lock = f"\n  locked_joints: {locked}" if locked else ""
-    frame = robot.target_frame
+    lock = "".join(f"\n    - {joint}" for joint in chain.locked)
+    if lock:
+        lock = f"\n  locked_joints:                 # held at 0 (or lock_configuration){lock}"
+    others = [f"{frame} ({count})" for frame, count in chain.candidates if frame != chain.frame]
+    chosen = "your choice" if target_frame else "the end of the longest serial chain"
+    frames = f"target_frame: {chain.frame}, {chosen} ({len(chain.joints)} joints)."
+    if others:
+        frames += f" Other end effectors (joints): {', '.join(others[:8])}; vservo init "
+        frames += "--target-frame F writes a starter for one of them."
+    holding = (
+        f"holding it takes at most {hold:.0%} of the URDF effort limits"
+        if hold > 0
+        else "the URDF gives no effort limits"
+    )
+    header = (
+        f"The indirect adaptive IBVS cascade (camera-only parameterization, {regressor}-parameter "
+        "Slotine-Li). q0 is the most dexterous of 400 seeded random configurations "
+        f"({holding}); the camera sees the target at q0 from {CAMERA_DISTANCE} m; the "
+        f"reference starts at the first image. {frames}"
+    )
     return f"""\
 # A starter experiment for {name}, written by `vservo init {source}`: edit it freely.
-# The indirect adaptive IBVS cascade (camera-only parameterization, base-parameter
-# Slotine-Li). q0 is the most dexterous of 400 seeded random configurations; the camera sees
-# the target at q0 from {CAMERA_DISTANCE} m; the reference starts at the first image.
+{_comment(header)}
 name: {name}_starter
 description: >-
   Indirect adaptive IBVS in cascade with Slotine-Li on {name}; eye-to-hand camera, a prior
@@ -140,7 +395,7 @@ description: >-
 
 robot:
   source: {written_source or source}
-  target_frame: {frame}            # the sphere's centre (target_offset: [x, y, z] moves it){lock}
+  target_frame: {chain.frame}      # the sphere's centre (target_offset: [x, y, z] moves it){lock}
   q0: {_fmt(q0)}
 
 camera:
@@ -177,9 +432,9 @@ dynamic_loop:
   type: slotine_li
   prior: {{from: nominal, scale: 1.25}}
   params:
-    regressor: base
-    K_D: {_fmt(K_D)}   # N m s/rad: M_ii(q0) / 0.05 s, clipped to [0.5, 200]
-    gamma_d: 0.5
+    regressor: {regressor}{why}
+    K_D: {_fmt(K_D)}   # N m s/rad: {K_D_RULE}; λ_max(M^-1 K_D) = {rate:.3g} 1/s
+    gamma_d: {gamma_d:.3g}                 # {GAMMA_RULE}: the adaptation loop at {omega:.3g} 1/s
 
 simulation:
   duration: 20.0

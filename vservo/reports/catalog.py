@@ -16,7 +16,11 @@ from __future__ import annotations
 
 import inspect
 import json
+import os
+import tempfile
 import textwrap
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TextIO
 
 import yaml
@@ -30,7 +34,14 @@ from vservo.model.features import FEATURE_MODELS
 from vservo.model.kinematic_regressors import KINEMATIC_REGRESSORS
 from vservo.model.robot import available_robots
 
-__all__ = ["SECTIONS", "catalog", "controller_info", "format_catalog"]
+__all__ = [
+    "SECTIONS",
+    "catalog",
+    "check_cache_path",
+    "check_robots",
+    "controller_info",
+    "format_catalog",
+]
 
 SECTIONS = ("controllers", "parameterizations", "robots", "configs")
 REQUIRED = "<required>"
@@ -180,3 +191,79 @@ def format_catalog(
             if len(desc) > 62:
                 desc = desc[:59] + "..."
             w(f"  {cfg['name']:<28} {cfg['kind']:<8} {desc}\n")
+
+
+CHECK_FORMAT = 1
+"""Bumped when what ``vservo list robots --check`` records changes (part of the cache key)."""
+
+
+def check_cache_path() -> Path:
+    """Where ``vservo list robots --check`` keeps its answers: one JSON per example-robot-data,
+    Pinocchio and vservo version, in ``$XDG_CACHE_HOME/vservo`` (default ``~/.cache/vservo``)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    import pinocchio as pin
+
+    def installed(name: str) -> str:
+        try:
+            return version(name)
+        except PackageNotFoundError:
+            return "none"
+
+    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "vservo"
+    key = f"erd-{installed('example-robot-data')}_pin-{pin.__version__}"
+    key += f"_vservo-{installed('vservo')}_v{CHECK_FORMAT}"
+    return root / f"robots-check_{key}.json"
+
+
+def check_robots(
+    progress: Callable[[int, int, str], None] | None = None, use_cache: bool = True
+) -> list[dict[str, Any]]:
+    """``[{"name", "usable", "detail"}, ...]`` of every robot name, by
+    :func:`vservo.experiments.starter.arm_status` (which runs each starter briefly).
+
+    Shipped robots are checked every time (they are files of this checkout);
+    example-robot-data's answers are read from :func:`check_cache_path` when it exists and
+    written there otherwise (atomically: a temporary file in the same folder, then renamed, so
+    an interrupted check leaves no half-written cache). ``progress(i, total, name)`` is called
+    before each robot that is checked.
+    """
+    from vservo.experiments.starter import arm_status
+
+    robots = available_robots()
+    path = check_cache_path()
+    cached: dict[str, dict[str, Any]] | None = None
+    if use_cache and path.is_file():
+        try:
+            cached = {r["name"]: r for r in json.loads(path.read_text())}
+        except (OSError, ValueError, KeyError, TypeError):
+            cached = None
+    erd = robots["example-robot-data"]
+    todo = list(robots["shipped"]) + ([] if cached is not None else erd)
+    fresh: dict[str, dict[str, Any]] = {}
+    for i, name in enumerate(todo):
+        if progress is not None:
+            progress(i + 1, len(todo), name)
+        usable, detail = arm_status(name)
+        fresh[name] = {"name": name, "usable": usable, "detail": detail}
+    if cached is None or any(name not in cached for name in erd):
+        cached = {name: fresh[name] for name in erd if name in fresh}
+        if len(cached) == len(erd):
+            _write_atomically(path, json.dumps(list(cached.values()), indent=1))
+    return [fresh[name] for name in robots["shipped"]] + [cached[name] for name in erd]
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """``text`` into ``path`` through a temporary file renamed over it; an unwritable cache
+    folder is not an error (the next check only takes its time again)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError:
+        return
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except OSError:
+        Path(tmp).unlink(missing_ok=True)

@@ -11,11 +11,21 @@ Both sample the solution at requested output times by cubic Hermite interpolatio
 accepted steps (exact at step ends), so recording never shortens a step; both call
 ``on_step(t, x)`` after each accepted step (the runner checks stop conditions there; raising
 :class:`~vservo.controllers.base.StopSimulation` ends integration).
+
+**Step-size collapse.** A stiff closed loop (a light wrist with a gain copied from a heavy
+arm) does not stop an adaptive run: it makes it crawl (the SO-101 with K_D ≥ 0.5: 452,804
+evaluations for 20 s). :class:`EmbeddedRK` counts accepted steps; at every
+:data:`COLLAPSE_BLOCK`-th it compares the time those steps covered with the span, and once
+per :meth:`~EmbeddedRK.integrate` call, when the pace would take more than
+:data:`COLLAPSE_STEPS` steps for the whole span, it warns (:class:`StepSizeWarning`) with its
+:attr:`~EmbeddedRK.stiffness_hint`'s text (the runner's CLI names the fastest mode of the
+dynamic loop there: :func:`vservo.simulation.stability.stiffness_hint`).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,7 +36,28 @@ from vservo.controllers.base import StopSimulation
 from vservo.kernels import compiled as kernels
 from vservo.plugins import Registry
 
-__all__ = ["INTEGRATORS", "RK4", "EmbeddedRK", "IntegrationStats", "Integrator", "make_integrator"]
+__all__ = [
+    "COLLAPSE_BLOCK",
+    "COLLAPSE_STEPS",
+    "INTEGRATORS",
+    "RK4",
+    "EmbeddedRK",
+    "IntegrationStats",
+    "Integrator",
+    "StepSizeWarning",
+    "make_integrator",
+]
+
+COLLAPSE_BLOCK = 1000
+"""Accepted steps between two checks of the adaptive step size."""
+COLLAPSE_STEPS = 20_000
+"""An adaptive run warns when its recent pace would need more steps than this for its span
+(≈ 120,000 evaluations; the starters of ``vservo init`` take ≤ 30,000)."""
+
+
+class StepSizeWarning(RuntimeWarning):
+    """The adaptive step size has collapsed: the closed loop is stiff."""
+
 
 RHS = Callable[[float, np.ndarray], np.ndarray]
 Callback = Callable[[float, np.ndarray], None]
@@ -192,6 +223,12 @@ class EmbeddedRK(Integrator):
         Smallest step [s]: reaching it stops the run ("step size underflow"). The default
         0.1 µs is 2000× below the smallest step of the paper scenario (0.19 ms) and stops a
         diverging stiff run in seconds instead of grinding on with nanosecond steps.
+
+    Attributes
+    ----------
+    stiffness_hint : callable or None
+        ``() -> str | None``, asked once when the steps collapse (module docs): what makes the
+        loop stiff and what to do, appended to the :class:`StepSizeWarning`.
     """
 
     name = "adaptive"
@@ -215,6 +252,7 @@ class EmbeddedRK(Integrator):
         self.h0, self.h_max, self.h_min = h0, h_max, float(h_min)
         self._tab = _TABLEAUS[method]
         self._a_square = self._tab.a_square  # once: the sampled clock integrates every tick
+        self.stiffness_hint: Callable[[], str | None] | None = None
 
     def describe(self) -> str:
         return f"adaptive {self.method} (rtol = {self.rtol:g}, atol = {self.atol:g})"
@@ -258,6 +296,7 @@ class EmbeddedRK(Integrator):
         stats.evaluations += 1
         h = self.h0 or self._initial_step(f, t, x, K[0], span, stats)
         h = min(h, h_max)
+        on_step = self._watch_steps(on_step, t0, span)
         if kernels is None:
             t, h, status = self._loop_reference(
                 f, t, x, K, t_end, sample_times, k, on_sample, on_step, stats, h, h_max
@@ -270,6 +309,35 @@ class EmbeddedRK(Integrator):
             raise StopSimulation(f"non-finite derivative at t = {t:.4f} s")
         if status == _UNDERFLOW:
             raise StopSimulation(f"step size underflow (h = {h:.1e} s) at t = {t:.4f} s")
+
+    def _watch_steps(self, on_step: Callback, t0: float, span: float) -> Callback:
+        """``on_step`` with a step counter that warns once when the steps collapse (module
+        docs): one increment per accepted step, a comparison every :data:`COLLAPSE_BLOCK`."""
+        block_start = [t0]
+        count = [0]
+
+        def watched(t: float, x: np.ndarray) -> None:
+            count[0] += 1
+            if count[0] % COLLAPSE_BLOCK == 0 and block_start[0] is not None:
+                covered = t - block_start[0]
+                block_start[0] = t
+                if covered * COLLAPSE_STEPS < span * COLLAPSE_BLOCK:
+                    block_start[0] = None  # once per run
+                    self._warn_collapse(t, covered / COLLAPSE_BLOCK, span)
+            on_step(t, x)
+
+        return watched
+
+    def _warn_collapse(self, t: float, h_mean: float, span: float) -> None:
+        hint = self.stiffness_hint() if self.stiffness_hint is not None else None
+        warnings.warn(
+            f"the adaptive step size has collapsed to a mean {h_mean:.2g} s over the last "
+            f"{COLLAPSE_BLOCK} steps (t = {t:.3g} s): at that pace the {span:g} s run takes "
+            f"≈ {(len(self._tab.c) - 1) * span / h_mean:,.0f} evaluations; the closed loop is stiff"
+            + (f": {hint}" if hint else ""),
+            StepSizeWarning,
+            stacklevel=2,
+        )
 
     def _loop_compiled(self, f, t, x, K, t_end, samples, k, on_sample, on_step, stats, h, h_max):
         """:meth:`_loop_reference` in C (``_kernels.erk_integrate``): the same steps, to
