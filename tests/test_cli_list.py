@@ -86,3 +86,60 @@ def test_a_reader_that_stops_early_gets_no_traceback() -> None:
     proc.wait(timeout=60)
     assert "Traceback" not in stderr and "BrokenPipe" not in stderr, stderr
     assert proc.returncode == 0
+
+
+def test_check_shows_progress_reads_its_cache_and_keeps_reasons_whole(tmp_path):
+    """``list robots --check`` reads example-robot-data's answers from the per-version cache
+    (it took 129-153 s every time), shows progress on stderr, and prints reasons uncut."""
+    import os
+
+    from vservo.model.robot import available_robots
+    from vservo.reports.catalog import check_cache_path
+
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path)}
+    code = "from vservo.reports.catalog import check_cache_path; print(check_cache_path())"
+    path = Path(
+        subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+        ).stdout.strip()
+    )
+    assert path.parent == tmp_path / "vservo" and "erd-" in path.name
+    assert check_cache_path().name == path.name  # one key per installed versions
+    long = "a reason of 300 characters " + "x" * 273
+    cached = [
+        {"name": name, "usable": False, "detail": long}
+        for name in available_robots()["example-robot-data"]
+    ]
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(cached))
+    proc = subprocess.run(
+        [SCRIPT, "list", "robots", "--check"], env=env, capture_output=True, text=True,
+        timeout=300, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "checking 1/1: paper_3r" in proc.stderr  # only the shipped robot is run
+    assert re.search(r"usable paper_3r +3 joints to ", proc.stdout)
+    assert f"ur5{' ' * 25} {long}\n" in proc.stdout  # whole, from the cache
+    assert f"1 of {len(cached) + 1} usable" in proc.stdout
+
+
+def test_check_writes_its_cache_atomically(tmp_path, monkeypatch):
+    from vservo.reports import catalog
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(
+        catalog, "available_robots", lambda: {"shipped": [], "example-robot-data": ["a", "b"]}
+    )
+    calls: list[str] = []
+
+    def status(name: str) -> tuple[bool, str]:
+        calls.append(name)
+        return name == "a", f"status of {name}"
+
+    monkeypatch.setattr("vservo.experiments.starter.arm_status", status)
+    seen: list[tuple[int, int, str]] = []
+    first = catalog.check_robots(lambda *p: seen.append(p))
+    assert seen == [(1, 2, "a"), (2, 2, "b")] and calls == ["a", "b"]
+    assert [r["usable"] for r in first] == [True, False]
+    assert [p.name for p in (tmp_path / "vservo").iterdir()] == [catalog.check_cache_path().name]
+    assert catalog.check_robots() == first and calls == ["a", "b"]  # read, not checked again

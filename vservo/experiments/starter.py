@@ -49,6 +49,8 @@ __all__ = ["ArmChain", "arm_chain", "arm_status", "starter_config"]
 
 CAMERA_DISTANCE = 1.43  # m: with fα = 600 px and r = 2 cm, a ≈ 220 px² (the UR5 scene)
 GRIPPER_WORDS = ("finger", "gripper", "jaw")
+DIGIT_WORDS = ("thumb", "index", "middle", "ring", "pinky", "little")
+"""Name tokens of a hand's finger joints, locked like gripper joints (a tiny finger is stiff)."""
 SENSOR_WORDS = (
     "imu", "camera", "sonar", "range", "laser", "lidar", "sensor", "optical", "rgb", "depth",
     "kinect", "gps", "gyro", "accel",
@@ -107,14 +109,30 @@ def _tip_frame(model: pin.Model, joint: int, unique: set[str]) -> str | None:
     return (tools or frames or [None])[-1]
 
 
+def _is_gripper(joint: str) -> bool:
+    lower = joint.lower()
+    return any(w in lower for w in GRIPPER_WORDS) or any(
+        t.startswith(w) for t in _tokens(joint) for w in DIGIT_WORDS
+    )
+
+
+def _depths(model: pin.Model, fixed: set[int]) -> list[int]:
+    """Number of movable joints (not in ``fixed``) from the root to each joint, itself included."""
+    depth = [0] * model.njoints
+    for jid in range(1, model.njoints):
+        depth[jid] = depth[model.parents[jid]] + (jid not in fixed)
+    return depth
+
+
 def arm_chain(source: str, target_frame: str | None = None) -> ArmChain:
     """The chain to servo on ``source``: the longest serial chain and its end effector.
 
-    A free-flyer root, gripper joints (names with ``finger``, ``gripper`` or ``jaw``) and
-    joints that carry no mass are locked first. The end effector is the tool or hand frame
-    (:data:`TOOL_WORDS`) at the end of the longest remaining chain of movable joints (ties: the
-    first in the model), else the last frame there, never a sensor frame
-    (:data:`SENSOR_WORDS`); ``target_frame`` overrides it. Every joint off the chain to the
+    A free-flyer root, gripper and finger joints (names with ``finger``, ``gripper`` or
+    ``jaw``, or a token :data:`DIGIT_WORDS`) and joints that carry no mass are locked first
+    (all but the last kind are kept when that leaves no chain of 3 joints: ``finger_edu``).
+    The end effector is the tool or hand frame (:data:`TOOL_WORDS`) at the end of the longest
+    remaining chain of movable joints (ties: the first in the model), else the last frame
+    there, never a sensor frame (:data:`SENSOR_WORDS`); ``target_frame`` overrides it. Every joint off the chain to the
     end effector is locked too (at its neutral value).
 
     Raises
@@ -135,16 +153,16 @@ def arm_chain(source: str, target_frame: str | None = None) -> ArmChain:
     carried = [model.inertias[j].mass for j in range(model.njoints)]
     for jid in range(model.njoints - 1, 0, -1):
         carried[model.parents[jid]] += carried[jid]
-    fixed = [
-        jid
-        for jid in range(1, model.njoints)
-        if model.joints[jid].shortname() == "JointModelFreeFlyer"
-        or any(w in names[jid].lower() for w in GRIPPER_WORDS)
-        or carried[jid] <= 1e-9  # moves no mass (a massless finger): nothing to servo
+    root = [
+        j for j in range(1, model.njoints) if model.joints[j].shortname() == "JointModelFreeFlyer"
     ]
-    depth = [0] * model.njoints
-    for jid in range(1, model.njoints):
-        depth[jid] = depth[model.parents[jid]] + (jid not in fixed)
+    massless = [j for j in range(1, model.njoints) if carried[j] <= 1e-9]  # nothing to servo
+    grippers = [j for j in range(1, model.njoints) if _is_gripper(names[j])]
+    fixed = set(root + massless + grippers)
+    depth = _depths(model, fixed)
+    if max(depth) < 3:  # a robot that is all "finger" (finger_edu): servo its fingers
+        fixed = set(root + massless)
+        depth = _depths(model, fixed)
     has_movable_child = [False] * model.njoints
     for jid in range(model.njoints - 1, 0, -1):
         if jid not in fixed or has_movable_child[jid]:
