@@ -512,7 +512,7 @@ def test_the_starting_step_is_hairers_rule_with_numpys_rms_to_the_bit(n):
 # -------------------------------------------------------------------- step-size collapse
 def stiff(t: float, x: np.ndarray) -> np.ndarray:
     """A slow oscillator beside a mode at −10⁴ 1/s: stability, not accuracy, sets the step
-    (≈ 3e-4 s, against the 5e-4 s of 20,000 steps over 10 s)."""
+    (≈ 3e-4 s, below COLLAPSE_STEP = 1 ms)."""
     return np.array([x[1], -x[0], x[0] - 1e4 * x[2]])
 
 

@@ -16,7 +16,13 @@ from vservo.experiments.config import _parse_text
 from vservo.experiments.experiment import experiment_from_dict
 from vservo.experiments.starter import starter_config
 from vservo.simulation.integrators import make_integrator
-from vservo.simulation.stability import RK4_REAL_AXIS, rk4_hint, rk4_limit
+from vservo.simulation.stability import (
+    RK4_REAL_AXIS,
+    fastest_mode,
+    rk4_hint,
+    rk4_limit,
+    stiffness_hint,
+)
 
 
 def test_the_limit_is_the_largest_eigenvalue_of_m_inverse_k_d():
@@ -52,3 +58,27 @@ def test_a_light_wrist_at_1_ms_is_named_as_the_cause(tmp_path: Path):
     assert proc.returncode == 1
     assert proc.stderr.startswith("vservo: warning: RK4 at dt = 1 ms is unstable")
     assert "likely cause" in proc.stdout and "integrator: adaptive" in proc.stdout
+
+
+def test_an_adaptive_run_that_crawls_names_the_mode_and_its_joint(tmp_path: Path):
+    """The same xArm7 with the adaptive integrator does not blow up: it crawls (46 µs steps).
+    ``vservo run`` says so during the run, naming λ_max(M⁻¹ K_D) and the joint."""
+    data = _parse_text(starter_config("xarm7"), "<xarm7>")
+    data["dynamic_loop"]["params"]["K_D"] = 10.0
+    data["simulation"].update(duration=0.2)
+    exp = experiment_from_dict(data, "<xarm7>")
+    lam, joint = fastest_mode(exp)
+    assert lam == pytest.approx(rk4_limit(exp)[0])
+    name = exp.nominal.joint_names[joint]
+    hint = stiffness_hint(exp)
+    assert f"λ_max(M(q0)^-1 K_D) = {lam:.3g} 1/s, mostly joint {name!r}" in hint
+    config = tmp_path / "xarm7.yaml"
+    config.write_text(yaml.safe_dump(data, sort_keys=False))
+    script = Path(sys.executable).parent / "vservo"
+    proc = subprocess.run(
+        [str(script), "run", str(config), "--out", str(tmp_path / "out"), "--quiet"],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "vservo: warning: the adaptive step size has collapsed" in proc.stderr
+    assert hint in proc.stderr and proc.stderr.count("collapsed") == 1

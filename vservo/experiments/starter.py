@@ -132,8 +132,8 @@ def arm_chain(source: str, target_frame: str | None = None) -> ArmChain:
     (all but the last kind are kept when that leaves no chain of 3 joints: ``finger_edu``).
     The end effector is the tool or hand frame (:data:`TOOL_WORDS`) at the end of the longest
     remaining chain of movable joints (ties: the first in the model), else the last frame
-    there, never a sensor frame (:data:`SENSOR_WORDS`); ``target_frame`` overrides it. Every joint off the chain to the
-    end effector is locked too (at its neutral value).
+    there, never a sensor frame (:data:`SENSOR_WORDS`); ``target_frame`` overrides it. Every
+    joint off the chain to the end effector is locked too (at its neutral value).
 
     Raises
     ------

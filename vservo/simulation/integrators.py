@@ -15,9 +15,9 @@ accepted steps (exact at step ends), so recording never shortens a step; both ca
 **Step-size collapse.** A stiff closed loop (a light wrist with a gain copied from a heavy
 arm) does not stop an adaptive run: it makes it crawl (the SO-101 with K_D ≥ 0.5: 452,804
 evaluations for 20 s). :class:`EmbeddedRK` counts accepted steps; at every
-:data:`COLLAPSE_BLOCK`-th it compares the time those steps covered with the span, and once
-per :meth:`~EmbeddedRK.integrate` call, when the pace would take more than
-:data:`COLLAPSE_STEPS` steps for the whole span, it warns (:class:`StepSizeWarning`) with its
+:data:`COLLAPSE_BLOCK`-th it compares the time those steps covered with
+:data:`COLLAPSE_STEP`, and once per :meth:`~EmbeddedRK.integrate` call, when their mean is
+below it, it warns (:class:`StepSizeWarning`) with its
 :attr:`~EmbeddedRK.stiffness_hint`'s text (the runner's CLI names the fastest mode of the
 dynamic loop there: :func:`vservo.simulation.stability.stiffness_hint`).
 """
@@ -38,7 +38,7 @@ from vservo.plugins import Registry
 
 __all__ = [
     "COLLAPSE_BLOCK",
-    "COLLAPSE_STEPS",
+    "COLLAPSE_STEP",
     "INTEGRATORS",
     "RK4",
     "EmbeddedRK",
@@ -50,9 +50,10 @@ __all__ = [
 
 COLLAPSE_BLOCK = 1000
 """Accepted steps between two checks of the adaptive step size."""
-COLLAPSE_STEPS = 20_000
-"""An adaptive run warns when its recent pace would need more steps than this for its span
-(≈ 120,000 evaluations; the starters of ``vservo init`` take ≤ 30,000)."""
+COLLAPSE_STEP = 1e-3  # s
+"""An adaptive run warns when its steps average less than this over a block: dopri5 then
+takes more than 6,000 evaluations per simulated second (a starter of ``vservo init`` takes
+≤ 1,500; the shipped scenes' blocks all average more)."""
 
 
 class StepSizeWarning(RuntimeWarning):
@@ -321,7 +322,7 @@ class EmbeddedRK(Integrator):
             if count[0] % COLLAPSE_BLOCK == 0 and block_start[0] is not None:
                 covered = t - block_start[0]
                 block_start[0] = t
-                if covered * COLLAPSE_STEPS < span * COLLAPSE_BLOCK:
+                if covered < COLLAPSE_STEP * COLLAPSE_BLOCK:
                     block_start[0] = None  # once per run
                     self._warn_collapse(t, covered / COLLAPSE_BLOCK, span)
             on_step(t, x)
