@@ -174,8 +174,14 @@ def arm_chain(source: str, target_frame: str | None = None) -> ArmChain:
         if frame is not None:
             candidates.append((frame, depth[leaf]))
     if target_frame is None:
+        if not leaves:
+            raise RobotError(f"robot {source!r}: no movable joint (a free-flyer root is locked)")
         if not candidates:
-            raise RobotError(f"robot {source!r}: no movable joint carries a frame to servo")
+            twice = sorted(name for name, count in counts.items() if count > 1)
+            raise RobotError(
+                f"robot {source!r}: no movable joint carries a frame of a unique name to servo"
+                + (f" (frames named more than once: {', '.join(twice)})" if twice else "")
+            )
         target_frame = candidates[0][0]
     elif target_frame not in unique:
         frames = sorted(f.name for f in model.frames if f.name in unique and f.name != "universe")
