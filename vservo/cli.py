@@ -564,7 +564,8 @@ def _list_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--check",
         action="store_true",
-        help="load every robot and mark the usable arms (fixed base or lockable to one)",
+        help="mark the robots whose vservo init starter runs and converges (cached per "
+        "example-robot-data version in $XDG_CACHE_HOME/vservo)",
     )
     parser.set_defaults(func=_cmd_list)
 
@@ -578,7 +579,10 @@ def _inspect_arguments(parser: argparse.ArgumentParser) -> None:
 def _init_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("robot", help="example-robot-data name, shipped robot or URDF path")
     parser.add_argument("--out", default="experiment.yaml", help="YAML to write")
-    parser.add_argument("--target-frame", help="frame carrying the sphere (default: the last)")
+    parser.add_argument(
+        "--target-frame",
+        help="frame carrying the sphere (default: the tool/hand frame of the longest chain)",
+    )
     parser.add_argument("--force", action="store_true", help="overwrite --out")
     parser.set_defaults(func=_cmd_init)
 
