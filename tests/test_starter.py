@@ -174,3 +174,17 @@ def test_run_refuses_a_config_naming_ur3(tmp_path: Path):
     assert proc.returncode == 2
     assert "robot.source" in proc.stderr and "UR5Loader" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_init_says_when_its_starter_does_not_run(tmp_path: Path):
+    """TIAGo's starter stops (step size underflow at 0.32 s): init writes it for editing,
+    but exits 1 and says why instead of presenting it as a working starter."""
+    script = Path(sys.executable).parent / "vservo"
+    out = tmp_path / "tiago.yaml"
+    proc = subprocess.run(
+        [str(script), "init", "tiago_no_hand", "--out", str(out)], capture_output=True,
+        text=True, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 1 and out.is_file()
+    assert "does not run as written: the starter stops: step size underflow" in proc.stderr
+    assert "its first run converges" not in proc.stdout

@@ -347,7 +347,7 @@ def _check_robots() -> int:
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
-    from vservo.experiments.starter import starter_config
+    from vservo.experiments.starter import first_run_problem, starter_config
     from vservo.model.robot import RobotError
 
     out = Path(args.out)
@@ -364,8 +364,17 @@ def _cmd_init(args: argparse.Namespace) -> int:
         out.write_text(text)
     except OSError as exc:
         raise ConfigError(f"--out {out}: cannot write: {exc.strerror}") from None
+    sys.stdout.write(f"wrote {out}: a starter experiment for {args.robot}\n")
+    if not args.no_check:
+        problem = first_run_problem(text, str(out))
+        if problem:
+            sys.stderr.write(
+                f"vservo: warning: {out} does not run as written: {problem}; edit its gains "
+                "or q0, or try vservo init --target-frame (vservo list robots --check)\n"
+            )
+            return 1
+        sys.stdout.write("  its first run converges (checked: 20 s simulated)\n")
     sys.stdout.write(
-        f"wrote {out}: a starter experiment for {args.robot}\n"
         f"  vservo inspect {out}    # what it starts from\n"
         f"  vservo run {out} --plot # run it (≈ 20 s simulated)\n"
     )
@@ -584,6 +593,11 @@ def _init_arguments(parser: argparse.ArgumentParser) -> None:
         help="frame carrying the sphere (default: the tool/hand frame of the longest chain)",
     )
     parser.add_argument("--force", action="store_true", help="overwrite --out")
+    parser.add_argument(
+        "--no-check",
+        action="store_true",
+        help="do not run the starter once (exit 1 when that run stops or does not converge)",
+    )
     parser.set_defaults(func=_cmd_init)
 
 

@@ -45,7 +45,7 @@ from vservo.model.dynamic_regressors import BaseParameters, FullInertial
 from vservo.model.erd_loaders import loader_problem
 from vservo.model.robot import Robot, RobotError, _did_you_mean
 
-__all__ = ["ArmChain", "arm_chain", "arm_status", "starter_config"]
+__all__ = ["ArmChain", "arm_chain", "arm_status", "first_run_problem", "starter_config"]
 
 CAMERA_DISTANCE = 1.43  # m: with fα = 600 px and r = 2 cm, a ≈ 220 px² (the UR5 scene)
 GRIPPER_WORDS = ("finger", "gripper", "jaw")
@@ -214,32 +214,40 @@ def arm_chain(source: str, target_frame: str | None = None) -> ArmChain:
     return ArmChain(target_frame, [names[j] for j in chain], locked, candidates)
 
 
+def first_run_problem(text: str, label: str) -> str | None:
+    """Run a starter's YAML ``text`` as written; why it is not a working starter (it stops, or
+    does not converge: window RMS errors above :mod:`vservo.simulation.metrics`' thresholds),
+    or None when it converges."""
+    from vservo.experiments.config import _parse_text
+    from vservo.experiments.experiment import experiment_from_dict
+
+    summary = experiment_from_dict(_parse_text(text, label), label).run().summary
+    if summary["stop_reason"] is not None:
+        return f"the starter stops: {summary['stop_reason']}"
+    if not summary["converged"]:
+        return (
+            f"the starter does not converge (RMS |e_xy| {summary['rms_exy_window']:.3g} px, "
+            f"|e_a| {summary['rms_ea_window']:.3g} px² over its last {summary['window']:g} s)"
+        )
+    return None
+
+
 def arm_status(source: str) -> tuple[bool, str]:
     """Whether ``vservo init source`` gives a starter that runs: ``(usable, detail)``.
 
     Usable: :func:`arm_chain` finds a chain of at least 3 joints without a continuous one,
     :func:`starter_config` writes a starter, and the starter, run as written (20 s
-    simulated, ≤ 30,000 evaluations: about a second), reaches its end and converges (window
-    RMS errors within :mod:`vservo.simulation.metrics`' thresholds) — what ``vservo init
-    NAME && vservo run`` gives. The detail says which step failed and why.
+    simulated, ≤ 30,000 evaluations: about a second), reaches its end and converges
+    (:func:`first_run_problem`) — what ``vservo init NAME && vservo run`` gives. The detail
+    says which step failed and why.
     """
-    from vservo.experiments.config import _parse_text
-    from vservo.experiments.experiment import experiment_from_dict
-
-    label = f"<starter of {source}>"
     try:
         chain = arm_chain(source)
-        summary = experiment_from_dict(_parse_text(starter_config(source), label), label)
-        summary = summary.run().summary
+        problem = first_run_problem(starter_config(source), f"<starter of {source}>")
     except (RobotError, ValueError, RuntimeError) as exc:
         return False, str(exc).removeprefix(f"robot {source!r}: ")
-    if summary["stop_reason"] is not None:
-        return False, f"the starter stops: {summary['stop_reason']}"
-    if not summary["converged"]:
-        return False, (
-            f"the starter does not converge (RMS |e_xy| {summary['rms_exy_window']:.3g} px, "
-            f"|e_a| {summary['rms_ea_window']:.3g} px² over its last {summary['window']:g} s)"
-        )
+    if problem:
+        return False, problem
     detail = f"{len(chain.joints)} joints to {chain.frame}"
     if chain.locked:
         detail += f", locking {len(chain.locked)}: {', '.join(chain.locked)}"
