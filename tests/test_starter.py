@@ -188,3 +188,32 @@ def test_init_says_when_its_starter_does_not_run(tmp_path: Path):
     assert proc.returncode == 1 and out.is_file()
     assert "does not run as written: the starter stops: step size underflow" in proc.stderr
     assert "its first run converges" not in proc.stdout
+
+
+def test_the_gains_follow_the_arms_inertia():
+    """The SO-101 (M_ii from 4e-5 to 0.02 kg m²): the old K_D >= 0.5 floor and gamma_d = 0.5
+    made its σ and adaptation loops run at 12,505 and 418 1/s (452,804 evaluations for 20 s);
+    the UR5 keeps M_ii / 0.05 s and 0.5 (its loops at 48 and 33 1/s)."""
+    import pinocchio as pin
+
+    from vservo.experiments import starter
+    from vservo.model.dynamic_regressors import BaseParameters
+
+    for name, scaled in (("so101", True), ("ur5", False)):
+        chain = arm_chain(name)
+        robot = Robot.load(name, chain.frame, locked_joints=chain.locked)
+        q0 = np.array(load_yaml_text(starter_config(name))["robot"]["q0"])
+        M = pin.crba(robot.model, robot.new_data(), q0)
+        M = np.triu(M) + np.triu(M, 1).T
+        K, rate = starter.damping_gains(M)
+        assert rate == pytest.approx(np.linalg.eigvals(np.linalg.solve(M, np.diag(K))).real.max())
+        assert rate <= starter.DAMPING_RATE_MAX * (1 + 1e-12)
+        ratio = K / np.minimum(np.diag(M) / starter.DAMPING_TIME, starter.K_D_MAX)
+        np.testing.assert_allclose(ratio, ratio[0])  # one scale for all joints
+        assert (ratio[0] < 1) == scaled
+        zero = np.zeros(robot.n)
+        Y_g = BaseParameters(robot).regressor(q0, zero, zero, zero)
+        gamma, omega = starter.adaptation_gain(M, Y_g)
+        w2 = np.linalg.eigvals(np.linalg.solve(M, gamma * Y_g @ Y_g.T)).real.max()
+        assert np.sqrt(w2) == pytest.approx(omega) and omega <= starter.ADAPTATION_RATE_MAX + 1e-9
+        assert (gamma < starter.GAMMA_D) == scaled

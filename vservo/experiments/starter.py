@@ -258,6 +258,7 @@ DAMPING_TIME = 0.05  # s
 DAMPING_RATE_MAX = 150.0  # 1/s
 K_D_MAX = 200.0  # N m s/rad
 K_D_RULE = f"M_ii(q0) / {DAMPING_TIME:g} s, at most {K_D_MAX:g}"
+GAMMA_RULE = "the UR5's 0.5, less on a lighter arm"
 
 
 def damping_gains(M: np.ndarray) -> tuple[np.ndarray, float]:
@@ -306,7 +307,6 @@ def adaptation_gain(M: np.ndarray, Y_g: np.ndarray) -> tuple[float, float]:
     return GAMMA_D * ADAPTATION_RATE_MAX**2 / omega2, ADAPTATION_RATE_MAX
 
 
-GAMMA_RULE = f"{GAMMA_D:g}, less if the loop is faster than {ADAPTATION_RATE_MAX:g} 1/s"
 HOLD_FRACTION = 0.8
 """q0 is chosen among configurations whose gravity torque is at most this fraction of every
 finite URDF effort limit (when any of the samples is)."""
@@ -383,6 +383,11 @@ def starter_config(
             "the links masses or --target-frame another chain"
         )
     K_D, rate = damping_gains(M)
+    rule = K_D_RULE
+    if rate >= DAMPING_RATE_MAX:
+        rule += f", scaled to keep λ_max(M^-1 K_D) <= {DAMPING_RATE_MAX:g} 1/s"
+    else:
+        rule += f"; λ_max(M^-1 K_D) = {rate:.3g} 1/s"
     try:
         model = BaseParameters(robot)
         regressor = "base"
@@ -396,6 +401,7 @@ def starter_config(
         model = FullInertial(robot)
     zero = np.zeros(robot.n)
     gamma_d, omega = adaptation_gain(M, model.regressor(q0, zero, zero, zero))
+    adaptation = f"the adaptation loop at {omega:.3g} 1/s (at most {ADAPTATION_RATE_MAX:g})"
     name = Path(source).stem if source.endswith(".urdf") else source
     lock = "".join(f"\n    - {joint}" for joint in chain.locked)
     if lock:
@@ -465,8 +471,8 @@ dynamic_loop:
   prior: {{from: nominal, scale: 1.25}}
   params:
     regressor: {regressor}{why}
-    K_D: {_fmt(K_D)}   # N m s/rad: {K_D_RULE}; λ_max(M^-1 K_D) = {rate:.3g} 1/s
-    gamma_d: {gamma_d:.3g}                 # {GAMMA_RULE}: the adaptation loop at {omega:.3g} 1/s
+    K_D: {_fmt(K_D)}   # N m s/rad: {rule}
+    gamma_d: {gamma_d:.3g}   # {GAMMA_RULE}: {adaptation}
 
 simulation:
   duration: 20.0
