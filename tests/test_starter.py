@@ -102,6 +102,8 @@ def test_an_ambiguous_base_gives_a_full_starter_that_says_why(tmp_path: Path):
     q0 = np.array(load_yaml_text(text)["robot"]["q0"])
     g = robot.gravity(q0)
     assert np.all(np.abs(g) <= 0.8 * robot.model.effortLimit)  # was 12-15 N m on joint2 (9)
+    summary = experiment_from_dict(load_yaml_text(text), str(urdf)).run().summary
+    assert summary["converged"] and summary["over_effort_limit"] == {}
 
 
 def _bravo_revolute() -> str:
