@@ -173,6 +173,7 @@ def arm_chain(source: str, target_frame: str | None = None) -> ArmChain:
         frame = _tip_frame(model, leaf, unique)
         if frame is not None:
             candidates.append((frame, depth[leaf]))
+    key = "source" if target_frame is None else "target_frame"
     if target_frame is None:
         if not leaves:
             raise RobotError(f"robot {source!r}: no movable joint (a free-flyer root is locked)")
@@ -197,7 +198,7 @@ def arm_chain(source: str, target_frame: str | None = None) -> ArmChain:
             f"robot {source!r}: the chain to {target_frame!r} has {len(chain)} movable joint(s) "
             f"({', '.join(names[j] for j in chain) or 'none'}); three image features need at "
             "least 3",
-            key="target_frame" if target_frame else "source",
+            key=key,
         )
     continuous = [j for j in chain if model.joints[j].nq != model.joints[j].nv]
     if continuous:
