@@ -340,8 +340,9 @@ def _check_robots() -> int:
         sys.stdout.write(f"  {mark} {r['name']:<28} {r['detail']}\n")
     usable = sum(r["usable"] for r in results)
     sys.stdout.write(
-        f"{usable} of {len(results)} usable: vservo init NAME writes a starter whose first "
-        "seconds run and converge (a free-flyer root, grippers and joints off the chain locked)\n"
+        f"{usable} of {len(results)} usable: vservo init NAME writes a starter that runs and "
+        "converges as written (20 s simulated; a free-flyer root, grippers and the joints off "
+        "the chain locked)\n"
     )
     return 0
 
