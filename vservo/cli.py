@@ -23,12 +23,14 @@ one line). ``compare`` exits 1 when a variant failed, ``sweep`` when every run f
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TextIO
@@ -190,16 +192,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_into(args: argparse.Namespace, exp, out: Path) -> int:
-    from vservo.simulation.stability import rk4_hint
+    from vservo.simulation.integrators import EmbeddedRK
+    from vservo.simulation.stability import rk4_hint, stiffness_hint
 
     err = sys.stderr
+    if isinstance(exp.integrator, EmbeddedRK):
+        exp.integrator.stiffness_hint = functools.partial(stiffness_hint, exp)
     hint = rk4_hint(exp)
     if hint:
         err.write(f"vservo: warning: {hint}\n")
     if not args.quiet:
         err.write(f"vservo: {exp.name} — {exp.duration:g} s with {exp.integrator.describe()}\n")
     progress = None if args.quiet else Progress(err, exp.name)
-    result = exp.run(progress)
+    with warnings.catch_warnings():
+        warnings.showwarning = lambda message, *_, **__: err.write(
+            f"\nvservo: warning: {message}\n"
+        )
+        result = exp.run(progress)
     if progress is not None:
         progress.close()
     if result.stop_reason and hint:
@@ -375,28 +384,30 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def _check_robots() -> int:
-    """``vservo list robots --check``: load every robot and say which are usable arms."""
-    from vservo.experiments.starter import arm_status
-    from vservo.model.robot import available_robots
+    """``vservo list robots --check``: which robots ``vservo init NAME`` gives a running
+    starter for (cached per example-robot-data version: :func:`check_robots`)."""
+    from vservo.reports.catalog import check_robots
 
-    names = [n for group in available_robots().values() for n in group]
-    sys.stderr.write(f"vservo: loading {len(names)} robots (1-2 min)...\n")
-    usable = 0
-    for name in names:
-        ok, detail = arm_status(name)
-        usable += ok
-        detail = detail if len(detail) <= 90 else detail[:87] + "..."
-        sys.stdout.write(f"  {'usable' if ok else '   –  '} {name:<28} {detail}\n")
-        sys.stdout.flush()
+    def progress(i: int, total: int, name: str) -> None:
+        sys.stderr.write(f"\rvservo: checking {i}/{total}: {name:<28}")
+        sys.stderr.flush()
+
+    results = check_robots(progress)
+    sys.stderr.write("\r" + " " * 60 + "\r")
+    for r in results:
+        mark = "usable" if r["usable"] else "   –  "
+        sys.stdout.write(f"  {mark} {r['name']:<28} {r['detail']}\n")
+    usable = sum(r["usable"] for r in results)
     sys.stdout.write(
-        f"{usable} of {len(names)} can be servoed as fixed-base chains (a free-flyer root "
-        "locked where there is one): vservo init NAME writes a starter\n"
+        f"{usable} of {len(results)} usable: vservo init NAME writes a starter that runs and "
+        "converges as written (20 s simulated; a free-flyer root, grippers and the joints off "
+        "the chain locked)\n"
     )
     return 0
 
 
 def _cmd_init(args: argparse.Namespace) -> int:
-    from vservo.experiments.starter import starter_config
+    from vservo.experiments.starter import first_run_problem, starter_config
     from vservo.model.robot import RobotError
 
     out = Path(args.out)
@@ -413,8 +424,17 @@ def _cmd_init(args: argparse.Namespace) -> int:
         write_atomic(out, text)
     except FileError as exc:
         raise ConfigError(f"--out {exc}") from None
+    sys.stdout.write(f"wrote {out}: a starter experiment for {args.robot}\n")
+    if not args.no_check:
+        problem = first_run_problem(text, str(out))
+        if problem:
+            sys.stderr.write(
+                f"vservo: warning: {out} does not run as written: {problem}; edit its gains "
+                "or q0, or try vservo init --target-frame (vservo list robots --check)\n"
+            )
+            return 1
+        sys.stdout.write("  its first run converges (checked: 20 s simulated)\n")
     sys.stdout.write(
-        f"wrote {out}: a starter experiment for {args.robot}\n"
         f"  vservo inspect {out}    # what it starts from\n"
         f"  vservo run {out} --plot # run it (≈ 20 s simulated)\n"
     )
@@ -623,7 +643,8 @@ def _list_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--check",
         action="store_true",
-        help="load every robot and mark the usable arms (fixed base or lockable to one)",
+        help="mark the robots whose vservo init starter runs and converges (cached per "
+        "example-robot-data version in $XDG_CACHE_HOME/vservo)",
     )
     parser.set_defaults(func=_cmd_list)
 
@@ -637,8 +658,16 @@ def _inspect_arguments(parser: argparse.ArgumentParser) -> None:
 def _init_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("robot", help="example-robot-data name, shipped robot or URDF path")
     parser.add_argument("--out", default="experiment.yaml", help="YAML to write")
-    parser.add_argument("--target-frame", help="frame carrying the sphere (default: the last)")
+    parser.add_argument(
+        "--target-frame",
+        help="frame carrying the sphere (default: the tool/hand frame of the longest chain)",
+    )
     parser.add_argument("--force", action="store_true", help="overwrite --out")
+    parser.add_argument(
+        "--no-check",
+        action="store_true",
+        help="do not run the starter once (exit 1 when that run stops or does not converge)",
+    )
     parser.set_defaults(func=_cmd_init)
 
 
