@@ -1,4 +1,4 @@
-"""vservo.simulation.stability: RK4's step limit for the σ dynamics, a warning before, a hint
+"""vservo.experiments.stability: RK4's step limit for the σ dynamics, a warning before, a hint
 after."""
 
 from __future__ import annotations
@@ -14,15 +14,15 @@ import yaml
 from vservo import load_experiment
 from vservo.experiments.config import _parse_text
 from vservo.experiments.experiment import experiment_from_dict
-from vservo.experiments.starter import starter_config
-from vservo.simulation.integrators import make_integrator
-from vservo.simulation.stability import (
+from vservo.experiments.stability import (
     RK4_REAL_AXIS,
     fastest_mode,
     rk4_hint,
     rk4_limit,
     stiffness_hint,
 )
+from vservo.experiments.starter import starter_config
+from vservo.simulation.integrators import make_integrator
 
 
 def test_the_limit_is_the_largest_eigenvalue_of_m_inverse_k_d():

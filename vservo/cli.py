@@ -192,8 +192,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run_into(args: argparse.Namespace, exp, out: Path) -> int:
+    from vservo.experiments.stability import rk4_hint, stiffness_hint
     from vservo.simulation.integrators import EmbeddedRK
-    from vservo.simulation.stability import rk4_hint, stiffness_hint
 
     err = sys.stderr
     if isinstance(exp.integrator, EmbeddedRK):

@@ -5,6 +5,8 @@
 * :mod:`~vservo.experiments.compare`, :mod:`~vservo.experiments.sweep`,
   :mod:`~vservo.experiments.cluster` — comparisons, parameter sweeps, their Dask client;
 * :mod:`~vservo.experiments.robustness` — the 1e-6 perturbation check of a scenario;
+* :mod:`~vservo.experiments.stability` — an experiment's step-size checks (RK4's limit, a
+  stiff adaptive run's hint);
 * :mod:`~vservo.experiments.output`, :mod:`~vservo.experiments.starter` — result folders and a
   starter config for any arm.
 

@@ -9,6 +9,6 @@
 * :mod:`~vservo.simulation.integrators`, :mod:`~vservo.simulation.compiled` — RK4 and the
   adaptive Runge-Kutta, and the compiled right-hand side;
 * :mod:`~vservo.simulation.recording`, :mod:`~vservo.simulation.results`,
-  :mod:`~vservo.simulation.metrics`, :mod:`~vservo.simulation.stability` — what a run keeps,
-  its summary, and the RK4 step check.
+  :mod:`~vservo.simulation.metrics` — what a run keeps and its summary (the step-size checks
+  of an experiment are :mod:`vservo.experiments.stability`).
 """

@@ -19,7 +19,7 @@ evaluations for 20 s). :class:`EmbeddedRK` counts accepted steps; at every
 :data:`COLLAPSE_STEP`, and once per :meth:`~EmbeddedRK.integrate` call, when their mean is
 below it, it warns (:class:`StepSizeWarning`) with its
 :attr:`~EmbeddedRK.stiffness_hint`'s text (the runner's CLI names the fastest mode of the
-dynamic loop there: :func:`vservo.simulation.stability.stiffness_hint`).
+dynamic loop there: :func:`vservo.experiments.stability.stiffness_hint`).
 """
 
 from __future__ import annotations
