@@ -19,9 +19,9 @@ import time
 from pathlib import Path
 
 import pytest
-from vservo.experiments.shipped import shipped_folder
 
 from vservo.experiments import config
+from vservo.shipped import shipped_folder
 
 HOSTILE = Path(__file__).parent / "data" / "hostile"
 MEMORY_CAP = 3 << 30
