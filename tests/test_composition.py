@@ -46,7 +46,7 @@ PAPER = _paper_configs()
 BUILTIN_KINEMATIC = sorted(
     n for n, c in available("kinematic").items() if c.__module__.startswith("vservo.")
 )
-POINT_LOOPS = [k for k in BUILTIN_KINEMATIC if resolve("kinematic", k).features == "points"]
+POINT_LOOPS = [k for k in BUILTIN_KINEMATIC if resolve("kinematic", k).consumes("points")]
 POINT_SCENE = "ur5_eye_to_hand_points.yaml"
 POINT_PARAMS = {  # the adaptive loop needs its prior camera (world -> camera, eye-to-hand)
     "adaptive_point_ibvs": {
