@@ -7,13 +7,9 @@
  * tests/test_kernels.py checks this kernel against it to 1e-9. Arrays are passed through the
  * buffer protocol (C-contiguous float64), so no numpy headers are needed to build it.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "_kernels.h" /* limits (MAXN, MAXP, ...) and the buffer converters */
 #include <math.h>
-#include <string.h>
 
-#define MAXN 64   /* joints */
-#define MAXP 256  /* estimated parameters p + q */
 #define CAMERA_ONLY 64  /* flags bit: the tensors are given as J and J_dot (camera_only_fill) */
 #define CAMERA_ANGLE 128  /* flags bit: the paper 3R's camera-angle structure (par[20..42]) */
 #define NPAR 43  /* par: 20 loop parameters, then 23 of the camera-angle structure */
@@ -363,16 +359,18 @@ static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
     Py_buffer bx, bbp, bbz, bbpd, bbzd, bpxy, bpd, bpdd, bpddd, bv, bpar, bgam, bout;
     double a, a_dot;
     int n, p, q, flags;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*ddy*y*y*y*y*y*w*iiii", &bx, &bbp, &bbz, &bbpd,
-                          &bbzd, &bpxy, &a, &a_dot, &bpd, &bpdd, &bpddd, &bv, &bpar, &bgam,
-                          &bout, &n, &p, &q, &flags))
+    if (!PyArg_ParseTuple(args, "O&O&O&O&O&O&ddO&O&O&O&O&O&O&iiii", KIN(bx), KIN(bbp), KIN(bbz),
+                          KIN(bbpd), KIN(bbzd), KIN(bpxy), &a, &a_dot, KIN(bpd), KIN(bpdd),
+                          KIN(bpddd), KIN(bv), KIN(bpar), KIN(bgam), KOUT(bout), &n, &p, &q,
+                          &flags))
         return NULL;
     PyObject *result = NULL;
     int m = p + q;
     Py_ssize_t d = sizeof(double);
     double T[24 * MAXN];
     const double *Bp, *Bz, *Bpd, *Bzd;
-    if (n < 3 || n > MAXN || p < 0 || q < 0 || m > MAXP || bx.len != (2 + m) * d ||
+    if (n < 3 || n > MAXN || p < 0 || q < 0 || p > MAXP || q > MAXP || m > MAXP ||
+        bx.len != (2 + m) * d ||
         !resolve_tensors(&bbp, &bbz, &bbpd, &bbzd, n, p, q, flags, T, &Bp, &Bz, &Bpd, &Bzd) ||
         bpxy.len != 2 * d || bpd.len != 3 * d || bpdd.len != 3 * d ||
         bpddd.len != 3 * d || bv.len != n * d || bpar.len != NPAR * d ||
@@ -392,11 +390,7 @@ static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
     result = Py_BuildValue("(Odiid)", singular ? Py_True : Py_False, ratio, proj[0], proj[1],
                            angle);
 done:
-    PyBuffer_Release(&bx); PyBuffer_Release(&bbp); PyBuffer_Release(&bbz);
-    PyBuffer_Release(&bbpd); PyBuffer_Release(&bbzd); PyBuffer_Release(&bpxy);
-    PyBuffer_Release(&bpd); PyBuffer_Release(&bpdd); PyBuffer_Release(&bpddd);
-    PyBuffer_Release(&bv); PyBuffer_Release(&bpar); PyBuffer_Release(&bgam);
-    PyBuffer_Release(&bout);
+    RELEASE(&bx, &bbp, &bbz, &bbpd, &bbzd, &bpxy, &bpd, &bpdd, &bpddd, &bv, &bpar, &bgam, &bout);
     return result;
 }
 
@@ -426,7 +420,7 @@ static void paper3r_fill(const double *q, const double *w, double m, double *o) 
 static PyObject *paper3r_tensors(PyObject *self, PyObject *args) {
     Py_buffer bq, bv, bout;
     double m;
-    if (!PyArg_ParseTuple(args, "y*y*dw*", &bq, &bv, &m, &bout)) return NULL;
+    if (!PyArg_ParseTuple(args, "O&O&dO&", KIN(bq), KIN(bv), &m, KOUT(bout))) return NULL;
     PyObject *result = NULL;
     if (bq.len != 3 * sizeof(double) || bv.len != 3 * sizeof(double) ||
         bout.len != 60 * sizeof(double)) {
@@ -437,7 +431,7 @@ static PyObject *paper3r_tensors(PyObject *self, PyObject *args) {
     Py_INCREF(Py_None);
     result = Py_None;
 done:
-    PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bout);
+    RELEASE(&bq, &bv, &bout);
     return result;
 }
 
@@ -459,23 +453,34 @@ static void sines_fill(double t, const double *terms, Py_ssize_t k, const double
     }
 }
 
+/* whether terms (k rows [feature, A, w, phi]) name only the features 0, 1 and 2: the index
+ * sines_fill writes through (a NaN, a fraction or any other number is refused, not cast) */
+static int sines_valid(const double *terms, Py_ssize_t k) {
+    for (Py_ssize_t i = 0; i < k; i++) {
+        double j = terms[4 * i];
+        if (!(j == 0.0 || j == 1.0 || j == 2.0)) return 0;
+    }
+    return 1;
+}
+
 /* sum_of_sines(t, terms, offset, out): p_d, p_d_dot, p_d_ddot (out: 9) of
  * offset + sum_k A_k sin(w_k t + phi_k) per feature; terms: rows [feature, A, w, phi] */
 static PyObject *sum_of_sines(PyObject *self, PyObject *args) {
     Py_buffer bterms, boff, bout;
     double t;
-    if (!PyArg_ParseTuple(args, "dy*y*w*", &t, &bterms, &boff, &bout)) return NULL;
+    if (!PyArg_ParseTuple(args, "dO&O&O&", &t, KIN(bterms), KIN(boff), KOUT(bout))) return NULL;
     PyObject *result = NULL;
     if (bterms.len % (4 * sizeof(double)) != 0 || boff.len != 3 * sizeof(double) ||
-        bout.len != 9 * sizeof(double)) {
-        PyErr_SetString(PyExc_ValueError, "sum_of_sines: terms (k, 4), offset (3), out (9)");
+        bout.len != 9 * sizeof(double) || !sines_valid(bterms.buf, COUNT(bterms) / 4)) {
+        PyErr_SetString(PyExc_ValueError,
+                        "sum_of_sines: terms (k, 4) with features 0, 1, 2; offset (3), out (9)");
         goto done;
     }
     sines_fill(t, bterms.buf, bterms.len / (4 * (Py_ssize_t)sizeof(double)), boff.buf, bout.buf);
     Py_INCREF(Py_None);
     result = Py_None;
 done:
-    PyBuffer_Release(&bterms); PyBuffer_Release(&boff); PyBuffer_Release(&bout);
+    RELEASE(&bterms, &boff, &bout);
     return result;
 }
 
@@ -503,7 +508,9 @@ static void paper3r_dyn_fill(const double *q, const double *vv, const double *w,
  * layout of Paper3RDynamics.regressor_reference */
 static PyObject *paper3r_dynamic(PyObject *self, PyObject *args) {
     Py_buffer bq, bv, bw, bb, bout;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*w*", &bq, &bv, &bw, &bb, &bout)) return NULL;
+    if (!PyArg_ParseTuple(args, "O&O&O&O&O&", KIN(bq), KIN(bv), KIN(bw), KIN(bb),
+                          KOUT(bout)))
+        return NULL;
     PyObject *result = NULL;
     Py_ssize_t d3 = 3 * sizeof(double);
     if (bq.len != d3 || bv.len != d3 || bw.len != d3 || bb.len != d3 ||
@@ -515,8 +522,7 @@ static PyObject *paper3r_dynamic(PyObject *self, PyObject *args) {
     Py_INCREF(Py_None);
     result = Py_None;
 done:
-    PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bw);
-    PyBuffer_Release(&bb); PyBuffer_Release(&bout);
+    RELEASE(&bq, &bv, &bw, &bb, &bout);
     return result;
 }
 
@@ -587,10 +593,11 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     Py_buffer bbp = {0}, bbz = {0}, bbpd = {0}, bbzd = {0}; /* optional: empty when omitted */
     double t, beta, paper_sign;
     int n, p, q, flags;
-    if (!PyArg_ParseTuple(args, "y*dy*y*y*y*w*iiiidy*y*y*w*dy*y*y*y*w*|y*y*y*y*", &bcam, &beta,
-                          &bterms, &boff, &bpar, &bgam, &bout, &n, &p, &q, &flags, &paper_sign,
-                          &brot, &bmot, &barm, &bpd, &t, &bx, &bq, &bv, &bp, &bxd, &bbp, &bbz,
-                          &bbpd, &bbzd))
+    if (!PyArg_ParseTuple(args, "O&dO&O&O&O&O&iiiidO&O&O&O&dO&O&O&O&O&|O&O&O&O&", KIN(bcam), &beta,
+                          KIN(bterms), KIN(boff), KIN(bpar), KIN(bgam), KOUT(bout), &n, &p, &q,
+                          &flags, &paper_sign, KIN(brot), KIN(bmot), KIN(barm), KOUT(bpd), &t,
+                          KIN(bx), KIN(bq), KIN(bv), KIN(bp), KOUT(bxd), KIN(bbp), KIN(bbz),
+                          KIN(bbpd), KIN(bbzd)))
         return NULL;
     PyObject *result = NULL;
     int m = p + q;
@@ -598,11 +605,13 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     int paper = paper_sign != 0.0;
     double T[24 * MAXN];
     const double *Bp, *Bz, *Bpd, *Bzd;
-    if (n < 3 || n > MAXN || m > MAXP || bx.len != (2 + m) * d || bq.len != n * d ||
+    if (n < 3 || n > MAXN || p < 0 || q < 0 || p > MAXP || q > MAXP || m > MAXP ||
+        bx.len != (2 + m) * d || bq.len != n * d ||
         bv.len != n * d || bp.len != 3 * d || bpd.len != 3 * d || bcam.len != 16 * d ||
         ((brot.len || bmot.len || barm.len) &&
          (brot.len != 9 * d || bmot.len != 6 * d || barm.len != 3 * d)) ||
-        bterms.len % (4 * d) != 0 || boff.len != 3 * d || bpar.len != NPAR * d ||
+        bterms.len % (4 * d) != 0 || !sines_valid(bterms.buf, COUNT(bterms) / 4) ||
+        boff.len != 3 * d || bpar.len != NPAR * d ||
         ((flags & CAMERA_ANGLE) && (p != 4 || q != 2)) ||
         bgam.len != m * m * d || bout.len != (5 * n + 17 + m) * d ||
         (bxd.len != 0 && bxd.len < (2 * n + 2 + m) * d) ||
@@ -654,12 +663,8 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
     }
     result = Py_BuildValue("(idiid)", singular, ratio, proj[0], proj[1], angle);
 done:
-    PyBuffer_Release(&bx); PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bp);
-    PyBuffer_Release(&bpd); PyBuffer_Release(&bcam); PyBuffer_Release(&bterms);
-    PyBuffer_Release(&boff); PyBuffer_Release(&bbp); PyBuffer_Release(&bbz);
-    PyBuffer_Release(&bbpd); PyBuffer_Release(&bbzd); PyBuffer_Release(&bpar);
-    PyBuffer_Release(&bgam); PyBuffer_Release(&bout); PyBuffer_Release(&bxd);
-    PyBuffer_Release(&brot); PyBuffer_Release(&bmot); PyBuffer_Release(&barm);
+    RELEASE(&bx, &bq, &bv, &bp, &bpd, &bcam, &bterms, &boff, &bbp, &bbz, &bbpd, &bbzd, &bpar, &bgam,
+            &bout, &bxd, &brot, &bmot, &barm);
     return result;
 }
 
@@ -719,8 +724,9 @@ static PyObject *mrac_ibvs(PyObject *self, PyObject *args) {
     Py_buffer bx, bJ, bJd, bp, bpd, bpdd, bpddd, bpar, bG1, bG2, bout;
     double a, a_dot;
     int n;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*ddy*y*y*y*y*y*w*i", &bx, &bJ, &bJd, &bp, &a, &a_dot,
-                          &bpd, &bpdd, &bpddd, &bpar, &bG1, &bG2, &bout, &n))
+    if (!PyArg_ParseTuple(args, "O&O&O&O&ddO&O&O&O&O&O&O&i", KIN(bx), KIN(bJ), KIN(bJd), KIN(bp),
+                          &a, &a_dot, KIN(bpd), KIN(bpdd), KIN(bpddd), KIN(bpar), KIN(bG1),
+                          KIN(bG2), KOUT(bout), &n))
         return NULL;
     PyObject *result = NULL;
     Py_ssize_t d = sizeof(double);
@@ -793,10 +799,7 @@ static PyObject *mrac_ibvs(PyObject *self, PyObject *args) {
     out[2 * n + 13] = fy - py;
     result = Py_BuildValue("(id)", !ok, ratio);
 done:
-    PyBuffer_Release(&bx); PyBuffer_Release(&bJ); PyBuffer_Release(&bJd); PyBuffer_Release(&bp);
-    PyBuffer_Release(&bpd); PyBuffer_Release(&bpdd); PyBuffer_Release(&bpddd);
-    PyBuffer_Release(&bpar); PyBuffer_Release(&bG1); PyBuffer_Release(&bG2);
-    PyBuffer_Release(&bout);
+    RELEASE(&bx, &bJ, &bJd, &bp, &bpd, &bpdd, &bpddd, &bpar, &bG1, &bG2, &bout);
     return result;
 }
 
@@ -833,8 +836,9 @@ static PyObject *calibrated_ibvs(PyObject *self, PyObject *args) {
     Py_buffer bJ, bJd, bv, bp, bpd, bpdd, bpddd, bM, bK, bpar, bout;
     double a, a_dot;
     int mode, n;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*ddy*y*y*y*y*y*iw*i", &bJ, &bJd, &bv, &bp, &a, &a_dot,
-                          &bpd, &bpdd, &bpddd, &bM, &bK, &bpar, &mode, &bout, &n))
+    if (!PyArg_ParseTuple(args, "O&O&O&O&ddO&O&O&O&O&O&iO&i", KIN(bJ), KIN(bJd), KIN(bv), KIN(bp),
+                          &a, &a_dot, KIN(bpd), KIN(bpdd), KIN(bpddd), KIN(bM), KIN(bK), KIN(bpar),
+                          &mode, KOUT(bout), &n))
         return NULL;
     PyObject *result = NULL;
     Py_ssize_t d = sizeof(double);
@@ -893,10 +897,7 @@ static PyObject *calibrated_ibvs(PyObject *self, PyObject *args) {
     double ratio = right_inverse_and_rate(L, Ld, nu, nud, n, par[2], out, out + n, &ok);
     result = Py_BuildValue("(id)", !ok, ratio);
 done:
-    PyBuffer_Release(&bJ); PyBuffer_Release(&bJd); PyBuffer_Release(&bv); PyBuffer_Release(&bp);
-    PyBuffer_Release(&bpd); PyBuffer_Release(&bpdd); PyBuffer_Release(&bpddd);
-    PyBuffer_Release(&bM); PyBuffer_Release(&bK); PyBuffer_Release(&bpar);
-    PyBuffer_Release(&bout);
+    RELEASE(&bJ, &bJd, &bv, &bp, &bpd, &bpdd, &bpddd, &bM, &bK, &bpar, &bout);
     return result;
 }
 
@@ -904,7 +905,7 @@ done:
  * (vservo.kernels.all_finite: the per-step and per-tick checks of states and commands) */
 static PyObject *all_finite(PyObject *self, PyObject *args) {
     Py_buffer ba, bb;
-    if (!PyArg_ParseTuple(args, "y*y*", &ba, &bb)) return NULL;
+    if (!PyArg_ParseTuple(args, "O&O&", KIN(ba), KIN(bb))) return NULL;
     PyObject *result = NULL;
     Py_ssize_t d = sizeof(double);
     if (ba.len % d != 0 || bb.len % d != 0) {
@@ -917,7 +918,7 @@ static PyObject *all_finite(PyObject *self, PyObject *args) {
     for (Py_ssize_t i = 0; ok && i < bb.len / d; i++) ok = isfinite(b[i]);
     result = PyBool_FromLong(ok);
 done:
-    PyBuffer_Release(&ba); PyBuffer_Release(&bb);
+    RELEASE(&ba, &bb);
     return result;
 }
 
@@ -928,7 +929,7 @@ done:
  * raises the stop with its reason, or accepts a centroid exactly on the border). */
 static PyObject *in_view(PyObject *self, PyObject *args) {
     Py_buffer bx, bp, bcam, bb;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*", &bx, &bp, &bcam, &bb)) return NULL;
+    if (!PyArg_ParseTuple(args, "O&O&O&O&", KIN(bx), KIN(bp), KIN(bcam), KIN(bb))) return NULL;
     PyObject *result = NULL;
     Py_ssize_t d = sizeof(double);
     if (bx.len % d != 0 || bp.len != 3 * d || bcam.len != 16 * d ||
@@ -950,7 +951,7 @@ static PyObject *in_view(PyObject *self, PyObject *args) {
     }
     result = PyBool_FromLong(ok);
 done:
-    PyBuffer_Release(&bx); PyBuffer_Release(&bp); PyBuffer_Release(&bcam); PyBuffer_Release(&bb);
+    RELEASE(&bx, &bp, &bcam, &bb);
     return result;
 }
 
@@ -962,8 +963,8 @@ done:
  * the arguments a caller can bind once come first */
 static PyObject *slotine_li(PyObject *self, PyObject *args) {
     Py_buffer bg, b0, bc, ba, bs, bK, bG, bt, bad;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*w*y*y*y*w*", &bc, &bs, &bK, &bG, &bt, &bg, &b0, &ba,
-                          &bad))
+    if (!PyArg_ParseTuple(args, "O&O&O&O&O&O&O&O&O&", KINDEX(bc), KIN(bs), KIN(bK), KIN(bG),
+                          KOUT(bt), KIN(bg), KIN(b0), KIN(ba), KOUT(bad)))
         return NULL;
     PyObject *result = NULL;
     Py_ssize_t dd = sizeof(double), n = bs.len / dd, d = ba.len / dd;
@@ -1003,9 +1004,7 @@ static PyObject *slotine_li(PyObject *self, PyObject *args) {
     Py_INCREF(Py_None);
     result = Py_None;
 done:
-    PyBuffer_Release(&bg); PyBuffer_Release(&b0); PyBuffer_Release(&bc);
-    PyBuffer_Release(&ba); PyBuffer_Release(&bs); PyBuffer_Release(&bK);
-    PyBuffer_Release(&bG); PyBuffer_Release(&bt); PyBuffer_Release(&bad);
+    RELEASE(&bg, &b0, &bc, &ba, &bs, &bK, &bG, &bt, &bad);
     return result;
 }
 
@@ -1014,8 +1013,8 @@ done:
  * caller can bind once come first */
 static PyObject *slotine_li_paper3r(PyObject *self, PyObject *args) {
     Py_buffer bq, bv, bu, bud, ba, bK, bG, bt, bad, bs;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*w*w*y*y*y*w*", &bu, &bud, &bK, &bG, &bt, &bs, &bq, &bv,
-                          &ba, &bad))
+    if (!PyArg_ParseTuple(args, "O&O&O&O&O&O&O&O&O&O&", KIN(bu), KIN(bud), KIN(bK), KIN(bG),
+                          KOUT(bt), KOUT(bs), KIN(bq), KIN(bv), KIN(ba), KOUT(bad)))
         return NULL;
     PyObject *result = NULL;
     Py_ssize_t d3 = 3 * sizeof(double), d6 = 6 * sizeof(double);
@@ -1032,9 +1031,7 @@ static PyObject *slotine_li_paper3r(PyObject *self, PyObject *args) {
     Py_INCREF(Py_None);
     result = Py_None;
 done:
-    PyBuffer_Release(&bq); PyBuffer_Release(&bv); PyBuffer_Release(&bu); PyBuffer_Release(&bud);
-    PyBuffer_Release(&ba); PyBuffer_Release(&bK); PyBuffer_Release(&bG); PyBuffer_Release(&bt);
-    PyBuffer_Release(&bad); PyBuffer_Release(&bs);
+    RELEASE(&bq, &bv, &bu, &bud, &ba, &bK, &bG, &bt, &bad, &bs);
     return result;
 }
 
@@ -1051,8 +1048,6 @@ done:
  * through as_f64 when it is not a float64 C-contiguous buffer. stats (float64
  * [steps, rejected, evaluations]) is updated as the loop goes, so it survives an exception.
  * status: 0 reached t_end, 1 step size underflow, 2 non-finite derivative (at the returned t). */
-#define MAXS 8
-
 static PyObject *new_array(PyObject *empty, PyObject *size, const double *src, Py_ssize_t n) {
     PyObject *arr = PyObject_CallOneArg(empty, size);
     if (arr == NULL) return NULL;
@@ -1128,17 +1123,24 @@ static PyObject *erk_integrate(PyObject *self, PyObject *args) {
     Py_ssize_t k;
     int order;
     Py_buffer bx, bk0, bs, bc, ba, bb, be, bst;
-    if (!PyArg_ParseTuple(args, "OOOOOdy*y*dy*ny*y*y*y*idddddw*", &f, &on_sample, &on_step,
-                          &empty, &as_f64, &t, &bx, &bk0, &t_end, &bs, &k, &bc, &ba, &bb, &be, &order,
-                          &rtol, &atol, &h, &h_max, &h_min, &bst))
+    if (!PyArg_ParseTuple(args, "OOOOOdO&O&dO&nO&O&O&O&idddddO&", &f, &on_sample, &on_step, &empty,
+                          &as_f64, &t, KIN(bx), KIN(bk0), &t_end, KIN(bs), &k, KIN(bc), KIN(ba),
+                          KIN(bb), KIN(be), &order, &rtol, &atol, &h, &h_max, &h_min, KOUT(bst)))
         return NULL;
     Py_ssize_t n = bx.len / sizeof(double), ns = bs.len / sizeof(double);
     int s = (int)(bc.len / sizeof(double));
     PyObject *result = NULL, *size = NULL;
     double *work = NULL;
-    if (bk0.len != bx.len || s < 2 || s > MAXS || ba.len != (Py_ssize_t)(s * s * sizeof(double)) ||
-        bb.len != bc.len || be.len != bc.len || bst.len != 3 * sizeof(double) || order < 1) {
-        PyErr_SetString(PyExc_ValueError, "erk_integrate: buffer sizes do not match");
+    /* the sizes, the sample index and the numbers that bound the loop (a NaN or infinite
+     * time, a step or a smallest step not > 0 would never end it; a NaN first step, from a
+     * non-finite derivative, ends it as an underflow or a non-finite derivative) */
+    if (n < 1 || bk0.len != bx.len || s < 2 || s > MAXS ||
+        ba.len != (Py_ssize_t)(s * s * sizeof(double)) || bb.len != bc.len ||
+        be.len != bc.len || bst.len != 3 * sizeof(double) || order < 1 || k < 0 || k > ns ||
+        !isfinite(t) || !isfinite(t_end) || h <= 0.0 || !(h_max > 0.0) ||
+        !(h_min > 0.0) || !isfinite(h_min) || !(rtol >= 0.0) || !(atol >= 0.0)) {
+        PyErr_SetString(PyExc_ValueError,
+                        "erk_integrate: buffer sizes, sample index or step sizes do not match");
         goto done;
     }
     const double *samples = bs.buf, *c = bc.buf, *a = ba.buf, *bw = bb.buf, *ew = be.buf;
@@ -1191,6 +1193,10 @@ static PyObject *erk_integrate(PyObject *self, PyObject *args) {
         }
         if (err <= 1.0) {
             double t1 = last ? t_end : t + h;
+            if (!(t1 > t)) { /* h below the resolution of t: no step would advance it */
+                status = 1;
+                break;
+            }
             stats[0] += 1.0;
             PyObject *r = call_tx(on_step, empty, size, t1, x1, n);
             if (r == NULL) goto done;
@@ -1228,7 +1234,7 @@ static PyObject *erk_integrate(PyObject *self, PyObject *args) {
             h *= fac > 0.2 ? fac : 0.2;
             rejected_last = 1;
         }
-        if (h < h_min && t < t_end) {
+        if (!(h >= h_min) && t < t_end) { /* a NaN step too */
             status = 1;
             break;
         }
@@ -1237,8 +1243,7 @@ static PyObject *erk_integrate(PyObject *self, PyObject *args) {
 done:
     Py_XDECREF(size);
     PyMem_Free(work);
-    PyBuffer_Release(&bx); PyBuffer_Release(&bk0); PyBuffer_Release(&bs); PyBuffer_Release(&bc);
-    PyBuffer_Release(&ba); PyBuffer_Release(&bb); PyBuffer_Release(&be); PyBuffer_Release(&bst);
+    RELEASE(&bx, &bk0, &bs, &bc, &ba, &bb, &be, &bst);
     return result;
 }
 
@@ -1288,4 +1293,18 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_kernels",
                                     "Compiled kernels of vservo's built-in controllers.", -1,
                                     methods};
 
-PyMODINIT_FUNC PyInit__kernels(void) { return PyModule_Create(&module); }
+/* the module, with LIMITS: the sizes beyond which the kernels refuse their arguments
+ * (vservo.kernels.fits; the callers run the numpy references there) */
+PyMODINIT_FUNC PyInit__kernels(void) {
+    PyObject *mod = PyModule_Create(&module);
+    if (mod == NULL) return NULL;
+    PyObject *limits = Py_BuildValue("{sisisisisisi}", "joints", MAXN, "parameters", MAXP,
+                                     "tree_joints", MAXJ, "tree_parameters", MAXD,
+                                     "point_features", MAXM, "stages", MAXS);
+    if (limits == NULL || PyModule_AddObject(mod, "LIMITS", limits) < 0) {
+        Py_XDECREF(limits);
+        Py_DECREF(mod);
+        return NULL;
+    }
+    return mod;
+}

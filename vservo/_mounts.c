@@ -15,12 +15,7 @@
  * Rotations arrive column-major (the memory of Pinocchio's 3 x 3 matrices), the camera's
  * rotation in its frame R_cf row-major, as vservo stores it.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
-#include <string.h>
-
-#define MAXPTS 64 /* points of one target */
-#define MAXV 64   /* joints */
+#include "_kernels.h"
 
 /* column-major 3 x 3 R times x */
 static void rot_mul(const double *R, const double *x, double *out) {
@@ -58,21 +53,22 @@ static void frame_motion(const double *Rj, const double *m, const double *a, dou
 PyObject *view_kinematics(PyObject *self, PyObject *args) {
     Py_buffer b[15] = {{0}};
     Py_buffer bj[4] = {{0}};
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*y*y*y*y*w*w*|y*y*w*w*", &b[0], &b[1], &b[2],
-                          &b[3], &b[4], &b[5], &b[6], &b[7], &b[8], &b[9], &b[10], &b[11], &b[12],
-                          &b[13], &b[14], &bj[0], &bj[1], &bj[2], &bj[3]))
+    if (!PyArg_ParseTuple(args, "O&O&O&O&O&O&O&O&O&O&O&O&O&O&O&|O&O&O&O&", KIN(b[0]), KIN(b[1]),
+                          KIN(b[2]), KIN(b[3]), KIN(b[4]), KIN(b[5]), KIN(b[6]), KIN(b[7]),
+                          KIN(b[8]), KIN(b[9]), KIN(b[10]), KIN(b[11]), KIN(b[12]), KOUT(b[13]),
+                          KOUT(b[14]), KIN(bj[0]), KIN(bj[1]), KOUT(bj[2]), KOUT(bj[3])))
         return NULL;
     PyObject *result = NULL;
     const Py_ssize_t d = sizeof(double);
     const Py_ssize_t sizes[13] = {9, 3, -1, 3, 3, 9, 3, 9, 6, 9, 3, 9, 6};
     Py_ssize_t N = b[2].len / (3 * d), nv = bj[0].len / (6 * d);
-    int ok = N >= 1 && N <= MAXPTS && b[2].len == 3 * N * d && b[13].len == 3 * N * d &&
+    int ok = N >= 1 && b[2].len == 3 * N * d && b[13].len == 3 * N * d &&
              b[14].len == 3 * N * d;
     for (int k = 0; k < 13; k++)
         if (sizes[k] > 0 && b[k].len != sizes[k] * d) ok = 0;
     int jac = bj[0].len > 0;
     if (jac || bj[1].len || bj[2].len || bj[3].len)
-        ok = ok && nv >= 1 && nv <= MAXV && bj[0].len == 6 * nv * d && bj[1].len == 6 * nv * d &&
+        ok = ok && nv >= 1 && bj[0].len == 6 * nv * d && bj[1].len == 6 * nv * d &&
              bj[2].len == 6 * nv * d && bj[3].len == 3 * N * nv * d;
     if (!ok) {
         PyErr_SetString(PyExc_ValueError, "view_kinematics: buffer sizes do not match");
@@ -159,9 +155,10 @@ done:
 PyObject *relative_kinematics(PyObject *self, PyObject *args) {
     Py_buffer b[11] = {{0}};
     Py_buffer bj[6] = {{0}};
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*y*y*y*w*w*|y*y*w*y*y*w*", &b[0], &b[1], &b[2],
-                          &b[3], &b[4], &b[5], &b[6], &b[7], &b[8], &b[9], &b[10], &bj[0],
-                          &bj[1], &bj[2], &bj[3], &bj[4], &bj[5]))
+    if (!PyArg_ParseTuple(args, "O&O&O&O&O&O&O&O&O&O&O&|O&O&O&O&O&O&", KIN(b[0]), KIN(b[1]),
+                          KIN(b[2]), KIN(b[3]), KIN(b[4]), KIN(b[5]), KIN(b[6]), KIN(b[7]),
+                          KIN(b[8]), KOUT(b[9]), KOUT(b[10]), KIN(bj[0]), KIN(bj[1]), KOUT(bj[2]),
+                          KIN(bj[3]), KIN(bj[4]), KOUT(bj[5])))
         return NULL;
     PyObject *result = NULL;
     const Py_ssize_t d = sizeof(double);
@@ -172,7 +169,7 @@ PyObject *relative_kinematics(PyObject *self, PyObject *args) {
     Py_ssize_t nv = bj[0].len / (6 * d);
     int jac = bj[0].len > 0, jdot = bj[3].len > 0;
     if (jac)
-        ok = ok && nv >= 1 && nv <= MAXV && bj[0].len == 6 * nv * d && bj[1].len == 6 * nv * d &&
+        ok = ok && nv >= 1 && bj[0].len == 6 * nv * d && bj[1].len == 6 * nv * d &&
              bj[2].len == 3 * nv * d;
     if (jdot)
         ok = ok && jac && bj[3].len == 6 * nv * d && bj[4].len == 6 * nv * d &&

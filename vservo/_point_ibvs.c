@@ -15,13 +15,9 @@
  *   M_hat_dot = Gamma w (its 11 free entries, row-major, m_34 fixed)
  *   z_hat_i = m_3 . [r_i; 1],  y_dot_i = A_i r_dot_i / z_hat_i
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "_kernels.h"
 #include <math.h>
-#include <string.h>
 
-#define MAXPTS 64
-#define MAXN 64
 #define NFREE 11 /* the free entries of M (m_34 fixed) */
 
 /* point_rates(K, gamma, K_p, M, r, J_r, y, y_d, v, u, M_dot, y_dot, g) -> min z_hat
@@ -33,13 +29,14 @@
 PyObject *point_rates(PyObject *self, PyObject *args) {
     Py_buffer bK, bG, bM, br, bJ, by, byd, bv, bu, bMd, byv, bg;
     double K_p;
-    if (!PyArg_ParseTuple(args, "y*y*dy*y*y*y*y*y*w*w*w*w*", &bK, &bG, &K_p, &bM, &br, &bJ, &by,
-                          &byd, &bv, &bu, &bMd, &byv, &bg))
+    if (!PyArg_ParseTuple(args, "O&O&dO&O&O&O&O&O&O&O&O&O&", KIN(bK), KIN(bG), &K_p, KIN(bM),
+                          KIN(br), KIN(bJ), KIN(by), KIN(byd), KIN(bv), KOUT(bu), KOUT(bMd),
+                          KOUT(byv), KOUT(bg)))
         return NULL;
     PyObject *result = NULL;
     const Py_ssize_t d = sizeof(double);
     Py_ssize_t n = bv.len / d, N = br.len / (3 * d);
-    if (n < 1 || n > MAXN || N < 1 || N > MAXPTS || bv.len != n * d || bK.len != n * n * d ||
+    if (n < 1 || N < 1 || bv.len != n * d || bK.len != n * n * d ||
         bG.len != NFREE * NFREE * d || bM.len != 12 * d || br.len != 3 * N * d ||
         bJ.len != 3 * N * n * d || by.len != 2 * N * d || byd.len != 2 * N * d ||
         bu.len != n * d || bMd.len != NFREE * d || byv.len != 2 * N * d || bg.len != n * d) {
@@ -106,9 +103,7 @@ PyObject *point_rates(PyObject *self, PyObject *args) {
     }
     result = PyFloat_FromDouble(nan_depth ? Py_NAN : zmin);
 done:
-    PyBuffer_Release(&bK); PyBuffer_Release(&bG); PyBuffer_Release(&bM); PyBuffer_Release(&br);
-    PyBuffer_Release(&bJ); PyBuffer_Release(&by); PyBuffer_Release(&byd); PyBuffer_Release(&bv);
-    PyBuffer_Release(&bu); PyBuffer_Release(&bMd); PyBuffer_Release(&byv); PyBuffer_Release(&bg);
+    RELEASE(&bK, &bG, &bM, &br, &bJ, &by, &byd, &bv, &bu, &bMd, &byv, &bg);
     return result;
 }
 
@@ -123,8 +118,6 @@ done:
  * u = V S^-1 U^T nu from a one-sided Jacobi SVD of J_s (Hestenes: rotate column pairs until
  * they are orthogonal; the singular values are the column norms), nu = s_d_dot - K (s - s_d).
  */
-
-#define MAXM 128 /* features */
 
 /* the interaction matrix's rows of one point, scaled by w, added into L (2 x 6, row-major) */
 static void interaction_rows(double fx, double fy, double x, double y, double iz, double w,
@@ -146,8 +139,8 @@ static void interaction_rows(double fx, double fy, double x, double y, double iz
 PyObject *point_ibvs_law(PyObject *self, PyObject *args) {
     Py_buffer bi, bK, bs, bsd, bsdd, bZ, bT, bu, bJ;
     int mode;
-    if (!PyArg_ParseTuple(args, "y*y*iy*y*y*y*y*w*w*", &bi, &bK, &mode, &bs, &bsd, &bsdd, &bZ,
-                          &bT, &bu, &bJ))
+    if (!PyArg_ParseTuple(args, "O&O&iO&O&O&O&O&O&O&", KIN(bi), KIN(bK), &mode, KIN(bs), KIN(bsd),
+                          KIN(bsdd), KIN(bZ), KIN(bT), KOUT(bu), KOUT(bJ)))
         return NULL;
     PyObject *result = NULL;
     const Py_ssize_t d = sizeof(double);
@@ -239,8 +232,6 @@ PyObject *point_ibvs_law(PyObject *self, PyObject *args) {
         }
     result = Py_BuildValue("(idd)", 0, smin, smax);
 done:
-    PyBuffer_Release(&bi); PyBuffer_Release(&bK); PyBuffer_Release(&bs); PyBuffer_Release(&bsd);
-    PyBuffer_Release(&bsdd); PyBuffer_Release(&bZ); PyBuffer_Release(&bT); PyBuffer_Release(&bu);
-    PyBuffer_Release(&bJ);
+    RELEASE(&bi, &bK, &bs, &bsd, &bsdd, &bZ, &bT, &bu, &bJ);
     return result;
 }

@@ -20,13 +20,9 @@
  *   [parent (0: the base), kind (0 revolute, 1 prismatic), idx_v, axis (3), R0 (9, row-major),
  *   p0 (3)], with liMi = (R0, p0) * the joint's own motion about / along its unit axis.
  */
-#define PY_SSIZE_T_CLEAN
-#include <Python.h>
+#include "_kernels.h" /* MAXJ, MAXD and the buffer converters */
 #include <math.h>
-#include <string.h>
 
-#define MAXJ 64        /* joints */
-#define MAXD 256       /* estimated parameters (as slotine_li's MAXP) */
 #define TREE_RECORD 18 /* numbers per joint in the packed tree */
 
 static void cross3(const double *a, const double *b, double *out) {
@@ -137,13 +133,16 @@ static void gamma_product(const double *G, int diagonal, const double *phi, Py_s
  * the arguments a caller can bind once come first */
 PyObject *slotine_li_tree(PyObject *self, PyObject *args) {
     Py_buffer bt, bc, bu, bud, bK, bG, btau, bs, bq, bv, ba, bad;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*w*y*y*y*w*", &bt, &bc, &bu, &bud, &bK, &bG,
-                          &btau, &bs, &bq, &bv, &ba, &bad))
+    if (!PyArg_ParseTuple(args, "O&O&O&O&O&O&O&O&O&O&O&O&", KIN(bt), KINDEX(bc), KIN(bu), KIN(bud),
+                          KIN(bK), KIN(bG), KOUT(btau), KOUT(bs), KIN(bq), KIN(bv), KIN(ba),
+                          KOUT(bad)))
         return NULL;
     PyObject *result = NULL;
     const Py_ssize_t dd = sizeof(double), ll = sizeof(long long);
     const double *tree = bt.buf;
-    Py_ssize_t n = bt.len >= 4 * dd ? (Py_ssize_t)tree[0] : -1, d = ba.len / dd;
+    /* the joint count, checked before the cast (a NaN or a huge number is refused) */
+    Py_ssize_t n = bt.len >= 4 * dd && tree[0] >= 1 && tree[0] <= MAXJ ? (Py_ssize_t)tree[0] : -1;
+    Py_ssize_t d = ba.len / dd;
     Py_ssize_t nc = bc.len / ll, D = 10 * n;
     const long long *cols = bc.buf;
     int ok = n >= 1 && n <= MAXJ && bt.len == (4 + TREE_RECORD * n) * dd &&
@@ -250,9 +249,6 @@ PyObject *slotine_li_tree(PyObject *self, PyObject *args) {
     Py_INCREF(Py_None);
     result = Py_None;
 done:
-    PyBuffer_Release(&bt); PyBuffer_Release(&bc); PyBuffer_Release(&bu);
-    PyBuffer_Release(&bud); PyBuffer_Release(&bK); PyBuffer_Release(&bG);
-    PyBuffer_Release(&btau); PyBuffer_Release(&bs); PyBuffer_Release(&bq);
-    PyBuffer_Release(&bv); PyBuffer_Release(&ba); PyBuffer_Release(&bad);
+    RELEASE(&bt, &bc, &bu, &bud, &bK, &bG, &btau, &bs, &bq, &bv, &ba, &bad);
     return result;
 }
