@@ -415,5 +415,5 @@ def test_all_finite_is_numpys_isfinite_on_both_buffers():
             assert not all_finite(a, b) and not all_finite(which)
             which[3] = 0.5
     assert all_finite(a, b) and all_finite(a[::2]) and all_finite(np.arange(4))
-    with pytest.raises(TypeError, match="C-contiguous float64 array, got numpy.ndarray of format 'i'"):
+    with pytest.raises(TypeError, match=r"float64 array, got numpy\.ndarray of format 'i'"):
         kernels.all_finite(np.zeros(3), np.zeros(3, dtype=np.int32))

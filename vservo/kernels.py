@@ -13,24 +13,100 @@ of Slotine-Li), ``View.kinematics_reference``, ``Robot._relative_kinematics_refe
 :mod:`vservo.simulation.compiled` against the runner's
 Python evaluation. Without the extension, or with the environment variable ``VSERVO_KERNELS=0``,
 every built-in runs its Python reference (slower, same results to rounding).
+
+Each kernel has size limits (``vservo/_kernels.h``, :data:`LIMITS`: 64 joints, 256 estimated
+parameters, 128 point features, ...); beyond them a caller runs its reference, decided once
+when it configures (:func:`fits`). The kernels check every buffer they are given (C-contiguous
+float64, or int64 indices) and every size and index they read, and raise on anything else.
+
+When the extension is missing although it could be there — a compiled vservo is installed
+beside this one (a python started in a clone imports the source tree's ``vservo/``), or a C
+compiler is on the PATH — importing this module warns once (a :class:`RuntimeWarning`),
+unless ``VSERVO_KERNELS=0`` turned the kernels off on purpose.
 """
 
 from __future__ import annotations
 
+import importlib.machinery
 import os
+import shlex
+import shutil
+import sys
+import sysconfig
+import warnings
+from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 
-__all__ = ["all_finite", "compiled"]
+__all__ = ["LIMITS", "all_finite", "compiled", "fits"]
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _installed_elsewhere() -> Path | None:
+    """A ``vservo`` folder on ``sys.path`` other than this one that holds a compiled
+    ``_kernels`` (an installed copy this process does not import), or None."""
+    for entry in sys.path:
+        folder = Path(entry or ".").resolve() / "vservo"
+        if folder == _PACKAGE or not folder.is_dir():
+            continue
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            if (folder / f"_kernels{suffix}").is_file():
+                return folder
+    return None
+
+
+def _compiler() -> str | None:
+    """The C compiler a build would use (``$CC``, else Python's configured one) when it is
+    on the PATH, else None."""
+    words = shlex.split(os.environ.get("CC") or sysconfig.get_config_var("CC") or "")
+    return shutil.which(words[0]) if words else None
+
+
+def _warn_missing() -> None:
+    """Warn that the kernels are missing although they could be there (module docs)."""
+    installed = _installed_elsewhere()
+    compiler = None if installed is not None else _compiler()
+    if installed is None and compiler is None:
+        return
+    why = (
+        f"a compiled vservo is installed in {installed}, but this python imports {_PACKAGE}"
+        if installed is not None
+        else f"a C compiler ({compiler}) is available"
+    )
+    warnings.warn(
+        f"vservo: the compiled kernels are missing from {_PACKAGE}, so every run uses the "
+        "Python references (same results, about 20x slower on the paper run); "
+        f"{why}. Build them in place with `pip install -e .`, run from outside the clone, "
+        "or set VSERVO_KERNELS=0 to choose the references.",
+        RuntimeWarning,
+        stacklevel=2,
+    )
+
 
 compiled: ModuleType | None
-try:
-    from vservo import _kernels as compiled
-except ImportError:  # pragma: no cover - depends on the install
-    compiled = None
 if os.environ.get("VSERVO_KERNELS", "1") == "0":
     compiled = None
+else:
+    try:
+        from vservo import _kernels as compiled
+    except ImportError:  # depends on the install
+        compiled = None
+        _warn_missing()
+
+LIMITS: dict[str, int] = {} if compiled is None else dict(compiled.LIMITS)
+"""The kernels' size limits (``vservo/_kernels.h``): ``joints`` and ``parameters`` (the
+sphere loops, classical point IBVS, the generic Slotine-Li update), ``tree_joints`` and
+``tree_parameters`` (the tree Slotine-Li kernel), ``point_features`` (classical point IBVS),
+``stages`` (the embedded Runge-Kutta loop). Empty without the kernels."""
+
+
+def fits(**sizes: int) -> bool:
+    """Whether the kernels are built and every size given is within its limit in
+    :data:`LIMITS`, e.g. ``fits(joints=n, parameters=p + q)``: a caller's test, once when it
+    configures, for a kernel rather than its numpy reference."""
+    return compiled is not None and all(size <= LIMITS[key] for key, size in sizes.items())
 
 
 _EMPTY = np.zeros(0)

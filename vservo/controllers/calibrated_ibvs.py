@@ -60,6 +60,7 @@ from vservo.controllers.ibvs_common import (
     singular_model_error,
 )
 from vservo.kernels import compiled as kernels
+from vservo.kernels import fits
 
 __all__ = ["INTERACTIONS", "CalibratedIBVS"]
 
@@ -156,6 +157,7 @@ class CalibratedIBVS(KinematicController):
         self.data_ = ctx.robot.new_data()
         self.M_ = self.beta_ * np.vstack([self.camera_.K_perp, self.camera_.K_z])
         self.O_ = tuple(self.camera_.principal_point.tolist())
+        self.kernel_fits_ = ctx.n >= 3 and fits(joints=ctx.n)  # else the reference runs
         self.kernel_args_ = (
             np.ascontiguousarray(self.M_, dtype=float),
             np.ascontiguousarray(self.K_k_, dtype=float),
@@ -169,9 +171,10 @@ class CalibratedIBVS(KinematicController):
     def compute(
         self, t: float, x: np.ndarray, inp: KinematicInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
-        """The loop at ``(t, x, inp)``: the compiled kernel when it is built (the same
-        equations as :meth:`compute_reference`, held to it to 1e-9), else the reference."""
-        if kernels is None:
+        """The loop at ``(t, x, inp)``: the compiled kernel when it is built and takes the arm
+        (3 to 64 joints; the same equations as :meth:`compute_reference`, held to it to 1e-9),
+        else the reference."""
+        if not self.kernel_fits_:
             return self.compute_reference(t, x, inp)
         kin = self.robot_.target_kinematics(
             inp.q, inp.v, self.data_, jacobian=True, jacobian_dot=True

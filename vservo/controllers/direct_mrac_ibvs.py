@@ -65,6 +65,7 @@ from vservo.controllers.ibvs_common import (
 )
 from vservo.controllers.planar_camera import PlanarCameraMixin, planar_gain
 from vservo.kernels import compiled as kernels
+from vservo.kernels import fits
 
 __all__ = ["DirectMRACIBVS", "mrac_true_parameters"]
 
@@ -179,6 +180,7 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
             [*self.O_, self.k_xy_, self.k_a_, self.rate_f_, self.gamma_a_, *self.P_.ravel(),
              self.s_z_, self.singular_tol_]
         )  # fmt: skip
+        self.kernel_fits_ = ctx.n >= 3 and fits(joints=ctx.n)  # else the reference runs
         self.kernel_gains_ = (
             np.ascontiguousarray(self.gamma1_, dtype=float),
             np.ascontiguousarray(self.gamma2_, dtype=float),
@@ -206,9 +208,10 @@ class DirectMRACIBVS(PlanarCameraMixin, KinematicController):
     def compute(
         self, t: float, x: np.ndarray, inp: KinematicInput
     ) -> tuple[VelocityReference, np.ndarray, dict[str, Any]]:
-        """The loop at ``(t, x, inp)``: the compiled kernel when it is built (the same
-        equations as :meth:`compute_reference`, held to it to 1e-9), else the reference."""
-        if kernels is None:
+        """The loop at ``(t, x, inp)``: the compiled kernel when it is built and takes the arm
+        (3 to 64 joints; the same equations as :meth:`compute_reference`, held to it to 1e-9),
+        else the reference."""
+        if not self.kernel_fits_:
             return self.compute_reference(t, x, inp)
         kin = self.robot_.target_kinematics(
             inp.q, inp.v, self.data_, jacobian=True, jacobian_dot=True

@@ -85,6 +85,7 @@ from vservo.controllers.gains import as_bounds, as_spd_matrix, as_vector
 from vservo.controllers.linalg import inverse3, matvec3
 from vservo.controllers.projection import PROJECTION_KINDS, project_update
 from vservo.kernels import compiled as kernels
+from vservo.kernels import fits
 from vservo.model.kinematic_regressors import (
     CameraOnly,
     KinematicRegressor,
@@ -385,7 +386,7 @@ class IndirectAdaptiveIBVS(KinematicController):
         m = self.regressor_.n_perp + self.regressor_.n_z
         if kernels is None or self.ns_gain_ is not None or self.min_ratio_ is not None:
             return
-        if self.n_ > 64 or m > 256:
+        if self.n_ < 3 or not fits(joints=self.n_, parameters=m):  # the reference beyond
             return
         (k00, k01), (k10, k11), k_a = self.K_k_floats_
         (o00, o01), (o10, o11) = self.K_o_floats_

@@ -49,6 +49,7 @@ from vservo.controllers.base import (
 )
 from vservo.controllers.gains import as_spd_matrix
 from vservo.kernels import compiled as kernels
+from vservo.kernels import fits
 
 __all__ = ["INTERACTIONS", "PointIBVS"]
 
@@ -132,7 +133,8 @@ class PointIBVS(KinematicController):
         self.view_ = scene.view
         self.data_ = ctx.robot.new_data()
         self.zero_v_ = np.zeros(ctx.n)
-        # what the compiled law reads (vservo/_point_ibvs.c)
+        # what the compiled law reads (vservo/_point_ibvs.c), when it takes the sizes
+        self.kernel_fits_ = fits(joints=ctx.n, point_features=self.m_)
         self.kernel_intrinsics_ = np.array([*self.features_.focal, *self.features_.principal_point])
         self.kernel_mode_ = INTERACTIONS.index(self.interaction)
         self.K_k_c_ = np.ascontiguousarray(self.K_k_, float)
@@ -156,7 +158,7 @@ class PointIBVS(KinematicController):
         when the kernels are built, the same to rounding. A state the kernel does not take (a
         depth not > 0, fewer features than joints, Ĵ_s singular within the tolerance) goes to
         the reference, which raises the stop with its reason."""
-        if kernels is None:
+        if not self.kernel_fits_:
             return self._law_reference(t, q, s, s_d, s_d_dot)
         kin = self.view_.kinematics(q, self.zero_v_, self.data_, jacobian=True)
         Z = kin.P[:, 2] if self.depth_ is None else self.depths_

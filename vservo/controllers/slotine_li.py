@@ -47,6 +47,7 @@ from vservo.controllers.base import (
 )
 from vservo.controllers.gains import as_spd_matrix, as_vector
 from vservo.kernels import compiled as kernels
+from vservo.kernels import fits
 from vservo.model.dynamic_regressors import BaseParameters, FullInertial, Paper3RDynamics
 
 __all__ = ["SlotineLiAdaptive"]
@@ -98,14 +99,16 @@ class SlotineLiAdaptive(DynamicController):
         # the standard parameterizations reach the kernel as their two polarized terms, with
         # the base parameters' column selection (not subclasses: they may change the regressor)
         self.polarized_ = None
-        if kernels is not None and type(self.regressor_) in (FullInertial, BaseParameters):
+        self.kernel_fits_ = fits(parameters=d)  # slotine_li's limit (else numpy's two lines)
+        if self.kernel_fits_ and type(self.regressor_) in (FullInertial, BaseParameters):
             base = type(self.regressor_) is BaseParameters
             full = self.regressor_._full if base else self.regressor_
             columns = self.regressor_.independent_columns if base else []
             self.polarized_ = (full, np.ascontiguousarray(columns, dtype=np.int64))
         # a tree of 1-DoF joints: Y â and Yᵀσ in O(n) without Y (vservo/_rigid_body.c),
         # which takes a diagonal Γ_d as its diagonal
-        self.tree_ = None if self.polarized_ is None else self.polarized_[0].tree
+        tree = self.polarized_ is not None and fits(tree_joints=ctx.n, tree_parameters=d)
+        self.tree_ = self.polarized_[0].tree if tree else None
         G = self.gamma_d_
         diagonal = not np.any(G - np.diag(np.diag(G)))
         self.gamma_kernel_ = np.ascontiguousarray(np.diag(G)) if diagonal else G
@@ -150,7 +153,7 @@ class SlotineLiAdaptive(DynamicController):
             return tau, a_d_dot, {"sigma": sigma}
         sigma = inp.v - inp.u
         Y = self.regressor_.regressor(inp.q, inp.v, inp.u, inp.u_dot)
-        if kernels is None:
+        if not self.kernel_fits_:
             tau = Y @ x - self.K_D_ @ sigma  # (21)
             a_d_dot = -(self.gamma_d_ @ (sigma @ Y))  # (22)
         else:  # the same two lines, compiled (the kernel reads Y itself)

@@ -220,13 +220,17 @@ class View:
         # the points in the target mount's frame: p_f = R_ft P + t_ft
         self.points_in_frame = P @ target.rotation.T + target.offset
         self.n_points = P.shape[0]
-        self._fixed = (  # the compiled view's arguments fixed for this view (vservo/_mounts.c)
-            np.ascontiguousarray(camera.rotation, float).ravel(),
-            np.ascontiguousarray(camera.position, float),
-            np.ascontiguousarray(self.points_in_frame).ravel(),
+        # the compiled view's arguments fixed for this view (vservo/_mounts.c: any number of
+        # points and joints), copies bound by reference, so read-only
+        self._fixed = (
+            np.array(camera.rotation, float).ravel(),
+            np.array(camera.position, float),
+            np.array(self.points_in_frame, float).ravel(),
             np.array(model.frames[self.camera_fid].placement.translation),
             np.array(model.frames[self.target_fid].placement.translation),
         )
+        for fixed in self._fixed:
+            fixed.setflags(write=False)
         self._views: dict[int, tuple[pin.Data, tuple[np.ndarray, ...] | None]] = {}
 
     def camera_pose(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
@@ -242,6 +246,12 @@ class View:
         state = self.__dict__.copy()
         state["_views"] = {}
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        """Unpickled: the kernel's fixed arguments read-only again."""
+        self.__dict__.update(state)
+        for fixed in self._fixed:
+            fixed.setflags(write=False)
 
     def _data_views(self, data: pin.Data) -> tuple[np.ndarray, ...] | None:
         """What the compiled view reads from ``data``, as views (found once per ``data``):

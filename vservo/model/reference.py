@@ -29,6 +29,9 @@ class SumOfSines:
     offset : (3,) [px, px, px]
     amplitude, omega, phase : (m, 3)
         Per term and feature: amplitude [px], angular frequency [rad/s], phase [rad].
+
+    The arrays are kept as read-only C-contiguous float64 copies: the compiled kernel and the
+    compiled right-hand side bind them (and the terms array built from them) by reference.
     """
 
     offset: np.ndarray
@@ -37,14 +40,14 @@ class SumOfSines:
     phase: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def __post_init__(self) -> None:
-        offset = np.asarray(self.offset, float)
+        offset = np.array(self.offset, dtype=float)  # a copy: contiguous, ours to freeze
         if offset.shape != (3,) or not np.all(np.isfinite(offset)):
             raise ReferenceError(f"offset must be 3 finite numbers, got {self.offset!r}")
         if offset[2] <= 0.0:
             raise ReferenceError(f"reference area offset must be > 0 px, got {offset[2]}")
         arrays = []
         for name in ("amplitude", "omega", "phase"):
-            arr = np.asarray(getattr(self, name), float)
+            arr = np.array(getattr(self, name), dtype=float)
             if arr.ndim == 1 and arr.size == 3:
                 arr = arr[None, :]
             if arr.ndim != 2 or arr.shape[1] != 3:
@@ -55,6 +58,8 @@ class SumOfSines:
         if len({a.shape for a in arrays}) != 1:
             raise ReferenceError("amplitude, omega and phase need one row of 3 per term")
         amp, omega, phase = arrays
+        for arr in (offset, *arrays):
+            arr.setflags(write=False)
         if offset[2] - np.abs(amp[:, 2]).sum() <= 0.0:
             raise ReferenceError("the reference area must stay positive: offset > Σ|amplitude|")
         object.__setattr__(self, "offset", offset)
@@ -71,7 +76,16 @@ class SumOfSines:
         )
         object.__setattr__(self, "_terms", terms)
         object.__setattr__(self, "_offset", tuple(offset.tolist()))
-        object.__setattr__(self, "_terms_array", np.array(terms, float).reshape(-1, 4))
+        terms_array = np.array(terms, float).reshape(-1, 4)  # what the kernels read
+        terms_array.setflags(write=False)
+        object.__setattr__(self, "_terms_array", terms_array)
+
+    def __setstate__(self, state: dict) -> None:
+        """Unpickled (a sweep's worker) or deep-copied: the arrays read-only again (numpy
+        restores them writable)."""
+        self.__dict__.update(state)
+        for name in ("offset", "amplitude", "omega", "phase", "_terms_array"):
+            state[name].setflags(write=False)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(p_d, ṗ_d, p̈_d)`` at time ``t`` [s] (the compiled kernel when it is built, else

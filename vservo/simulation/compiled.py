@@ -230,7 +230,7 @@ class CompiledRHS:
             def tensors(q, v):
                 fk(model, data, q, v)
                 place(model, data, fid)
-                return tuple(contiguous(b) for b in regressor(q, v))
+                return tuple(contiguous(b, dtype=float) for b in regressor(q, v))
 
         def kinematic(t, x):
             x = contiguous(x, dtype=float)  # the kernels read raw float64 buffers
