@@ -9,14 +9,22 @@ UR5 (n = 6, pseudo-inverse), both a_z laws, both area-rate sources and both proj
 from __future__ import annotations
 
 import itertools
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import vservo
 from vservo.controllers import ControllerContext, IndirectAdaptiveIBVS, SingularJacobianError
 from vservo.controllers.base import KinematicInput
-from vservo.kernels import compiled
-from vservo.model.kinematic_regressors import CameraOnly, make_kinematic_regressor
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.kernels import LIMITS, compiled, fits
+from vservo.model.kinematic_regressors import CameraOnly, Paper3R, make_kinematic_regressor
 from vservo.model.robot import Robot
 
 kernels = pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
@@ -417,3 +425,170 @@ def test_all_finite_is_numpys_isfinite_on_both_buffers():
     assert all_finite(a, b) and all_finite(a[::2]) and all_finite(np.arange(4))
     with pytest.raises(TypeError, match=r"float64 array, got numpy\.ndarray of format 'i'"):
         kernels.all_finite(np.zeros(3), np.zeros(3, dtype=np.int32))
+
+
+def _python(code: str, **env: str) -> subprocess.CompletedProcess:
+    """``code`` in a fresh interpreter importing this process's vservo (a crash is its exit
+    status, not pytest's)."""
+    root = str(Path(vservo.__file__).resolve().parents[1])
+    environ = {k: v for k, v in os.environ.items() if k != "VSERVO_KERNELS"} | env
+    environ["PYTHONPATH"] = os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=environ,
+        check=False,
+    )
+
+
+def test_buffers_of_another_element_type_are_refused_not_reinterpreted():
+    """int64, float32, bytes or big-endian buffers of the right byte length are refused with
+    a TypeError naming the format (before: read as doubles), outputs must be writable."""
+    terms, out = np.array([[0.0, 30.0, 0.6, 0.0]]), np.empty(9)
+    offset = np.array([210.0, -60.0, 95.0])
+    kernels.sum_of_sines(0.5, terms, offset, out)  # the valid call
+    hostile = {
+        "l": terms.astype(np.int64),
+        "f": np.zeros(8, np.float32),
+        "B": bytes(32),
+        ">d": terms.astype(">f8"),
+    }
+    for fmt, bad in hostile.items():
+        with pytest.raises(TypeError, match=rf"float64 array, got .* of format '{fmt}'"):
+            kernels.sum_of_sines(0.5, bad, offset, out)
+    read_only = np.empty(9)
+    read_only.setflags(write=False)
+    with pytest.raises((TypeError, ValueError, BufferError), match=r"read-only|writable"):
+        kernels.sum_of_sines(0.5, terms, offset, read_only)
+    with pytest.raises((TypeError, ValueError, BufferError), match="contiguous"):
+        kernels.sum_of_sines(0.5, terms, np.zeros(6)[::2], out)
+    columns = np.array([0.0, 1.0])  # Slotine-Li's columns are int64, not doubles
+    with pytest.raises(TypeError, match="int64 array"):
+        kernels.slotine_li(columns, np.zeros(2), np.eye(2), np.eye(2), np.empty(2),
+                           np.zeros((2, 2)), np.zeros(0), np.zeros(2), np.empty(2))  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        # SumOfSines' feature column: NaN or 1e9 segfaulted, 3 or -1 wrote past the 9 doubles
+        "k.sum_of_sines(0.5, np.array([[{bad}, 30.0, 0.6, 0.0]]), np.ones(3), np.empty(9))",
+        # the packed tree's joint count, cast to an integer before any check
+        "t = np.zeros(4 + 18); t[0] = {bad}; k.slotine_li_tree(t, np.zeros(0, np.int64), "
+        "*[np.zeros(1)] * 2, np.eye(1), np.ones(10), *[np.empty(1)] * 2, *[np.zeros(1)] * 2, "
+        "np.zeros(10), np.empty(10))",
+    ],
+    ids=["sines_feature", "tree_joints"],
+)
+@pytest.mark.parametrize("bad", ["float('nan')", "1e9", "-1e9", "3", "-1", "0.5"])
+def test_indices_read_from_buffers_are_checked_in_c(case: str, bad: str):
+    proc = _python(f"import numpy as np; import vservo._kernels as k; {case.format(bad=bad)}")
+    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stderr.strip().splitlines()[-1].startswith("ValueError: "), proc.stderr
+
+
+def test_the_rk_loop_checks_its_sample_index_and_step_sizes():
+    """A negative sample index read before the samples; a step or smallest step not > 0, or
+    a NaN or infinite time, looped forever."""
+    from vservo.simulation.integrators import EmbeddedRK
+
+    rk = EmbeddedRK("dopri5")
+    tab = rk._tab
+
+    def call(k=0, t=0.0, t_end=0.01, h=1e-3, h_min=1e-7, f=lambda t, x: -x):
+        return kernels.erk_integrate(
+            f, lambda t, x: None, lambda t, x: None, np.empty,
+            np.ascontiguousarray, t, np.ones(2), -np.ones(2), t_end, np.array([0.005, 0.01]),
+            k, np.ascontiguousarray(tab.c), rk._a_square, np.ascontiguousarray(tab.b),
+            np.ascontiguousarray(tab.e), tab.order, 1e-6, 1e-9, h, 0.01, h_min, np.zeros(3),
+        )  # fmt: skip
+
+    assert call()[0] == 0
+    for bad in ({"k": -1}, {"k": 3}, {"h": 0.0}, {"h": -1.0}, {"h_min": 0.0},
+                {"h_min": float("nan")}, {"t": float("nan")}, {"t_end": float("inf")}):  # fmt: skip
+        with pytest.raises(ValueError, match="erk_integrate: buffer sizes, sample index"):
+            call(**bad)
+    # a NaN first step ends the loop: a non-finite derivative, or (f finite) an underflow
+    assert call(h=float("nan"))[0] == 2
+    assert call(h=float("nan"), f=lambda t, x: np.ones(2))[0] == 1  # before: endless
+
+
+def test_limits_are_the_headers_and_fits_checks_them():
+    assert LIMITS == {"joints": 64, "parameters": 256, "tree_joints": 64,
+                      "tree_parameters": 256, "point_features": 128, "stages": 8}  # fmt: skip
+    assert fits() and fits(joints=64, parameters=256) and fits(point_features=128)
+    assert not fits(joints=65) and not fits(joints=3, parameters=257)
+    assert not fits(point_features=144)  # a 9 x 8 checkerboard: point IBVS's reference
+
+
+class Float32Paper3R(Paper3R):
+    """A plugin parameterization whose tensors come back as float32."""
+
+    def tensors(self, q, v):
+        return tuple(np.asarray(b, np.float32) for b in super().tensors(q, v))
+
+
+def test_a_plugin_parameterization_returning_float32_runs_compiled():
+    """Its tensors reach the compiled right-hand side as float64 (before: a traceback,
+    'cascade_kinematic: buffer sizes do not match')."""
+    cfg = load_yaml("paper_3r.yaml")[0]
+    cfg["kinematic_loop"]["params"]["parameterization"] = "test_kernels:Float32Paper3R"
+    cfg["simulation"]["duration"] = 0.2
+    exp = experiment_from_dict(cfg, "<float32 plugin>")
+    runner = exp.runner()
+    assert runner._compiled is not None  # the compiled rhs serves it
+    result = exp.run()
+    assert result.stop_reason is None, result.stop_reason
+    assert np.all(np.isfinite(result.signals["q"]))
+
+
+_BLOCK_KERNELS = """
+    import importlib.abc, sys, warnings
+    warnings.simplefilter("default")
+
+    class Block(importlib.abc.MetaPathFinder):  # as if the extension were not built
+        def find_spec(self, name, path, target=None):
+            if name == "vservo._kernels":
+                raise ImportError("not built")
+
+    sys.meta_path.insert(0, Block())
+"""
+
+
+@pytest.mark.parametrize("installed", [False, True])
+def test_missing_kernels_warn_once_when_they_could_be_there(tmp_path, installed):
+    """A compiler on the PATH, or a compiled vservo installed elsewhere on sys.path: one
+    RuntimeWarning per process (importing twice, running twice); none with VSERVO_KERNELS=0,
+    none with neither."""
+    code = _BLOCK_KERNELS
+    env = {}
+    if installed:  # a site-packages holding a compiled vservo, no compiler
+        site = tmp_path / "site" / "vservo"
+        site.mkdir(parents=True)
+        (site / "_kernels.cpython-311-x86_64-linux-gnu.so").write_bytes(b"")
+        (site / "_kernels.abi3.so").write_bytes(b"")
+        code += f"    sys.path.append({str(tmp_path / 'site')!r})\n"
+        env = {"CC": "no-such-compiler-here", "PATH": "/nonexistent"}
+    else:
+        env = {"CC": sys.executable}  # any program on the PATH stands for the compiler
+    code += """
+    import vservo.kernels, importlib
+    from vservo.model.reference import SumOfSines
+    assert vservo.kernels.compiled is None
+    SumOfSines([0.0, 0.0, 1.0])(0.5); SumOfSines([0.0, 0.0, 1.0])(0.7)
+    import vservo.kernels
+    """
+    proc = _python(code, **env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("RuntimeWarning") == 1, proc.stderr
+    why = "a compiled vservo is installed in" if installed else "a C compiler"
+    assert "vservo: the compiled kernels are missing from" in proc.stderr and why in proc.stderr
+    assert "pip install -e ." in proc.stderr
+    neither = {"CC": "no-such-compiler", "PATH": "/nonexistent"}
+    for quiet in ({"VSERVO_KERNELS": "0", **env}, neither):
+        if installed and "VSERVO_KERNELS" not in quiet:
+            continue  # the installed copy is still there: that case warns (above)
+        proc = _python(code.replace("assert vservo.kernels.compiled is None", ""), **quiet)
+        assert proc.returncode == 0 and "RuntimeWarning" not in proc.stderr, proc.stderr
