@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import copy
 import math
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import vservo
+from vservo.kernels import compiled
 from vservo.model.reference import ReferenceError, SumOfSines
 
 # The paper's Section 4 reference (configs/paper_3r.yaml).
@@ -172,3 +180,61 @@ def test_reference_error_is_a_value_error() -> None:
 def test_reference_is_immutable() -> None:
     with pytest.raises(AttributeError):
         PAPER.offset = np.zeros(3)  # type: ignore[misc]
+
+
+ISSUE_28 = (
+    "from vservo.model.reference import SumOfSines; "
+    "r = SumOfSines([210.,-60.,95.], [[30.,30.,3.]], [[0.6,0.6,0.1]], [[0.,1.6,0.]]); "
+    "{write}; r(0.5)"
+)
+
+
+def _python(code: str) -> subprocess.CompletedProcess:
+    """``code`` in a fresh interpreter importing this process's vservo (a segfault is its
+    exit status -11, not pytest's)."""
+    root = str(Path(vservo.__file__).resolve().parents[1])
+    path = os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": path},
+        check=False,
+    )
+
+
+def test_the_terms_array_the_kernel_binds_is_read_only() -> None:
+    """The reproduction of issue 28 (a feature index of 1e9 written into the terms array the
+    compiled kernel binds: a segfault) now stops at the write, with a Python exception."""
+    proc = _python(ISSUE_28.format(write="r._terms_array[0, 0] = 1e9"))
+    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stderr.splitlines()[-1] == "ValueError: assignment destination is read-only"
+
+
+@pytest.mark.skipif(compiled is None, reason="the compiled kernels are not built")
+@pytest.mark.parametrize("bad", ["1e9", "float('nan')", "3.0", "-1.0", "0.5"])
+def test_a_forced_bad_feature_index_is_refused_by_the_kernel(bad: str) -> None:
+    """Made writable on purpose, the array still cannot drive the kernel out of its output:
+    the kernel checks each feature index (was: a segfault, or writes past the 9 doubles)."""
+    write = f"r._terms_array.setflags(write=True); r._terms_array[0, 0] = {bad}"
+    proc = _python(ISSUE_28.format(write=write))
+    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
+    assert "ValueError: sum_of_sines: terms (k, 4) with features 0, 1, 2" in proc.stderr
+
+
+def test_arrays_are_read_only_contiguous_copies_even_after_a_pickle() -> None:
+    """What the kernels bind by reference cannot be changed under them: the arrays are
+    copies (a strided offset works: it was 'ndarray is not C-contiguous' in the kernel) and
+    stay read-only through a pickle or a deep copy (numpy restores arrays writable)."""
+    offset = np.array([210.0, 0.0, -60.0, 0.0, 95.0])[::2]
+    ref = SumOfSines(offset, PAPER.amplitude, PAPER.omega, PAPER.phase)
+    for got, want in zip(ref(3.3), PAPER(3.3), strict=True):
+        np.testing.assert_array_equal(got, want)
+    offset[0] = 0.0  # the caller's array is not the reference's
+    assert ref.offset[0] == 210.0
+    for r in (ref, pickle.loads(pickle.dumps(ref)), copy.deepcopy(ref)):
+        for name in ("offset", "amplitude", "omega", "phase", "_terms_array"):
+            arr = getattr(r, name)
+            assert not arr.flags.writeable and arr.flags.c_contiguous and arr.dtype == float
+        np.testing.assert_array_equal(r(1.0)[0], PAPER(1.0)[0])
