@@ -232,3 +232,59 @@ def test_bindings_that_copy_turn_the_compiled_view_off(ur5: Robot, monkeypatch) 
     assert got.points_jacobian is None
     for name in ("P", "P_dot", "twist", "dP_dq"):
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+
+
+# a 9 x 8 checkerboard's inner corners (72 coplanar points, 1.5 cm apart) [m]
+CHECKERBOARD = np.array(
+    [[x, y, 0.0] for y in np.linspace(-0.0525, 0.0525, 8) for x in np.linspace(-0.06, 0.06, 9)]
+)
+
+
+@pytest.mark.parametrize("jacobian", [False, True])
+def test_the_compiled_view_takes_any_number_of_points(ur5: Robot, jacobian: bool) -> None:
+    """72 points (more than the 64 the view kernel used to refuse with 'buffer sizes do not
+    match'): the compiled view still equals the reference to 1e-12."""
+    from vservo.kernels import compiled
+
+    if compiled is None:
+        pytest.skip("the compiled kernels are not built")
+    view = View(ur5, eye_in_hand(ur5).camera, eye_in_hand(ur5).target, CHECKERBOARD)
+    data = ur5.new_data()
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        q, v = Q0 + rng.normal(0.0, 0.2, 6), rng.normal(0.0, 1.0, 6)
+        fast = view.kinematics(q, v, data, jacobian=jacobian)
+        ref = view.kinematics_reference(q, v, ur5.new_data(), jacobian=jacobian)
+        for name in ("P", "P_dot", "twist", "dP_dq") if jacobian else ("P", "P_dot"):
+            got, want = getattr(fast, name), getattr(ref, name)
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    assert view._views[id(data)][1] is not None  # the kernel served it
+    assert all(not fixed.flags.writeable for fixed in view._fixed)  # bound by reference
+
+
+def test_a_72_point_eye_in_hand_run_is_the_same_with_kernels_and_references(monkeypatch):
+    """The shipped adaptive eye-in-hand run with a 9 x 8 checkerboard target (ImagePoints
+    accepts it; the view kernel refused it at build): through the kernels (the view and the
+    adaptive point law) and through their numpy references, the same run to 1e-9."""
+    from vservo.controllers.adaptive_point_ibvs import AdaptivePointIBVS
+    from vservo.experiments.config import load_yaml
+    from vservo.experiments.experiment import experiment_from_dict
+    from vservo.kernels import compiled
+
+    if compiled is None:
+        pytest.skip("the compiled kernels are not built")
+    cfg = load_yaml("ur5_eye_in_hand_points.yaml")[0]
+    del cfg["target"]["square"]
+    cfg["target"]["points"] = CHECKERBOARD.tolist()
+    cfg["simulation"]["duration"] = 0.1
+    fast = experiment_from_dict(cfg, "<checkerboard>").run()
+    monkeypatch.setattr(View, "kinematics", View.kinematics_reference)
+    monkeypatch.setattr(AdaptivePointIBVS, "_rates", AdaptivePointIBVS._rates_reference)
+    ref = experiment_from_dict(cfg, "<checkerboard, references>").run()
+    assert fast.stop_reason is None and ref.stop_reason is None
+    assert fast.signals["s"].shape[1] == 144
+    for name in ("q", "s", "e_s", "m_hat", "a_d"):
+        want = ref.signals[name]
+        np.testing.assert_allclose(
+            fast.signals[name], want, rtol=0, atol=1e-9 * np.abs(want).max(), err_msg=name
+        )
