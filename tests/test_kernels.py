@@ -592,3 +592,61 @@ def test_missing_kernels_warn_once_when_they_could_be_there(tmp_path, installed)
             continue  # the installed copy is still there: that case warns (above)
         proc = _python(code.replace("assert vservo.kernels.compiled is None", ""), **quiet)
         assert proc.returncode == 0 and "RuntimeWarning" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("config", "limit"),
+    [
+        ("paper_3r_direct_mrac.yaml", "joints"),
+        ("paper_3r_calibrated.yaml", "joints"),
+        ("paper_3r.yaml", "joints"),
+        ("paper_3r.yaml", "parameters"),
+        ("ur5_eye_in_hand_point_ibvs.yaml", "point_features"),
+    ],
+)
+def test_beyond_a_kernels_limits_the_reference_runs(monkeypatch, config, limit):
+    """Decided once, when the loop configures (before: MRAC, calibrated and point IBVS
+    called their kernels whatever the size, which refused them mid-run): with the limit set
+    below this arm, the loop runs its reference, the same run to 1e-9."""
+    import vservo.kernels
+
+    cfg = load_yaml(config)[0]
+    cfg["simulation"]["duration"] = 0.05
+    fast = experiment_from_dict(cfg, config)
+    def uses_kernel(kin) -> bool:  # the decision each loop takes when it configures
+        return kin.kernel_ is not None if config == "paper_3r.yaml" else kin.kernel_fits_
+
+    assert uses_kernel(fast.runner().kinematic)
+    monkeypatch.setitem(vservo.kernels.LIMITS, limit, 2)
+    slow = experiment_from_dict(cfg, config)
+    assert not uses_kernel(slow.runner().kinematic)
+    monkeypatch.undo()
+    want = slow.run().signals["q"]  # the runner's loops were configured under the limit
+    got = fast.run().signals["q"]
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_slotine_li_beyond_the_kernels_parameters_runs_its_two_equations(monkeypatch):
+    """More base parameters than the kernels take (a 38-joint chain from ``vservo init`` has
+    260): Slotine-Li runs (21)-(22) in numpy, decided when it configures (before: the tree
+    kernel refused them, 'slotine_li_tree: buffer sizes or tree do not match')."""
+    import vservo.kernels
+    from vservo.controllers import DynamicInput, SlotineLiAdaptive
+    from vservo.model.dynamic_regressors import make_dynamic_regressor
+
+    robot = Robot.load("ur5")
+    reg = make_dynamic_regressor("base", robot)
+    d, n = reg.n_params, robot.n
+    monkeypatch.setitem(vservo.kernels.LIMITS, "parameters", d - 1)
+    ctrl = SlotineLiAdaptive(np.zeros(d), reg, K_D=2.0, gamma_d=0.5)
+    ctrl.configure(ControllerContext(robot))
+    assert not ctrl.kernel_ready_ and not ctrl.kernel_fits_ and ctrl.tree_ is None
+    monkeypatch.undo()  # a kernel call now would be refused: none is made
+    monkeypatch.setattr(kernels, "slotine_li", None)
+    rng = np.random.default_rng(6)
+    q, v, u, u_dot = rng.normal(0.0, 1.0, (4, n))
+    a_hat = rng.normal(0.0, 1.0, d)
+    tau, a_dot, _ = ctrl.compute(0.0, a_hat, DynamicInput(q, v, u, u_dot))
+    Y = reg.regressor(q, v, u, u_dot)
+    np.testing.assert_allclose(tau, Y @ a_hat - 2.0 * (v - u), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a_dot, -0.5 * (Y.T @ (v - u)), rtol=1e-12, atol=1e-12)
