@@ -427,18 +427,21 @@ def test_all_finite_is_numpys_isfinite_on_both_buffers():
         kernels.all_finite(np.zeros(3), np.zeros(3, dtype=np.int32))
 
 
-def _python(code: str, **env: str) -> subprocess.CompletedProcess:
+def _python(code: str, cwd: Path | None = None, **env: str) -> subprocess.CompletedProcess:
     """``code`` in a fresh interpreter importing this process's vservo (a crash is its exit
-    status, not pytest's)."""
-    root = str(Path(vservo.__file__).resolve().parents[1])
+    status, not pytest's); with ``cwd``, started there, its own vservo not put on the path."""
     environ = {k: v for k, v in os.environ.items() if k != "VSERVO_KERNELS"} | env
-    environ["PYTHONPATH"] = os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))
+    if cwd is None:
+        root = str(Path(vservo.__file__).resolve().parents[1])
+        paths = [root, os.environ.get("PYTHONPATH")]
+        environ["PYTHONPATH"] = os.pathsep.join(filter(None, paths))
     return subprocess.run(
         [sys.executable, "-c", textwrap.dedent(code)],
         capture_output=True,
         text=True,
         timeout=120,
         env=environ,
+        cwd=cwd,
         check=False,
     )
 
@@ -613,6 +616,7 @@ def test_beyond_a_kernels_limits_the_reference_runs(monkeypatch, config, limit):
     cfg = load_yaml(config)[0]
     cfg["simulation"]["duration"] = 0.05
     fast = experiment_from_dict(cfg, config)
+
     def uses_kernel(kin) -> bool:  # the decision each loop takes when it configures
         return kin.kernel_ is not None if config == "paper_3r.yaml" else kin.kernel_fits_
 
@@ -650,3 +654,25 @@ def test_slotine_li_beyond_the_kernels_parameters_runs_its_two_equations(monkeyp
     Y = reg.regressor(q, v, u, u_dot)
     np.testing.assert_allclose(tau, Y @ a_hat - 2.0 * (v - u), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(a_dot, -0.5 * (Y.T @ (v - u)), rtol=1e-12, atol=1e-12)
+
+
+def test_an_installed_copy_without_kernels_does_not_warn(tmp_path):
+    """Not a source tree (no setup.py beside it: an install whose build failed), a compiler
+    on the PATH: no warning, rebuilding would fail again."""
+    import shutil
+
+    site = tmp_path / "site"
+    shutil.copytree(
+        Path(vservo.__file__).parent, site / "vservo",
+        ignore=shutil.ignore_patterns("*.so", "*.c", "*.h", "__pycache__"),
+    )  # fmt: skip
+    code = (
+        _BLOCK_KERNELS
+        + f"""
+    sys.path.insert(0, {str(site)!r})
+    import vservo.kernels
+    assert vservo.kernels.compiled is None and vservo.kernels.__file__.startswith({str(site)!r})
+    """
+    )
+    proc = _python(code, cwd=tmp_path, CC=sys.executable)
+    assert proc.returncode == 0 and "RuntimeWarning" not in proc.stderr, proc.stderr

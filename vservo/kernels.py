@@ -20,9 +20,11 @@ when it configures (:func:`fits`). The kernels check every buffer they are given
 float64, or int64 indices) and every size and index they read, and raise on anything else.
 
 When the extension is missing although it could be there — a compiled vservo is installed
-beside this one (a python started in a clone imports the source tree's ``vservo/``), or a C
-compiler is on the PATH — importing this module warns once (a :class:`RuntimeWarning`),
-unless ``VSERVO_KERNELS=0`` turned the kernels off on purpose.
+beside this one (a python started in a clone imports the source tree's ``vservo/``), or this
+is a source tree (``setup.py`` beside it) and a C compiler is on the PATH — importing this
+module warns once per process (a :class:`RuntimeWarning`), unless ``VSERVO_KERNELS=0`` turned
+the kernels off on purpose. (An installed copy whose build failed does not warn: rebuilding
+it would fail again.)
 """
 
 from __future__ import annotations
@@ -67,7 +69,8 @@ def _compiler() -> str | None:
 def _warn_missing() -> None:
     """Warn that the kernels are missing although they could be there (module docs)."""
     installed = _installed_elsewhere()
-    compiler = None if installed is not None else _compiler()
+    source_tree = (_PACKAGE.parent / "setup.py").is_file()
+    compiler = None if installed is not None or not source_tree else _compiler()
     if installed is None and compiler is None:
         return
     why = (
