@@ -365,7 +365,7 @@ static PyObject *indirect_ibvs(PyObject *self, PyObject *args) {
                           &flags))
         return NULL;
     PyObject *result = NULL;
-    int m = p + q;
+    int m = p < 0 || q < 0 || p > MAXP || q > MAXP ? MAXP + 1 : p + q; /* refused below */
     Py_ssize_t d = sizeof(double);
     double T[24 * MAXN];
     const double *Bp, *Bz, *Bpd, *Bzd;
@@ -600,7 +600,7 @@ static PyObject *cascade_kinematic(PyObject *self, PyObject *args) {
                           KIN(bbpd), KIN(bbzd)))
         return NULL;
     PyObject *result = NULL;
-    int m = p + q;
+    int m = p < 0 || q < 0 || p > MAXP || q > MAXP ? MAXP + 1 : p + q; /* refused below */
     Py_ssize_t d = sizeof(double);
     int paper = paper_sign != 0.0;
     double T[24 * MAXN];
