@@ -9,14 +9,22 @@ UR5 (n = 6, pseudo-inverse), both a_z laws, both area-rate sources and both proj
 from __future__ import annotations
 
 import itertools
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import vservo
 from vservo.controllers import ControllerContext, IndirectAdaptiveIBVS, SingularJacobianError
 from vservo.controllers.base import FeatureInput
-from vservo.kernels import compiled
-from vservo.model.kinematic_regressors import CameraOnly, make_kinematic_regressor
+from vservo.experiments.config import load_yaml
+from vservo.experiments.experiment import experiment_from_dict
+from vservo.kernels import LIMITS, compiled, fits
+from vservo.model.kinematic_regressors import CameraOnly, Paper3R, make_kinematic_regressor
 from vservo.model.robot import Robot
 
 kernels = pytest.importorskip("vservo._kernels", reason="the compiled kernels are not built")
@@ -415,5 +423,256 @@ def test_all_finite_is_numpys_isfinite_on_both_buffers():
             assert not all_finite(a, b) and not all_finite(which)
             which[3] = 0.5
     assert all_finite(a, b) and all_finite(a[::2]) and all_finite(np.arange(4))
-    with pytest.raises(ValueError, match="all_finite: buffer sizes"):
+    with pytest.raises(TypeError, match=r"float64 array, got numpy\.ndarray of format 'i'"):
         kernels.all_finite(np.zeros(3), np.zeros(3, dtype=np.int32))
+
+
+def _python(code: str, cwd: Path | None = None, **env: str) -> subprocess.CompletedProcess:
+    """``code`` in a fresh interpreter importing this process's vservo (a crash is its exit
+    status, not pytest's); with ``cwd``, started there, its own vservo not put on the path."""
+    environ = {k: v for k, v in os.environ.items() if k != "VSERVO_KERNELS"} | env
+    if cwd is None:
+        root = str(Path(vservo.__file__).resolve().parents[1])
+        paths = [root, os.environ.get("PYTHONPATH")]
+        environ["PYTHONPATH"] = os.pathsep.join(filter(None, paths))
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=environ,
+        cwd=cwd,
+        check=False,
+    )
+
+
+def test_buffers_of_another_element_type_are_refused_not_reinterpreted():
+    """int64, float32, bytes or big-endian buffers of the right byte length are refused with
+    a TypeError naming the format (before: read as doubles), outputs must be writable."""
+    terms, out = np.array([[0.0, 30.0, 0.6, 0.0]]), np.empty(9)
+    offset = np.array([210.0, -60.0, 95.0])
+    kernels.sum_of_sines(0.5, terms, offset, out)  # the valid call
+    hostile = {
+        "l": terms.astype(np.int64),
+        "f": np.zeros(8, np.float32),
+        "B": bytes(32),
+        ">d": terms.astype(">f8"),
+    }
+    for fmt, bad in hostile.items():
+        with pytest.raises(TypeError, match=rf"float64 array, got .* of format '{fmt}'"):
+            kernels.sum_of_sines(0.5, bad, offset, out)
+    read_only = np.empty(9)
+    read_only.setflags(write=False)
+    with pytest.raises((TypeError, ValueError, BufferError), match=r"read-only|writable"):
+        kernels.sum_of_sines(0.5, terms, offset, read_only)
+    with pytest.raises((TypeError, ValueError, BufferError), match="contiguous"):
+        kernels.sum_of_sines(0.5, terms, np.zeros(6)[::2], out)
+    columns = np.array([0.0, 1.0])  # Slotine-Li's columns are int64, not doubles
+    with pytest.raises(TypeError, match="int64 array"):
+        kernels.slotine_li(columns, np.zeros(2), np.eye(2), np.eye(2), np.empty(2),
+                           np.zeros((2, 2)), np.zeros(0), np.zeros(2), np.empty(2))  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        # SumOfSines' feature column: NaN or 1e9 segfaulted, 3 or -1 wrote past the 9 doubles
+        "k.sum_of_sines(0.5, np.array([[{bad}, 30.0, 0.6, 0.0]]), np.ones(3), np.empty(9))",
+        # the packed tree's joint count, cast to an integer before any check
+        "t = np.zeros(4 + 18); t[0] = {bad}; k.slotine_li_tree(t, np.zeros(0, np.int64), "
+        "*[np.zeros(1)] * 2, np.eye(1), np.ones(10), *[np.empty(1)] * 2, *[np.zeros(1)] * 2, "
+        "np.zeros(10), np.empty(10))",
+    ],
+    ids=["sines_feature", "tree_joints"],
+)
+@pytest.mark.parametrize("bad", ["float('nan')", "1e9", "-1e9", "3", "-1", "0.5"])
+def test_indices_read_from_buffers_are_checked_in_c(case: str, bad: str):
+    proc = _python(f"import numpy as np; import vservo._kernels as k; {case.format(bad=bad)}")
+    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stderr.strip().splitlines()[-1].startswith("ValueError: "), proc.stderr
+
+
+def test_the_rk_loop_checks_its_sample_index_and_step_sizes():
+    """A negative sample index read before the samples; a step or smallest step not > 0, or
+    a NaN or infinite time, looped forever."""
+    from vservo.simulation.integrators import EmbeddedRK
+
+    rk = EmbeddedRK("dopri5")
+    tab = rk._tab
+
+    def call(k=0, t=0.0, t_end=0.01, h=1e-3, h_min=1e-7, f=lambda t, x: -x):
+        return kernels.erk_integrate(
+            f, lambda t, x: None, lambda t, x: None, np.empty,
+            np.ascontiguousarray, t, np.ones(2), -np.ones(2), t_end, np.array([0.005, 0.01]),
+            k, np.ascontiguousarray(tab.c), rk._a_square, np.ascontiguousarray(tab.b),
+            np.ascontiguousarray(tab.e), tab.order, 1e-6, 1e-9, h, 0.01, h_min, np.zeros(3),
+        )  # fmt: skip
+
+    assert call()[0] == 0
+    for bad in ({"k": -1}, {"k": 3}, {"h": 0.0}, {"h": -1.0}, {"h_min": 0.0},
+                {"h_min": float("nan")}, {"t": float("nan")}, {"t_end": float("inf")}):  # fmt: skip
+        with pytest.raises(ValueError, match="erk_integrate: buffer sizes, sample index"):
+            call(**bad)
+    # a NaN first step ends the loop: a non-finite derivative, or (f finite) an underflow
+    assert call(h=float("nan"))[0] == 2
+    assert call(h=float("nan"), f=lambda t, x: np.ones(2))[0] == 1  # before: endless
+
+
+def test_limits_are_the_headers_and_fits_checks_them():
+    assert LIMITS == {"joints": 64, "parameters": 256, "tree_joints": 64,
+                      "tree_parameters": 256, "point_features": 128, "stages": 8}  # fmt: skip
+    assert fits() and fits(joints=64, parameters=256) and fits(point_features=128)
+    assert not fits(joints=65) and not fits(joints=3, parameters=257)
+    assert not fits(point_features=144)  # a 9 x 8 checkerboard: point IBVS's reference
+
+
+class Float32Paper3R(Paper3R):
+    """A plugin parameterization whose tensors come back as float32."""
+
+    def tensors(self, q, v):
+        return tuple(np.asarray(b, np.float32) for b in super().tensors(q, v))
+
+
+def test_a_plugin_parameterization_returning_float32_runs_compiled():
+    """Its tensors reach the compiled right-hand side as float64 (before: a traceback,
+    'cascade_kinematic: buffer sizes do not match')."""
+    cfg = load_yaml("paper_3r.yaml")[0]
+    cfg["kinematic_loop"]["params"]["parameterization"] = "test_kernels:Float32Paper3R"
+    cfg["simulation"]["duration"] = 0.2
+    exp = experiment_from_dict(cfg, "<float32 plugin>")
+    runner = exp.runner()
+    assert runner._compiled is not None  # the compiled rhs serves it
+    result = exp.run()
+    assert result.stop_reason is None, result.stop_reason
+    assert np.all(np.isfinite(result.signals["q"]))
+
+
+_BLOCK_KERNELS = """
+    import importlib.abc, sys, warnings
+    warnings.simplefilter("default")
+
+    class Block(importlib.abc.MetaPathFinder):  # as if the extension were not built
+        def find_spec(self, name, path, target=None):
+            if name == "vservo._kernels":
+                raise ImportError("not built")
+
+    sys.meta_path.insert(0, Block())
+"""
+
+
+@pytest.mark.parametrize("installed", [False, True])
+def test_missing_kernels_warn_once_when_they_could_be_there(tmp_path, installed):
+    """A compiler on the PATH, or a compiled vservo installed elsewhere on sys.path: one
+    RuntimeWarning per process (importing twice, running twice); none with VSERVO_KERNELS=0,
+    none with neither."""
+    code = _BLOCK_KERNELS
+    env = {}
+    if installed:  # a site-packages holding a compiled vservo, no compiler
+        site = tmp_path / "site" / "vservo"
+        site.mkdir(parents=True)
+        (site / "_kernels.cpython-311-x86_64-linux-gnu.so").write_bytes(b"")
+        (site / "_kernels.abi3.so").write_bytes(b"")
+        code += f"    sys.path.append({str(tmp_path / 'site')!r})\n"
+        env = {"CC": "no-such-compiler-here", "PATH": "/nonexistent"}
+    else:
+        env = {"CC": sys.executable}  # any program on the PATH stands for the compiler
+    code += """
+    import vservo.kernels, importlib
+    from vservo.model.reference import SumOfSines
+    assert vservo.kernels.compiled is None
+    SumOfSines([0.0, 0.0, 1.0])(0.5); SumOfSines([0.0, 0.0, 1.0])(0.7)
+    import vservo.kernels
+    """
+    proc = _python(code, **env)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("RuntimeWarning") == 1, proc.stderr
+    why = "a compiled vservo is installed in" if installed else "a C compiler"
+    assert "vservo: the compiled kernels are missing from" in proc.stderr and why in proc.stderr
+    assert "pip install -e ." in proc.stderr
+    neither = {"CC": "no-such-compiler", "PATH": "/nonexistent"}
+    for quiet in ({"VSERVO_KERNELS": "0", **env}, neither):
+        if installed and "VSERVO_KERNELS" not in quiet:
+            continue  # the installed copy is still there: that case warns (above)
+        proc = _python(code.replace("assert vservo.kernels.compiled is None", ""), **quiet)
+        assert proc.returncode == 0 and "RuntimeWarning" not in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("config", "limit"),
+    [
+        ("paper_3r_direct_mrac.yaml", "joints"),
+        ("paper_3r_calibrated.yaml", "joints"),
+        ("paper_3r.yaml", "joints"),
+        ("paper_3r.yaml", "parameters"),
+        ("ur5_eye_in_hand_point_ibvs.yaml", "point_features"),
+    ],
+)
+def test_beyond_a_kernels_limits_the_reference_runs(monkeypatch, config, limit):
+    """Decided once, when the loop configures (before: MRAC, calibrated and point IBVS
+    called their kernels whatever the size, which refused them mid-run): with the limit set
+    below this arm, the loop runs its reference, the same run to 1e-9."""
+    import vservo.kernels
+
+    cfg = load_yaml(config)[0]
+    cfg["simulation"]["duration"] = 0.05
+    fast = experiment_from_dict(cfg, config)
+
+    def uses_kernel(kin) -> bool:  # the decision each loop takes when it configures
+        return kin.kernel_ is not None if config == "paper_3r.yaml" else kin.kernel_fits_
+
+    assert uses_kernel(fast.runner().kinematic)
+    monkeypatch.setitem(vservo.kernels.LIMITS, limit, 2)
+    slow = experiment_from_dict(cfg, config)
+    assert not uses_kernel(slow.runner().kinematic)
+    monkeypatch.undo()
+    want = slow.run().signals["q"]  # the runner's loops were configured under the limit
+    got = fast.run().signals["q"]
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_slotine_li_beyond_the_kernels_parameters_runs_its_two_equations(monkeypatch):
+    """More base parameters than the kernels take (a 38-joint chain from ``vservo init`` has
+    260): Slotine-Li runs (21)-(22) in numpy, decided when it configures (before: the tree
+    kernel refused them, 'slotine_li_tree: buffer sizes or tree do not match')."""
+    import vservo.kernels
+    from vservo.controllers import DynamicInput, SlotineLiAdaptive
+    from vservo.model.dynamic_regressors import make_dynamic_regressor
+
+    robot = Robot.load("ur5")
+    reg = make_dynamic_regressor("base", robot)
+    d, n = reg.n_params, robot.n
+    monkeypatch.setitem(vservo.kernels.LIMITS, "parameters", d - 1)
+    ctrl = SlotineLiAdaptive(np.zeros(d), reg, K_D=2.0, gamma_d=0.5)
+    ctrl.configure(ControllerContext(robot))
+    assert not ctrl.kernel_ready_ and not ctrl.kernel_fits_ and ctrl.tree_ is None
+    monkeypatch.undo()  # a kernel call now would be refused: none is made
+    monkeypatch.setattr(kernels, "slotine_li", None)
+    rng = np.random.default_rng(6)
+    q, v, u, u_dot = rng.normal(0.0, 1.0, (4, n))
+    a_hat = rng.normal(0.0, 1.0, d)
+    tau, a_dot, _ = ctrl.compute(0.0, a_hat, DynamicInput(q, v, u, u_dot))
+    Y = reg.regressor(q, v, u, u_dot)
+    np.testing.assert_allclose(tau, Y @ a_hat - 2.0 * (v - u), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a_dot, -0.5 * (Y.T @ (v - u)), rtol=1e-12, atol=1e-12)
+
+
+def test_an_installed_copy_without_kernels_does_not_warn(tmp_path):
+    """Not a source tree (no setup.py beside it: an install whose build failed), a compiler
+    on the PATH: no warning, rebuilding would fail again."""
+    import shutil
+
+    site = tmp_path / "site"
+    shutil.copytree(
+        Path(vservo.__file__).parent, site / "vservo",
+        ignore=shutil.ignore_patterns("*.so", "*.c", "*.h", "__pycache__"),
+    )  # fmt: skip
+    code = (
+        _BLOCK_KERNELS
+        + f"""
+    sys.path.insert(0, {str(site)!r})
+    import vservo.kernels
+    assert vservo.kernels.compiled is None and vservo.kernels.__file__.startswith({str(site)!r})
+    """
+    )
+    proc = _python(code, cwd=tmp_path, CC=sys.executable)
+    assert proc.returncode == 0 and "RuntimeWarning" not in proc.stderr, proc.stderr
