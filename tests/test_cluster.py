@@ -73,6 +73,27 @@ def test_a_local_cluster_admits_no_client_without_its_credentials() -> None:
             assert client.submit(pow, 3, 3).result() == 27
 
 
+def test_a_local_cluster_serves_no_http_route() -> None:
+    """Dask's HTTP servers still listen, but answer nothing: on main the scheduler's gave any
+    local user /info (workers, logs), /json and /metrics in plain HTTP, the workers' /health."""
+    import urllib.error
+    import urllib.request
+
+    with local_cluster(1) as cluster:
+        servers = [cluster.scheduler.http_server]
+        ports = [s.getsockname()[1] for server in servers for s in server._sockets.values()]
+        worker_ports = [
+            w["services"].get("dashboard") for w in cluster.scheduler_info["workers"].values()
+        ]
+        ports += [p for p in worker_ports if p]
+        assert ports
+        for port in ports:
+            for path in ("/info/main/workers.html", "/json/identity.json", "/metrics", "/health"):
+                with pytest.raises(urllib.error.HTTPError) as err:
+                    urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=3)
+                assert err.value.code == 404, (port, path)
+
+
 def test_tls_credentials_name_a_missing_file(tmp_path) -> None:
     from vservo.experiments.cluster import SchedulerError, tls_security
 

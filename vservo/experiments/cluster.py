@@ -70,7 +70,8 @@ def tls_security(ca_file: str, cert: str, key: str | None = None) -> Any:
 def local_cluster(n_workers: int) -> Any:
     """A Dask ``LocalCluster`` of ``n_workers`` single-threaded worker processes.
 
-    On 127.0.0.1, TLS with temporary credentials (module docs), no dashboard, and no
+    On 127.0.0.1, TLS with temporary credentials (module docs), no dashboard and no HTTP route
+    on the scheduler or the workers (Dask's HTTP servers still listen, and answer 404), and no
     statistical profiler: Dask samples every worker's stack each
     10 ms for the dashboard's profile page, which measured 4-7 % of each run's wall time.
     **Ctrl-C** reaches every process of the terminal's foreground group; only this one acts
@@ -90,7 +91,14 @@ def local_cluster(n_workers: int) -> Any:
     from distributed.security import Security
 
     preload = [*dask.config.get("distributed.worker.preload", []), __name__]
-    settings = {"distributed.worker.profile.enabled": False, "distributed.worker.preload": preload}
+    settings = {
+        "distributed.worker.profile.enabled": False,
+        "distributed.worker.preload": preload,
+        # no HTTP routes: the scheduler's server (8787) answered /info, /json and the logs to
+        # any local user, plain HTTP beside the TLS scheduler; the workers' answered /health
+        "distributed.scheduler.http.routes": [],
+        "distributed.worker.http.routes": [],
+    }
     with dask.config.set(settings):
         return LocalCluster(
             n_workers=n_workers,
