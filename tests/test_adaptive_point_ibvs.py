@@ -13,6 +13,7 @@ from vservo.controllers.adaptive_point_ibvs import AdaptivePointIBVS
 from vservo.controllers.base import ControllerContext, FeatureInput, ParameterError
 from vservo.experiments.config import load_yaml
 from vservo.experiments.experiment import experiment_from_dict, load_experiment
+from vservo.kernels import compiled
 from vservo.model.robot import Robot
 from vservo.simulation.metrics import point_error
 from vservo.testing import check_controller
@@ -34,6 +35,8 @@ PRIORS = {  # wrong intrinsics and a wrong camera pose in its mount frame
 }
 SCENES = {"eye_in_hand": eye_in_hand, "eye_to_hand": eye_to_hand}
 GAMMA = [10.0] * 8 + [10.0 / 600.0**2] * 3
+
+needs_kernels = pytest.mark.skipif(compiled is None, reason="the compiled kernels are not built")
 
 
 @pytest.fixture(scope="module")
@@ -169,16 +172,14 @@ def test_a_matrix_gain_stays_positive_definite_when_preconditioned(ur5) -> None:
     np.testing.assert_allclose(three.K_k_, scalar.K_k_, rtol=1e-12)
 
 
+@needs_kernels
 @pytest.mark.parametrize("kind", SCENES)
 @pytest.mark.parametrize("K_p", [0.0, 1.0])
 def test_the_compiled_rates_are_the_reference(ur5, kind, K_p) -> None:
     """_rates through vservo/_point_ibvs.c equals _rates_reference (numpy) to 1e-12 relative,
     and a lost orientation (an estimated depth ≤ 0) stops both with the same reason."""
     from vservo.controllers.base import StopSimulation
-    from vservo.kernels import compiled
 
-    if compiled is None:
-        pytest.skip("the compiled kernels are not built")
     ctrl, scene = configured(ur5, kind, K_k=3.0, K_p=K_p)
     truth = ctrl.true_state(ur5, scene, None)["m_hat"]
     rng = np.random.default_rng(23)

@@ -4,6 +4,8 @@ errors."""
 from __future__ import annotations
 
 import itertools
+import os
+import shutil
 
 import numpy as np
 import pytest
@@ -27,6 +29,8 @@ A = np.array([[0.0, 1.0], [-(OMEGA**2), -2.0 * ZETA * OMEGA]])
 X0 = np.array([1.0, 0.0])
 T_END = 3.0
 METHODS = ("dopri5", "bs23")
+
+needs_c = pytest.mark.skipif(integrators.kernels is None, reason="the C extension is not built")
 
 
 def linear(t: float, x: np.ndarray) -> np.ndarray:
@@ -86,26 +90,21 @@ def end_error(integrator: Integrator) -> tuple[float, int]:
     return float(np.max(np.abs(rec.samples[0][1] - exact(T_END)))), rec.stats.evaluations
 
 
+@pytest.mark.skipif(
+    os.environ.get("VSERVO_KERNELS", "1") == "0"
+    or not any(shutil.which(cc) for cc in ("cc", "gcc", "clang")),
+    reason="no C compiler here, or the kernels are switched off",
+)
 def test_the_compiled_loop_is_there_where_a_compiler_is() -> None:
     """The compiled-loop tests below skip only on an install without a C compiler (or with
     VSERVO_KERNELS=0): where one exists, the extension must have been built."""
-    import os
-    import shutil
-
-    if os.environ.get("VSERVO_KERNELS", "1") == "0" or not any(
-        shutil.which(cc) for cc in ("cc", "gcc", "clang")
-    ):
-        pytest.skip("no C compiler here, or the kernels are switched off")
     assert integrators.kernels is not None, "a C compiler is on PATH but vservo._kernels is missing"
 
 
-@pytest.fixture(params=["compiled", "reference"])
+@pytest.fixture(params=[pytest.param("compiled", marks=needs_c), "reference"])
 def loop(request, monkeypatch) -> str:
     """Run an EmbeddedRK test with its compiled accepted-step loop and with the Python one."""
-    if request.param == "compiled":
-        if integrators.kernels is None:
-            pytest.skip("the C extension is not built")
-    else:
+    if request.param == "reference":
         monkeypatch.setattr(integrators, "kernels", None)
     return request.param
 
@@ -335,8 +334,6 @@ def test_embedded_non_finite_initial_derivative_stops(method: str) -> None:
 
 def _both_loops(monkeypatch, run):
     """``run()`` with the compiled accepted-step loop, then with the Python reference."""
-    if integrators.kernels is None:
-        pytest.skip("the C extension is not built")
     compiled = run()
     with monkeypatch.context() as m:
         m.setattr(integrators, "kernels", None)
@@ -344,6 +341,7 @@ def _both_loops(monkeypatch, run):
     return compiled, reference
 
 
+@needs_c
 @pytest.mark.parametrize("method", METHODS)
 def test_compiled_loop_takes_the_reference_steps(method: str, monkeypatch) -> None:
     integ = EmbeddedRK(method, rtol=1e-6, atol=1e-8)
@@ -355,6 +353,7 @@ def test_compiled_loop_takes_the_reference_steps(method: str, monkeypatch) -> No
     np.testing.assert_array_equal(compiled.times, times)
 
 
+@needs_c
 def test_compiled_loop_agrees_on_the_paper_scenario(monkeypatch) -> None:
     from vservo.experiments.experiment import load_experiment
 
@@ -369,9 +368,8 @@ def test_compiled_loop_agrees_on_the_paper_scenario(monkeypatch) -> None:
         )
 
 
+@needs_c
 def test_compiled_loop_keeps_its_counts_when_a_callback_stops_it() -> None:
-    if integrators.kernels is None:
-        pytest.skip("the C extension is not built")
     rec = Recorder()
 
     def on_step(t, x):
@@ -393,9 +391,8 @@ def test_embedded_accepts_a_derivative_that_is_not_a_float64_array() -> None:
     np.testing.assert_allclose(as_list.states, as_array.states, rtol=0, atol=1e-14)
 
 
+@needs_c
 def test_compiled_loop_refuses_a_derivative_of_the_wrong_size() -> None:
-    if integrators.kernels is None:
-        pytest.skip("the C extension is not built")
     with pytest.raises(ValueError, match="wrong size"):
         integrate(EmbeddedRK(), [T_END], f=lambda t, x: A @ x if t < 0.1 else np.zeros(3))
 

@@ -98,7 +98,7 @@ def test_ctrl_c_on_a_sweep_on_dask_workers_prints_one_line_and_resumes(tmp_path:
                 break
             time.sleep(0.05)
         done = index.read_text().count("\n")
-        assert 1 <= done < 4, "the sweep must be interrupted while runs are in flight"
+        assert 0 < done < 4, "the sweep must be interrupted while runs are in flight"
         os.killpg(proc.pid, signal.SIGINT)
         stdout, stderr = proc.communicate(timeout=60)
     finally:

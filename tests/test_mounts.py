@@ -7,12 +7,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from vservo.kernels import compiled
 from vservo.model.camera import Camera, CameraError, rotation_from_sequence
 from vservo.model.mounts import WORLD_FRAME, CameraMount, TargetMount, View
 from vservo.model.robot import TARGET_FRAME, Robot
 
 Q0 = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
 SQUARE = 0.05 * np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+
+needs_kernels = pytest.mark.skipif(compiled is None, reason="the compiled kernels are not built")
 
 
 @pytest.fixture(scope="module")
@@ -198,15 +201,12 @@ def test_a_camera_gives_its_mount_and_a_point_config_takes_the_spheres_camera_gr
     np.testing.assert_allclose(scene.camera.rotation[2], [0.0, 0.0, -1.0], atol=1e-12)
 
 
+@needs_kernels
 @pytest.mark.parametrize("kind", VIEWS)
 @pytest.mark.parametrize("jacobian", [False, True])
 def test_the_compiled_view_is_the_reference(ur5: Robot, kind: str, jacobian: bool) -> None:
     """View.kinematics through vservo/_mounts.c equals kinematics_reference (numpy) to 1e-12
     at random states, twist and ∂P/∂θ included."""
-    from vservo.kernels import compiled
-
-    if compiled is None:
-        pytest.skip("the compiled kernels are not built")
     view = VIEWS[kind](ur5)
     data = ur5.new_data()
     rng = np.random.default_rng(5)
@@ -240,14 +240,11 @@ CHECKERBOARD = np.array(
 )
 
 
+@needs_kernels
 @pytest.mark.parametrize("jacobian", [False, True])
 def test_the_compiled_view_takes_any_number_of_points(ur5: Robot, jacobian: bool) -> None:
     """72 points (more than the 64 the view kernel used to refuse with 'buffer sizes do not
     match'): the compiled view still equals the reference to 1e-12."""
-    from vservo.kernels import compiled
-
-    if compiled is None:
-        pytest.skip("the compiled kernels are not built")
     view = View(ur5, eye_in_hand(ur5).camera, eye_in_hand(ur5).target, CHECKERBOARD)
     data = ur5.new_data()
     rng = np.random.default_rng(8)
@@ -262,6 +259,7 @@ def test_the_compiled_view_takes_any_number_of_points(ur5: Robot, jacobian: bool
     assert all(not fixed.flags.writeable for fixed in view._fixed)  # bound by reference
 
 
+@needs_kernels
 def test_a_72_point_eye_in_hand_run_is_the_same_with_kernels_and_references(monkeypatch):
     """The shipped adaptive eye-in-hand run with a 9 x 8 checkerboard target (ImagePoints
     accepts it; the view kernel refused it at build): through the kernels (the view and the
@@ -269,10 +267,7 @@ def test_a_72_point_eye_in_hand_run_is_the_same_with_kernels_and_references(monk
     from vservo.controllers.adaptive_point_ibvs import AdaptivePointIBVS
     from vservo.experiments.config import load_yaml
     from vservo.experiments.experiment import experiment_from_dict
-    from vservo.kernels import compiled
 
-    if compiled is None:
-        pytest.skip("the compiled kernels are not built")
     cfg = load_yaml("ur5_eye_in_hand_points.yaml")[0]
     del cfg["target"]["square"]
     cfg["target"]["points"] = CHECKERBOARD.tolist()

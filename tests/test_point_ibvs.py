@@ -12,6 +12,7 @@ from vservo.controllers.point_ibvs import PointIBVS
 from vservo.controllers.velocity_servo import VelocityServo
 from vservo.experiments.config import ConfigError
 from vservo.experiments.experiment import experiment_from_dict, load_experiment
+from vservo.kernels import compiled
 from vservo.model.reference import ConstantFeatures
 from vservo.model.robot import Robot
 from vservo.simulation.integrators import EmbeddedRK
@@ -20,6 +21,8 @@ from vservo.simulation.runner import CascadeRunner
 from vservo.testing import check_controller
 
 Q0 = Q_STAR + np.array([0.1, -0.08, 0.1, 0.1, -0.1, 0.2])
+
+needs_kernels = pytest.mark.skipif(compiled is None, reason="the compiled kernels are not built")
 
 
 @pytest.fixture(scope="module")
@@ -214,16 +217,13 @@ def test_bad_point_configs_name_the_key(section, change, message) -> None:
         experiment_from_dict(cfg, "points.yaml")
 
 
+@needs_kernels
 @pytest.mark.parametrize("interaction", ["current", "desired", "mean"])
 @pytest.mark.parametrize("depth", ["model", 0.7])
 @pytest.mark.parametrize("make", [eye_in_hand, eye_to_hand], ids=["in_hand", "to_hand"])
 def test_the_compiled_law_is_the_reference(ur5, make, depth, interaction) -> None:
     """_law through vservo/_point_ibvs.c (a one-sided Jacobi SVD) equals _law_reference
     (LAPACK's SVD) to 1e-11 relative; wrong believed intrinsics and a gain matrix included."""
-    from vservo.kernels import compiled
-
-    if compiled is None:
-        pytest.skip("the compiled kernels are not built")
     scene = make(ur5)
     K = np.diag(np.linspace(0.5, 2.0, 8)) + 0.05
     ctrl = PointIBVS(K_k=K, interaction=interaction, depth=depth, focal=[640.0, 590.0],

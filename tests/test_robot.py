@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from vservo.kernels import compiled
 from vservo.model.robot import Robot, RobotError, _cross, available_robots
 
 PANDA_FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
@@ -466,6 +467,7 @@ def test_the_cross_product_helper_is_numpys_bit_for_bit():
         np.testing.assert_array_equal(_cross(a, b), np.cross(a, b))
 
 
+@pytest.mark.skipif(compiled is None, reason="the compiled kernels are not built")
 @pytest.mark.parametrize(
     ("target_frame", "offset", "frame"),
     [("universe", [0.61, 0.11, -0.3], "tool0"), ("tool0", [0, 0, 0.1], "forearm_link")],
@@ -476,10 +478,6 @@ def test_the_compiled_relative_kinematics_are_the_reference(target_frame, offset
     (numpy) to 1e-12 with and without J and J̇, and a pickled robot rebuilds its views."""
     import pickle
 
-    from vservo.kernels import compiled
-
-    if compiled is None:
-        pytest.skip("the compiled kernels are not built")
     robot = Robot.load("ur5", target_frame=target_frame, target_offset=offset)
     fid, data = robot.frame_id(frame), robot.new_data()
     rng = np.random.default_rng(9)
