@@ -84,7 +84,7 @@ class FeatureIBVS(KinematicController):
         centre = truth.principal_point if self.principal_point is None else self.principal_point
         try:
             self.features_ = truth.with_intrinsics(focal, centre)
-        except ValueError as exc:
+        except ValueError as exc:  # a CameraError names the intrinsic
             raise ParameterError(getattr(exc, "key", None) or "focal", str(exc)) from None
         self.m_ = truth.size
         self.K_k_ = as_spd_matrix(self.K_k, self.m_, "K_k")

@@ -42,7 +42,6 @@ import numpy as np
 
 from vservo.controllers.base import ControllerContext, ParameterError, SingularJacobianError
 from vservo.controllers.feature_ibvs import FeatureIBVS
-from vservo.controllers.gains import as_spd_matrix
 from vservo.kernels import compiled as kernels
 from vservo.kernels import fits
 
@@ -57,21 +56,15 @@ class PointIBVS(FeatureIBVS):
 
     Parameters
     ----------
-    K_k : gain (2N × 2N)
-        Feature gain [1/s] (a number: ``K_k I``).
+    K_k, focal, principal_point, singular_tol
+        As for :class:`FeatureIBVS` (``K_k`` 2N × 2N).
     interaction : {"current", "desired", "mean"}
         Features at which the interaction matrix is evaluated.
     depth : "model" or float
         Point depths ``Ẑ``: from the believed scene at the current θ, or one constant [m].
-    focal, principal_point : (2,) array_like, optional
-        Believed intrinsics ``[fα_x, fα_y]``, ``O`` [px]; default the scene's (calibrated).
-    singular_tol : float
-        Stop the run when ``σ_min / σ_max`` of ``Ĵ_s`` drops below this.
     """
 
     features = "points"
-    u_dot_exact = False
-    """u depends on the measured features; its u̇ uses the modelled image velocity Ĵ_s θ̇."""
 
     def __init__(
         self,
@@ -82,16 +75,12 @@ class PointIBVS(FeatureIBVS):
         principal_point=None,
         singular_tol: float = 1e-6,
     ) -> None:
-        self.K_k = K_k
+        super().__init__(K_k, focal, principal_point, singular_tol)
         self.interaction = interaction
         self.depth = depth
-        self.focal = focal
-        self.principal_point = principal_point
-        self.singular_tol = singular_tol
 
     def configure(self, ctx: ControllerContext) -> None:
-        scene = ctx.scene
-        if scene is None:
+        if ctx.scene is None:
             raise ParameterError(
                 "features", "PointIBVS needs an image-point target (target: {type: points})"
             )
@@ -111,30 +100,14 @@ class PointIBVS(FeatureIBVS):
                     "depth", f"expected 'model' or a depth > 0 m, got {self.depth!r}"
                 )
             self.depth_ = depth
-        truth = scene.features
-        focal = truth.focal if self.focal is None else self.focal
-        centre = truth.principal_point if self.principal_point is None else self.principal_point
-        try:
-            self.features_ = truth.with_intrinsics(focal, centre)
-        except ValueError as exc:
-            key = "principal_point" if "principal" in str(exc) else "focal"
-            raise ParameterError(key, str(exc)) from None
-        self.m_ = truth.size
-        self.K_k_ = as_spd_matrix(self.K_k, self.m_, "K_k")
-        tol = float(self.singular_tol)
-        if not 0.0 <= tol < 1.0:
-            raise ParameterError("singular_tol", f"must be in [0, 1), got {tol}")
-        self.singular_tol_ = tol
-        self.view_ = scene.view
-        self.data_ = ctx.robot.new_data()
-        self.zero_v_ = np.zeros(ctx.n)
+        super().configure(ctx)  # believed intrinsics, K_k, singular_tol, the view
         # what the compiled law reads (vservo/_point_ibvs.c), when it takes the sizes
         self.kernel_fits_ = fits(joints=ctx.n, point_features=self.m_)
         self.kernel_intrinsics_ = np.array([*self.features_.focal, *self.features_.principal_point])
         self.kernel_mode_ = INTERACTIONS.index(self.interaction)
         self.K_k_c_ = np.ascontiguousarray(self.K_k_, float)
         if self.depth_ is not None:
-            self.depths_ = np.full(len(truth.points), self.depth_)
+            self.depths_ = np.full(len(self.features_.points), self.depth_)
 
     def _interaction_at(self, s: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """``L(s, Ẑ)``: the points back-projected at depths ``Ẑ`` through the believed
