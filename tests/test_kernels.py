@@ -429,12 +429,15 @@ def test_all_finite_is_numpys_isfinite_on_both_buffers():
 
 def _python(code: str, cwd: Path | None = None, **env: str) -> subprocess.CompletedProcess:
     """``code`` in a fresh interpreter importing this process's vservo (a crash is its exit
-    status, not pytest's); with ``cwd``, started there, its own vservo not put on the path."""
+    status, not pytest's): started in the folder that holds it (``python -c`` puts its working
+    folder first on the path, so from a clone's root a plain install's tests would import the
+    source tree instead); with ``cwd``, started there, its own vservo not put on the path."""
     environ = {k: v for k, v in os.environ.items() if k != "VSERVO_KERNELS"} | env
     if cwd is None:
         root = str(Path(vservo.__file__).resolve().parents[1])
         paths = [root, os.environ.get("PYTHONPATH")]
         environ["PYTHONPATH"] = os.pathsep.join(filter(None, paths))
+        cwd = Path(root)
     return subprocess.run(
         [sys.executable, "-c", textwrap.dedent(code)],
         capture_output=True,
@@ -565,8 +568,19 @@ def test_missing_kernels_warn_once_when_they_could_be_there(tmp_path, installed)
     """A compiler on the PATH, or a compiled vservo installed elsewhere on sys.path: one
     RuntimeWarning per process (importing twice, running twice); none with VSERVO_KERNELS=0,
     none with neither."""
+    import shutil
+
     code = _BLOCK_KERNELS
     env = {}
+    # a source tree of this vservo without its kernels (setup.py beside the package), first
+    # on the path: what a python started in a clone's root imports after a plain install
+    src = tmp_path / "src"
+    shutil.copytree(
+        Path(vservo.__file__).parent, src / "vservo",
+        ignore=shutil.ignore_patterns("*.so", "__pycache__"),
+    )  # fmt: skip
+    (src / "setup.py").write_text("")
+    code += f"    sys.path.insert(0, {str(src)!r})\n"
     if installed:  # a site-packages holding a compiled vservo, no compiler
         site = tmp_path / "site" / "vservo"
         site.mkdir(parents=True)
@@ -579,21 +593,27 @@ def test_missing_kernels_warn_once_when_they_could_be_there(tmp_path, installed)
     code += """
     import vservo.kernels, importlib
     from vservo.model.reference import SumOfSines
-    assert vservo.kernels.compiled is None
+    assert vservo.kernels.compiled is None and vservo.kernels.__file__.startswith(SRC)
     SumOfSines([0.0, 0.0, 1.0])(0.5); SumOfSines([0.0, 0.0, 1.0])(0.7)
     import vservo.kernels
-    """
-    proc = _python(code, **env)
+    print("elsewhere:", vservo.kernels._installed_elsewhere())
+    """.replace("SRC", repr(str(src)))
+    # a compiled vservo on the child's path besides the fake one: the one this suite tests
+    # when it runs from a plain install (its site-packages), which the warning names first
+    proc = _python(code, cwd=tmp_path, **env)
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.count("RuntimeWarning") == 1, proc.stderr
-    why = "a compiled vservo is installed in" if installed else "a C compiler"
+    elsewhere = proc.stdout.split("elsewhere:")[1].strip() != "None"
+    assert elsewhere or not installed
+    why = "a compiled vservo is installed in" if elsewhere else "a C compiler"
     assert "vservo: the compiled kernels are missing from" in proc.stderr and why in proc.stderr
     assert "pip install -e ." in proc.stderr
     neither = {"CC": "no-such-compiler", "PATH": "/nonexistent"}
     for quiet in ({"VSERVO_KERNELS": "0", **env}, neither):
-        if installed and "VSERVO_KERNELS" not in quiet:
-            continue  # the installed copy is still there: that case warns (above)
-        proc = _python(code.replace("assert vservo.kernels.compiled is None", ""), **quiet)
+        if elsewhere and "VSERVO_KERNELS" not in quiet:
+            continue  # a compiled copy is still there: that case warns (above)
+        bare = code.replace("assert vservo.kernels.compiled is None and", "assert")
+        proc = _python(bare.replace('print("elsewhere:"', '("elsewhere:"'), cwd=tmp_path, **quiet)
         assert proc.returncode == 0 and "RuntimeWarning" not in proc.stderr, proc.stderr
 
 
@@ -672,7 +692,12 @@ def test_an_installed_copy_without_kernels_does_not_warn(tmp_path):
     sys.path.insert(0, {str(site)!r})
     import vservo.kernels
     assert vservo.kernels.compiled is None and vservo.kernels.__file__.startswith({str(site)!r})
+    print("elsewhere:", vservo.kernels._installed_elsewhere())
     """
     )
     proc = _python(code, cwd=tmp_path, CC=sys.executable)
-    assert proc.returncode == 0 and "RuntimeWarning" not in proc.stderr, proc.stderr
+    assert proc.returncode == 0, proc.stderr
+    if proc.stdout.split("elsewhere:")[1].strip() == "None":
+        assert "RuntimeWarning" not in proc.stderr, proc.stderr
+    else:  # this suite run from a plain install: its compiled copy is there, and named
+        assert proc.stderr.count("a compiled vservo is installed in") == 1, proc.stderr

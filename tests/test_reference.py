@@ -194,12 +194,13 @@ def _python(code: str) -> subprocess.CompletedProcess:
     exit status -11, not pytest's)."""
     root = str(Path(vservo.__file__).resolve().parents[1])
     path = os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))
-    return subprocess.run(
+    return subprocess.run(  # started where this vservo lives: `-c` puts its cwd first
         [sys.executable, "-c", code],
         capture_output=True,
         text=True,
         timeout=120,
         env={**os.environ, "PYTHONPATH": path},
+        cwd=root,
         check=False,
     )
 
