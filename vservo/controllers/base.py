@@ -450,9 +450,12 @@ class KinematicController(Controller):
 
         A loop that has one returns ``step(t, x, q, v, p, a_dot) -> (u, u̇, ẋ, diagnostics)``
         with its buffers and its ``reference`` bound once: the same numbers as :meth:`compute`
-        on the same inputs, to the bit, with ``x`` float64 and C-contiguous. It decides itself
-        whether it applies (its kernel is built, its options are ones the kernel has, its law
-        is not overridden by a subclass), so the simulator never asks which class it is.
+        on the same inputs, to the bit, with ``x`` float64 and C-contiguous. ``u`` and ``u̇``
+        are views of its output, rewritten at each call, and also the step's attributes
+        ``step.u``, ``step.u_dot``, so that the dynamic loop's twin can be bound to them. It
+        decides itself whether it applies (its kernel is built, its options are ones the kernel
+        has, its law is not overridden by a subclass), so the simulator never asks which class
+        it is.
         """
         return None
 

@@ -541,6 +541,7 @@ class IndirectAdaptiveIBVS(KinematicController):
                 diagnostics["camera_angle"] = np.degrees(angle)
             return u, u_dot, x_dot, diagnostics
 
+        step.u, step.u_dot = u, u_dot  # the views it writes, for a twin to read in place
         return step
 
     def _singular(self, t: float, ratio: float):

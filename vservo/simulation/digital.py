@@ -419,23 +419,20 @@ class DigitalController:
         if kinematic is None:
             return None
         n, nk, lag = cascade.plant.n, self._nk, self.lag
-        u_dyn = np.empty(n)  # u + L u̇, what the dynamic loop tracks
-        u_dot = np.empty(n)
+        u, u_dot = kinematic.u, kinematic.u_dot  # the views the kinematic twin writes
+        u_dyn = np.empty(n) if lag else u  # u + L u̇, what the dynamic loop tracks
         sigma, half_sum, half_difference, tau = np.empty((4, n))
         dynamic = dyn.kernel_step(u_dyn, u_dot, sigma, half_sum, half_difference, tau)
         if dynamic is None:
             return None
-        f64, copyto, multiply, add = np.ascontiguousarray, np.copyto, np.multiply, np.add
+        f64, multiply, add = np.ascontiguousarray, np.multiply, np.add
 
         def evaluate(t, x, q, v, q_k, v_k, p, a_dot):
             x = f64(x, dtype=float)
-            u, u_dot_k, xk_dot, kdiag = kinematic(t - lag, x[:nk], q_k, v_k, p, a_dot)
-            copyto(u_dot, u_dot_k)
+            _, _, xk_dot, kdiag = kinematic(t - lag, x[:nk], q_k, v_k, p, a_dot)
             if lag:
                 multiply(u_dot, lag, out=u_dyn)
                 add(u_dyn, u, out=u_dyn)
-            else:
-                copyto(u_dyn, u)
             x_dot = np.empty(x.size)
             x_dot[:nk] = xk_dot
             dynamic(f64(q, dtype=float), f64(v, dtype=float), x[nk:], x_dot[nk:])
