@@ -20,7 +20,7 @@ def section(**data) -> Section:
 def test_a_range_reads_as_its_bounds_and_unit() -> None:
     assert str(RATE) == "[1, 100000] Hz"
     assert str(Range(1e-6, 0.1, "s")) == "[1e-06, 0.1] s"
-    assert 1.0 in RATE and 1e5 in RATE and 250.0 in RATE
+    assert all(value in RATE for value in (1.0, 1e5, 250.0))  # both bounds included
     assert 0.999 not in RATE and 1e9 not in RATE and float("nan") not in RATE
 
 
